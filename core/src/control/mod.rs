@@ -1,0 +1,6 @@
+//! The controller of the paper: LQR state feedback (Section 3), the `z2_inf` predictor
+//! (Section 3.4), the manifold convergence controller (Section 4) and their combination.
+
+pub mod lqr;
+
+pub use lqr::{lqr_gain, Gain, LqrError, LqrWeights};

@@ -1,0 +1,1 @@
+//! holdfast: dynamic positioning for underactuated boats, as a MAVLink companion.

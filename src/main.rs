@@ -1,1 +1,33 @@
-fn main() {}
+//! The `holdfast` command line: `run` (the companion), `simulate`, `lqr`, `demo`.
+
+use clap::{Parser, Subcommand};
+
+#[derive(Parser)]
+#[command(name = "holdfast", version, about = "Dynamic positioning for underactuated boats over MAVLink")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run the companion against an autopilot (holds position and heading when HOLD is pressed).
+    Run(holdfast::companion::cli::RunArgs),
+    /// Run a scenario offline with the paper's controller and write a CSV and plots.
+    Simulate(holdfast::simulate::SimulateArgs),
+    /// Print the LQR gain of a configuration.
+    Lqr(holdfast::simulate::LqrArgs),
+    /// SITL + companion + a scripted operator pressing HOLD; writes a trajectory plot.
+    Demo(holdfast::demo::DemoArgs),
+}
+
+fn main() -> anyhow::Result<()> {
+    let cli = Cli::parse();
+    holdfast::logging::init();
+    match cli.command {
+        Command::Run(a) => holdfast::companion::cli::run(a),
+        Command::Simulate(a) => holdfast::simulate::run(a),
+        Command::Lqr(a) => holdfast::simulate::lqr(a),
+        Command::Demo(a) => holdfast::demo::run(a),
+    }
+}

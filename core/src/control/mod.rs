@@ -1,6 +1,10 @@
 //! The controller of the paper: LQR state feedback (Section 3), the `z2_inf` predictor
 //! (Section 3.4), the manifold convergence controller (Section 4) and their combination.
 
+pub mod config;
+pub mod dp;
 pub mod lqr;
 
+pub use config::{ControllerConfig, MccParams, PredictorParams, TauLimits};
+pub use dp::{DpController, DpStep, Fallback};
 pub use lqr::{lqr_gain, Gain, LqrError, LqrWeights};

@@ -1,0 +1,3 @@
+//! The MAVLink companion: link, telemetry, engage state machine, parameters.
+
+pub mod cli;

@@ -1,0 +1,8 @@
+//! `holdfast demo`.
+
+#[derive(Debug, clap::Args)]
+pub struct DemoArgs {}
+
+pub fn run(_args: DemoArgs) -> anyhow::Result<()> {
+    anyhow::bail!("not built yet")
+}

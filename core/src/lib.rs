@@ -11,5 +11,6 @@ pub mod actuator;
 pub mod config;
 pub mod control;
 pub mod model;
+pub mod sim;
 
 pub use config::ConfigError;

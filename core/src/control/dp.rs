@@ -1,12 +1,15 @@
-//! The dynamic-positioning law: state feedback (eq 12) plus the MCC (eq 18) with the
+//! The dynamic-positioning law: state feedback (eq 12) plus the MCC (eq 18, 24) switched by the
 //! hysteresis of Figure 4, saturated to the actuator limits.
 
 use thiserror::Error;
 
 use crate::model::vessel::{State, Tau};
 
+use super::closed_loop::{saturate, ClosedLoop};
 use super::config::ControllerConfig;
 use super::lqr::{lqr_gain, Gain, LqrError};
+use super::mcc::{tau_mc, Hysteresis};
+use super::predictor::{PredictError, Predictor};
 
 #[derive(Debug, Error, Clone, PartialEq)]
 pub enum ControlError {
@@ -17,10 +20,10 @@ pub enum ControlError {
 }
 
 /// Why a step used the state-feedback law alone.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Fallback {
     /// The predictor found the state outside the region of convergence (Section 3.3).
-    NotConverging,
+    NotConverging(PredictError),
     /// The state held NaN or infinity; the command is zero.
     NonFiniteState,
 }
@@ -28,7 +31,7 @@ pub enum Fallback {
 /// One controller step's output and diagnostics.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DpStep {
-    /// The saturated command to apply.
+    /// The saturated command to apply: `sat(tau_SF + tau_MC)` (eq 18).
     pub tau: Tau,
     pub tau_sf: Tau,
     pub tau_mc: Tau,
@@ -44,18 +47,29 @@ pub struct DpStep {
 pub struct DpController {
     cfg: ControllerConfig,
     gain: Gain,
-    mcc_on: bool,
+    goal_heading: f64,
+    predictor: Predictor,
+    hysteresis: Hysteresis,
 }
 
 impl DpController {
+    /// Validate `cfg` and solve the LQR. The known disturbance of `cfg` is in the global frame
+    /// (east, north); [`DpController::set_goal_heading`] rotates it into the goal frame.
     pub fn new(cfg: &ControllerConfig) -> Result<Self, ControlError> {
         cfg.validate()?;
         let gain = lqr_gain(&cfg.vessel, &cfg.lqr)?;
-        Ok(DpController {
+        let mut dp = DpController {
             cfg: *cfg,
             gain,
-            mcc_on: false,
-        })
+            goal_heading: 0.0,
+            predictor: Predictor::new(
+                ClosedLoop::new(cfg.vessel, &gain, cfg.limits, cfg.disturbance),
+                cfg.predictor,
+            ),
+            hysteresis: Hysteresis::default(),
+        };
+        dp.set_goal_heading(0.0);
+        Ok(dp)
     }
 
     pub fn config(&self) -> &ControllerConfig {
@@ -66,18 +80,30 @@ impl DpController {
         &self.gain
     }
 
+    pub fn predictor(&self) -> &Predictor {
+        &self.predictor
+    }
+
+    /// The goal's heading in the paper's global frame, rad: the known force is seen in the goal
+    /// frame by the predictor.
+    pub fn set_goal_heading(&mut self, psi_goal: f64) {
+        self.goal_heading = psi_goal;
+        self.predictor.cl.disturbance = self.cfg.disturbance.rotated(psi_goal);
+    }
+
     /// Replace the configuration (e.g. a parameter change in flight); re-solves the LQR. On
     /// error the controller is unchanged.
     pub fn reconfigure(&mut self, cfg: &ControllerConfig) -> Result<(), ControlError> {
-        let next = DpController::new(cfg)?;
-        self.cfg = next.cfg;
-        self.gain = next.gain;
+        let mut next = DpController::new(cfg)?;
+        next.hysteresis = self.hysteresis;
+        next.set_goal_heading(self.goal_heading);
+        *self = next;
         Ok(())
     }
 
     /// Forget the hysteresis state (a new engagement).
     pub fn reset(&mut self) {
-        self.mcc_on = false;
+        self.hysteresis = Hysteresis::default();
     }
 
     /// One control step at state `x` (eq 5, relative to the goal).
@@ -93,25 +119,38 @@ impl DpController {
                 fallback: Some(Fallback::NonFiniteState),
             };
         }
-        let tau_sf = self.gain.tau_sf(x);
-        let tau = self.saturate(&tau_sf);
+        let cl = &self.predictor.cl;
+        let tau_sf = cl.tau_sf(x);
+        let (z2_inf, tau_mc, fallback) = match self.predictor.predict_with_gradient(x) {
+            Ok((p, grad)) => {
+                let m = &self.cfg.mcc;
+                let on = self.hysteresis.update(p.z2_inf, m.z2_tol1, m.z2_tol2);
+                let t = if on {
+                    tau_mc(cl, x, p.z2_inf, &grad, m.t_v)
+                } else {
+                    Tau::zeros()
+                };
+                (Some(p.z2_inf), t, None)
+            }
+            Err(e) => {
+                self.hysteresis.on = false;
+                (None, Tau::zeros(), Some(Fallback::NotConverging(e)))
+            }
+        };
+        let (tau, _) = saturate(&self.cfg.limits, &(tau_sf + tau_mc));
         DpStep {
             tau,
             tau_sf,
-            tau_mc: Tau::zeros(),
-            z2_inf: None,
-            lyapunov_v: None,
-            mcc_on: self.mcc_on,
-            fallback: None,
+            tau_mc,
+            z2_inf,
+            lyapunov_v: z2_inf.map(|z| 0.5 * z * z),
+            mcc_on: self.hysteresis.on,
+            fallback,
         }
     }
 
     /// Clamp to the box limits of [`super::config::TauLimits`].
     pub fn saturate(&self, tau: &Tau) -> Tau {
-        let l = &self.cfg.limits;
-        Tau::new(
-            tau[0].clamp(l.tau_x_min, l.tau_x_max),
-            tau[1].clamp(-l.tau_y_max, l.tau_y_max),
-        )
+        saturate(&self.cfg.limits, tau).0
     }
 }

@@ -1,0 +1,271 @@
+//! The `z2_inf` predictor of Section 3.4: the final transverse offset `z2(t -> inf)` reached by
+//! the state-feedback closed loop (15) from a state `x`, by forward simulation with the
+//! saturation and the known disturbance, and its gradient `d z2_inf / dx` for the MCC (eq 20).
+//!
+//! The simulation is RK4 at a fixed step. It stops once the regulated rates have settled
+//! (`|x5_dot|_inf < tol`, command unsaturated) and closes the remaining, linear part in closed
+//! form (the *tail*): near the equilibrium `x5*` the closed loop is `d(x5 - x5*)/dt = M (x5 - x5*)`
+//! with `M` the `x5` block of the closed-loop Jacobian, so `x5 - x5* = M^-1 x5_dot` and
+//! `z2_inf = z2 + int e^T (x5 - x5*) dt = z2 - e^T M^-2 x5_dot`, where `e^T` is the `x5` row of
+//! `d z2_dot / dx`. If the equilibrium drifts in `z2` (a known force across the goal heading,
+//! which one thruster cannot hold) or the state leaves the region of convergence (Figure 2), the
+//! result is [`PredictError::NotConverged`].
+//!
+//! The gradient is computed two ways that must agree:
+//! - [`Predictor::gradient_fd`]: forward differences, one nominal and six perturbed runs, as in
+//!   the paper, all run for the nominal number of steps with the nominal tail;
+//! - [`Predictor::predict_with_gradient`]: forward sensitivity `S = dx(t)/dx(0)`, the variational
+//!   equation `S_dot = J_cl(x) S` integrated by the same RK4 steps (so it is the exact derivative
+//!   of the discrete map), then `d z2_inf/dx0 = (e_z2 - c^T J5) S(T)` with `c^T = e^T M^-2`.
+
+use nalgebra::{SMatrix, SVector};
+use thiserror::Error;
+
+use crate::model::vessel::{ix, State};
+
+use super::closed_loop::{ClosedLoop, Mat6};
+use super::config::PredictorParams;
+
+type Mat5 = SMatrix<f64, 5, 5>;
+type Row5 = SMatrix<f64, 1, 5>;
+const X5: [usize; 5] = [ix::U, ix::V, ix::R, ix::Z1, ix::PSI];
+/// A state this far from the goal (norm of x) is treated as diverged.
+const DIVERGED: f64 = 1e4;
+
+#[derive(Debug, Error, Clone, Copy, PartialEq)]
+pub enum PredictError {
+    /// `x5` did not settle (or `z2` kept drifting) within the horizon: the state is outside the
+    /// region of convergence of the state-feedback law, or the known force cannot be held.
+    #[error("z2_inf did not converge within {horizon} s (|x5_dot| = {residual:.3e})")]
+    NotConverged { horizon: f64, residual: f64 },
+    #[error("the closed loop diverged after {t:.1} s")]
+    Diverged { t: f64 },
+    #[error("non-finite state")]
+    NonFinite,
+}
+
+/// A converged prediction.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Prediction {
+    pub z2_inf: f64,
+    /// Simulated time before the tail, s.
+    pub t_settle: f64,
+    pub steps: usize,
+    /// The tail's contribution `-e^T M^-2 x5_dot` at the stop, m.
+    pub tail: f64,
+}
+
+/// The tail of a run: `z2_inf = z2 - c^T x5_dot(x)`.
+#[derive(Debug, Clone, Copy)]
+struct Tail {
+    c: Row5,
+}
+
+impl Tail {
+    fn value(&self, x: &State, xd: &State) -> f64 {
+        x[ix::Z2] - self.c.dot(&x5_of(xd))
+    }
+}
+
+fn x5_of(x: &State) -> Row5 {
+    Row5::from_iterator(X5.iter().map(|&i| x[i]))
+}
+
+/// Forward simulation of the closed loop (15) to predict `z2_inf`.
+#[derive(Debug, Clone, Copy)]
+pub struct Predictor {
+    pub cl: ClosedLoop,
+    pub params: PredictorParams,
+}
+
+impl Predictor {
+    pub fn new(cl: ClosedLoop, params: PredictorParams) -> Self {
+        Predictor { cl, params }
+    }
+
+    fn max_steps(&self) -> usize {
+        (self.params.horizon / self.params.dt).ceil() as usize
+    }
+
+    #[inline]
+    fn rk4(&self, x: &State) -> State {
+        let h = self.params.dt;
+        let k1 = self.cl.f_cl(x);
+        let k2 = self.cl.f_cl(&(x + k1 * (0.5 * h)));
+        let k3 = self.cl.f_cl(&(x + k2 * (0.5 * h)));
+        let k4 = self.cl.f_cl(&(x + k3 * h));
+        x + (k1 + (k2 + k3) * 2.0 + k4) * (h / 6.0)
+    }
+
+    #[inline]
+    fn rk4_sens(&self, x: &State, s: &Mat6) -> (State, Mat6) {
+        let h = self.params.dt;
+        let (k1, j1) = self.cl.f_cl_jac(x);
+        let s1 = j1 * s;
+        let (k2, j2) = self.cl.f_cl_jac(&(x + k1 * (0.5 * h)));
+        let s2 = j2 * (s + s1 * (0.5 * h));
+        let (k3, j3) = self.cl.f_cl_jac(&(x + k2 * (0.5 * h)));
+        let s3 = j3 * (s + s2 * (0.5 * h));
+        let (k4, j4) = self.cl.f_cl_jac(&(x + k3 * h));
+        let s4 = j4 * (s + s3 * h);
+        (
+            x + (k1 + (k2 + k3) * 2.0 + k4) * (h / 6.0),
+            s + (s1 + (s2 + s3) * 2.0 + s4) * (h / 6.0),
+        )
+    }
+
+    /// Whether the run may stop at `x` (with `xd = f_cl(x)` and Jacobian `j`): the regulated
+    /// rates have settled, the command is unsaturated, and `z2` is not drifting. Returns the tail.
+    fn try_tail(&self, x: &State, xd: &State, j: &Mat6) -> Option<Result<Tail, f64>> {
+        let x5d = x5_of(xd);
+        let residual = x5d.amax();
+        if residual >= self.params.tol || !self.cl.unsaturated(x) {
+            return None;
+        }
+        let mut m = Mat5::zeros();
+        let mut e = Row5::zeros();
+        for (a, &ia) in X5.iter().enumerate() {
+            e[a] = j[(ix::Z2, ia)];
+            for (b, &ib) in X5.iter().enumerate() {
+                m[(a, b)] = j[(ia, ib)];
+            }
+        }
+        let m_inv = m.try_inverse()?;
+        // The equilibrium drift of z2: z2_dot - e^T M^-1 x5_dot must vanish.
+        let drift = xd[ix::Z2] - (e * m_inv * x5d.transpose())[0];
+        if drift.abs() >= self.params.tol {
+            return Some(Err(drift.abs()));
+        }
+        Some(Ok(Tail { c: e * m_inv * m_inv }))
+    }
+
+    fn check_start(x0: &State) -> Result<(), PredictError> {
+        if x0.iter().all(|v| v.is_finite()) {
+            Ok(())
+        } else {
+            Err(PredictError::NonFinite)
+        }
+    }
+
+    fn diverged(&self, x: &State, step: usize) -> Option<PredictError> {
+        let n = x.amax();
+        if !n.is_finite() || n > DIVERGED {
+            Some(PredictError::Diverged {
+                t: step as f64 * self.params.dt,
+            })
+        } else {
+            None
+        }
+    }
+
+    /// Run the nominal simulation; returns the prediction, the stop state and its tail.
+    fn run(&self, x0: &State) -> Result<(Prediction, Tail), PredictError> {
+        Self::check_start(x0)?;
+        let mut x = *x0;
+        let mut residual = f64::INFINITY;
+        for step in 0..=self.max_steps() {
+            let (xd, j) = self.cl.f_cl_jac(&x);
+            match self.try_tail(&x, &xd, &j) {
+                Some(Ok(tail)) => {
+                    let z2_inf = tail.value(&x, &xd);
+                    return Ok((
+                        Prediction {
+                            z2_inf,
+                            t_settle: step as f64 * self.params.dt,
+                            steps: step,
+                            tail: z2_inf - x[ix::Z2],
+                        },
+                        tail,
+                    ));
+                }
+                Some(Err(drift)) => residual = drift,
+                None => residual = x5_of(&xd).amax(),
+            }
+            if step == self.max_steps() {
+                break;
+            }
+            x = self.rk4(&x);
+            if let Some(e) = self.diverged(&x, step + 1) {
+                return Err(e);
+            }
+        }
+        Err(PredictError::NotConverged {
+            horizon: self.params.horizon,
+            residual,
+        })
+    }
+
+    /// `z2_inf(x0)` (Section 3.4).
+    pub fn predict(&self, x0: &State) -> Result<Prediction, PredictError> {
+        self.run(x0).map(|(p, _)| p)
+    }
+
+    /// Run exactly `steps` RK4 steps and apply a given tail: the map whose derivative both
+    /// gradient methods compute.
+    fn run_fixed(&self, x0: &State, steps: usize, tail: &Tail) -> f64 {
+        let mut x = *x0;
+        for _ in 0..steps {
+            x = self.rk4(&x);
+        }
+        tail.value(&x, &self.cl.f_cl(&x))
+    }
+
+    /// `z2_inf` and `d z2_inf / dx` by forward differences with step `h` (the paper's seven
+    /// simulations).
+    pub fn gradient_fd(&self, x0: &State, h: f64) -> Result<(Prediction, SVector<f64, 6>), PredictError> {
+        let (p, tail) = self.run(x0)?;
+        let base = self.run_fixed(x0, p.steps, &tail);
+        let mut g = SVector::<f64, 6>::zeros();
+        for k in 0..6 {
+            let mut xp = *x0;
+            xp[k] += h;
+            g[k] = (self.run_fixed(&xp, p.steps, &tail) - base) / h;
+        }
+        Ok((p, g))
+    }
+
+    /// `z2_inf` and `d z2_inf / dx` by forward sensitivity in one integration.
+    pub fn predict_with_gradient(&self, x0: &State) -> Result<(Prediction, SVector<f64, 6>), PredictError> {
+        Self::check_start(x0)?;
+        let mut x = *x0;
+        let mut s = Mat6::identity();
+        let mut residual = f64::INFINITY;
+        for step in 0..=self.max_steps() {
+            let (xd, j) = self.cl.f_cl_jac(&x);
+            match self.try_tail(&x, &xd, &j) {
+                Some(Ok(tail)) => {
+                    let z2_inf = tail.value(&x, &xd);
+                    // d z2_inf / dx(T) = e_z2 - c^T J5(x(T)).
+                    let mut w = SMatrix::<f64, 1, 6>::zeros();
+                    w[ix::Z2] = 1.0;
+                    for (a, &ia) in X5.iter().enumerate() {
+                        w -= j.row(ia) * tail.c[a];
+                    }
+                    let g = (w * s).transpose();
+                    return Ok((
+                        Prediction {
+                            z2_inf,
+                            t_settle: step as f64 * self.params.dt,
+                            steps: step,
+                            tail: z2_inf - x[ix::Z2],
+                        },
+                        g,
+                    ));
+                }
+                Some(Err(drift)) => residual = drift,
+                None => residual = x5_of(&xd).amax(),
+            }
+            if step == self.max_steps() {
+                break;
+            }
+            (x, s) = self.rk4_sens(&x, &s);
+            if let Some(e) = self.diverged(&x, step + 1) {
+                return Err(e);
+            }
+        }
+        Err(PredictError::NotConverged {
+            horizon: self.params.horizon,
+            residual,
+        })
+    }
+}

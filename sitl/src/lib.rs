@@ -1,1 +1,14 @@
-//! holdfast-sitl
+//! holdfast-sitl: the paper's vessel behind the MAVLink face of ArduPilot Rover (boat frame).
+//!
+//! - [`physics`]: the truth model (pure, steppable without clock or socket).
+//! - [`autopilot`]: modes, arming, pilot input, boat LOITER (pure state machine).
+//! - [`vehicle`]: the MAVLink behaviour (commands, parameters, telemetry streams), pure.
+//! - [`links`] and [`runtime`]: TCP/UDP servers, routing, fault injection and the clock;
+//!   [`Sitl::spawn`] runs it all on the caller's tokio runtime.
+
+pub mod autopilot;
+pub mod config;
+pub mod physics;
+pub mod rng;
+
+pub use config::SitlConfig;

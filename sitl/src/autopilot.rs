@@ -1,0 +1,649 @@
+//! The ArduPilot-Rover-like autopilot: modes, arming, pilot input (RC override and
+//! MANUAL_CONTROL) and the boat LOITER controller. A pure state machine: time is passed in,
+//! outputs are PWM for SERVO1 (steering) and SERVO3 (throttle).
+//!
+//! Checked against ArduPilot: Rover/mode.h (mode numbers), Rover/mode_loiter.cpp (loiter),
+//! Rover/mode_hold.cpp (zero throttle, centred steering), libraries/RC_Channel/RC_Channel.cpp
+//! (override timeout), libraries/GCS_MAVLink/GCS_Common.cpp (override and manual-control
+//! handling, `_set_mode_common`: FAILED for a mode the vehicle refuses, DENIED without the
+//! custom-mode flag).
+
+use holdfast_core::config::{finite, non_negative, positive, ConfigError};
+use holdfast_core::model::frames::wrap_pi;
+use serde::{Deserialize, Serialize};
+
+use crate::physics::Measurement;
+
+/// Rover mode numbers (HEARTBEAT custom_mode).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Mode {
+    Manual = 0,
+    Hold = 4,
+    Loiter = 5,
+    Guided = 15,
+}
+
+impl Mode {
+    /// The modes this SITL implements; every other Rover mode number is refused.
+    pub fn from_number(n: u32) -> Option<Mode> {
+        match n {
+            0 => Some(Mode::Manual),
+            4 => Some(Mode::Hold),
+            5 => Some(Mode::Loiter),
+            15 => Some(Mode::Guided),
+            _ => None,
+        }
+    }
+
+    pub fn number(self) -> u32 {
+        self as u32
+    }
+
+    /// Modes that use pilot input (MANUAL here; ACRO and STEERING in ArduPilot).
+    pub fn uses_pilot_input(self) -> bool {
+        self == Mode::Manual
+    }
+
+    /// Modes that need a position estimate to be entered.
+    pub fn requires_position(self) -> bool {
+        matches!(self, Mode::Loiter | Mode::Guided)
+    }
+}
+
+/// `[autopilot]`: the ArduPilot parameters this SITL honours (MAVLink names in brackets).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AutopilotParams {
+    /// [SYSID_THISMAV] our system id.
+    pub sysid: u8,
+    /// Our component id (MAV_COMP_ID_AUTOPILOT1).
+    pub compid: u8,
+    /// [SYSID_MYGCS] the only sysid whose RC_CHANNELS_OVERRIDE / MANUAL_CONTROL is obeyed.
+    pub sysid_mygcs: u8,
+    /// [RC_OVERRIDE_TIME] seconds an override lasts after the last one; 0 disables
+    /// overrides, negative never lapses.
+    pub rc_override_time: f64,
+    /// Mode at boot (Rover INITIAL_MODE, default MANUAL).
+    pub initial_mode: u32,
+    /// [LOIT_RADIUS] drift zone (m).
+    pub loit_radius: f64,
+    /// [LOIT_TYPE] 0 forward or reverse, 1 bow toward target, 2 stern toward target.
+    pub loit_type: u8,
+    /// [LOIT_SPEED_GAIN] speed per metre outside the radius (1/s).
+    pub loit_speed_gain: f64,
+    /// [WP_SPEED] speed cap (m/s).
+    pub wp_speed: f64,
+    /// [ATC_DECEL_MAX] deceleration used to project the stopping point (m/s^2).
+    pub atc_decel_max: f64,
+    /// [CRUISE_SPEED] and [CRUISE_THROTTLE] (percent): the throttle feed-forward.
+    pub cruise_speed: f64,
+    pub cruise_throttle: f64,
+    /// [ATC_SPEED_P], [ATC_SPEED_I]: speed PI (throttle fraction per m/s).
+    pub atc_speed_p: f64,
+    pub atc_speed_i: f64,
+    /// [ATC_STR_ANG_P]: desired turn rate per rad of heading error (1/s).
+    pub atc_str_ang_p: f64,
+    /// [ATC_STR_RAT_MAX] (deg/s).
+    pub atc_str_rat_max: f64,
+    /// [ATC_STR_RAT_FF], [ATC_STR_RAT_P], [ATC_STR_RAT_I]: turn-rate controller (steering
+    /// fraction per rad/s). Tuned for the paper's kayak, not ArduPilot's rover defaults.
+    pub atc_str_rat_ff: f64,
+    pub atc_str_rat_p: f64,
+    pub atc_str_rat_i: f64,
+}
+
+impl Default for AutopilotParams {
+    fn default() -> Self {
+        AutopilotParams {
+            sysid: 1,
+            compid: 1,
+            sysid_mygcs: 255,
+            rc_override_time: 3.0,
+            initial_mode: 0,
+            loit_radius: 2.0,
+            loit_type: 0,
+            loit_speed_gain: 0.5,
+            wp_speed: 2.0,
+            atc_decel_max: 1.0,
+            cruise_speed: 1.1,
+            cruise_throttle: 50.0,
+            atc_speed_p: 0.2,
+            atc_speed_i: 0.2,
+            atc_str_ang_p: 2.0,
+            atc_str_rat_max: 20.0,
+            atc_str_rat_ff: 3.0,
+            atc_str_rat_p: 1.0,
+            atc_str_rat_i: 0.3,
+        }
+    }
+}
+
+impl AutopilotParams {
+    pub fn validate(&self, section: &str) -> Result<(), ConfigError> {
+        let k = |n: &str| format!("{section}.{n}");
+        if self.sysid == 0 {
+            return Err(ConfigError::invalid(k("sysid"), "must be 1..255"));
+        }
+        if self.sysid_mygcs == 0 {
+            return Err(ConfigError::invalid(k("sysid_mygcs"), "must be 1..255"));
+        }
+        finite(&k("rc_override_time"), self.rc_override_time)?;
+        if Mode::from_number(self.initial_mode).is_none() {
+            return Err(ConfigError::invalid(
+                k("initial_mode"),
+                "must be 0, 4, 5 or 15",
+            ));
+        }
+        non_negative(&k("loit_radius"), self.loit_radius)?;
+        if self.loit_type > 2 {
+            return Err(ConfigError::invalid(k("loit_type"), "must be 0, 1 or 2"));
+        }
+        positive(&k("loit_speed_gain"), self.loit_speed_gain)?;
+        positive(&k("wp_speed"), self.wp_speed)?;
+        positive(&k("atc_decel_max"), self.atc_decel_max)?;
+        positive(&k("cruise_speed"), self.cruise_speed)?;
+        non_negative(&k("cruise_throttle"), self.cruise_throttle)?;
+        for (n, v) in [
+            ("atc_speed_p", self.atc_speed_p),
+            ("atc_speed_i", self.atc_speed_i),
+            ("atc_str_ang_p", self.atc_str_ang_p),
+            ("atc_str_rat_ff", self.atc_str_rat_ff),
+            ("atc_str_rat_p", self.atc_str_rat_p),
+            ("atc_str_rat_i", self.atc_str_rat_i),
+        ] {
+            non_negative(&k(n), v)?;
+        }
+        positive(&k("atc_str_rat_max"), self.atc_str_rat_max)?;
+        Ok(())
+    }
+}
+
+/// Why a mode change was refused, mapped to a MAV_RESULT by the MAVLink face.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ModeRefusal {
+    /// No custom-mode flag: ArduPilot answers DENIED.
+    NotCustom,
+    /// Unknown or unimplemented mode, or a mode that cannot be entered now: FAILED.
+    Failed,
+}
+
+/// Position/velocity estimate from the sensors (dead-reckoned from the last GPS fix).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Nav {
+    pub north: f64,
+    pub east: f64,
+    pub v_north: f64,
+    pub v_east: f64,
+    pub yaw: f64,
+    pub yaw_rate: f64,
+    pub position_ok: bool,
+}
+
+impl Nav {
+    /// The estimate at time `t`. A fix older than 2 s counts as no position.
+    pub fn from_measurement(m: &Measurement, t: f64) -> Nav {
+        match m.gps {
+            Some(g) if t - g.t < 2.0 => {
+                let age = (t - g.t).max(0.0);
+                Nav {
+                    north: g.north + g.v_north * age,
+                    east: g.east + g.v_east * age,
+                    v_north: g.v_north,
+                    v_east: g.v_east,
+                    yaw: m.yaw,
+                    yaw_rate: m.yaw_rate,
+                    position_ok: true,
+                }
+            }
+            _ => Nav {
+                north: 0.0,
+                east: 0.0,
+                v_north: 0.0,
+                v_east: 0.0,
+                yaw: m.yaw,
+                yaw_rate: m.yaw_rate,
+                position_ok: false,
+            },
+        }
+    }
+
+    /// Forward speed (m/s), signed.
+    pub fn forward_speed(&self) -> f64 {
+        self.v_north * self.yaw.cos() + self.v_east * self.yaw.sin()
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+struct Override {
+    pwm: u16,
+    t: f64,
+}
+
+/// Loiter controller state.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct LoiterState {
+    /// Target (north, east) in metres from home.
+    pub target: (f64, f64),
+    pub desired_yaw: f64,
+    pub desired_speed: f64,
+    speed_i: f64,
+    rate_i: f64,
+}
+
+/// PWM outputs: SERVO1 steering and SERVO3 throttle (us).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Outputs {
+    pub steering: u16,
+    pub throttle: u16,
+}
+
+/// The autopilot state machine.
+#[derive(Debug, Clone)]
+pub struct Autopilot {
+    pub params: AutopilotParams,
+    mode: Mode,
+    armed: bool,
+    overrides: [Option<Override>; 8],
+    loiter: LoiterState,
+    outputs: Outputs,
+    trim: u16,
+}
+
+/// The RC input seen by the autopilot with no receiver: every channel at trim.
+const NO_RECEIVER_PWM: u16 = 1500;
+
+impl Autopilot {
+    pub fn new(params: AutopilotParams) -> Self {
+        let mode = Mode::from_number(params.initial_mode).unwrap_or(Mode::Manual);
+        Autopilot {
+            params,
+            mode,
+            armed: false,
+            overrides: [None; 8],
+            loiter: LoiterState::default(),
+            outputs: Outputs {
+                steering: NO_RECEIVER_PWM,
+                throttle: NO_RECEIVER_PWM,
+            },
+            trim: NO_RECEIVER_PWM,
+        }
+    }
+
+    pub fn mode(&self) -> Mode {
+        self.mode
+    }
+    pub fn armed(&self) -> bool {
+        self.armed
+    }
+    pub fn outputs(&self) -> Outputs {
+        self.outputs
+    }
+    pub fn loiter(&self) -> &LoiterState {
+        &self.loiter
+    }
+
+    /// `_set_mode_common`: `base_mode` must carry CUSTOM_MODE_ENABLED (1).
+    pub fn set_mode(
+        &mut self,
+        base_mode: u32,
+        custom_mode: u32,
+        nav: &Nav,
+    ) -> Result<(), ModeRefusal> {
+        if base_mode & 1 == 0 {
+            return Err(ModeRefusal::NotCustom);
+        }
+        let mode = Mode::from_number(custom_mode).ok_or(ModeRefusal::Failed)?;
+        self.enter(mode, nav)
+    }
+
+    /// Enter a mode (as from a mode switch), refusing position modes without a position.
+    pub fn enter(&mut self, mode: Mode, nav: &Nav) -> Result<(), ModeRefusal> {
+        if mode.requires_position() && !nav.position_ok {
+            return Err(ModeRefusal::Failed);
+        }
+        if mode == self.mode {
+            return Ok(());
+        }
+        if matches!(mode, Mode::Loiter | Mode::Guided) {
+            self.loiter = LoiterState {
+                target: stopping_point(nav, self.params.atc_decel_max),
+                desired_yaw: nav.yaw,
+                desired_speed: nav.forward_speed(),
+                speed_i: 0.0,
+                rate_i: 0.0,
+            };
+        }
+        tracing::info!(?mode, "mode change");
+        self.mode = mode;
+        Ok(())
+    }
+
+    /// Arm (`true`) or disarm. Arming needs no checks here (the SITL has no failing sensor
+    /// at boot); returns whether the request was carried out.
+    pub fn set_armed(&mut self, arm: bool) -> bool {
+        if self.armed != arm {
+            tracing::info!(arm, "arming change");
+        }
+        self.armed = arm;
+        true
+    }
+
+    /// RC_CHANNELS_OVERRIDE channels 1-8 from `sysid` at time `t`: 65535 leaves a channel
+    /// alone, 0 releases it, anything else overrides it. Ignored unless from SYSID_MYGCS.
+    pub fn rc_override(&mut self, sysid: u8, chans: [u16; 8], t: f64) {
+        if sysid != self.params.sysid_mygcs {
+            return;
+        }
+        for (slot, &v) in self.overrides.iter_mut().zip(chans.iter()) {
+            match v {
+                u16::MAX => {}
+                0 => *slot = None,
+                pwm => *slot = Some(Override { pwm, t }),
+            }
+        }
+    }
+
+    /// MANUAL_CONTROL (Rover: y steering, z throttle, -1000..1000, INT16_MAX releases),
+    /// mapped onto the RC range 1100..1900 as GCS_MAVLINK::manual_override does.
+    pub fn manual_control(&mut self, sysid: u8, target: u8, y: i16, z: i16, t: f64) {
+        if sysid != self.params.sysid_mygcs || target != self.params.sysid {
+            return;
+        }
+        let map = |v: i16| -> Option<Override> {
+            if v == i16::MAX {
+                None
+            } else {
+                let v = (v as f64).clamp(-1000.0, 1000.0);
+                Some(Override {
+                    pwm: (1100.0 + 800.0 * (v + 1000.0) / 2000.0).round() as u16,
+                    t,
+                })
+            }
+        };
+        self.overrides[0] = map(y);
+        self.overrides[2] = map(z);
+    }
+
+    /// The pilot input of channel `ch` (0-based) at time `t`, applying the override lapse.
+    pub fn rc_input(&self, ch: usize, t: f64) -> u16 {
+        let timeout = self.params.rc_override_time;
+        match self.overrides.get(ch).copied().flatten() {
+            Some(o) if timeout != 0.0 && (timeout < 0.0 || t - o.t <= timeout) => o.pwm,
+            _ => NO_RECEIVER_PWM,
+        }
+    }
+
+    /// Whether channel `ch` currently has a live override.
+    pub fn has_override(&self, ch: usize, t: f64) -> bool {
+        let timeout = self.params.rc_override_time;
+        matches!(self.overrides.get(ch).copied().flatten(),
+            Some(o) if timeout != 0.0 && (timeout < 0.0 || t - o.t <= timeout))
+    }
+
+    /// Run the current mode for one step of `dt` at time `t`; returns the new outputs.
+    pub fn update(&mut self, t: f64, dt: f64, nav: &Nav) -> Outputs {
+        let trim = self.trim;
+        let out = match self.mode {
+            Mode::Manual => Outputs {
+                steering: self.rc_input(0, t).clamp(1100, 1900),
+                throttle: self.rc_input(2, t).clamp(1100, 1900),
+            },
+            Mode::Hold => Outputs {
+                steering: trim,
+                throttle: trim,
+            },
+            Mode::Loiter | Mode::Guided => {
+                if nav.position_ok {
+                    let (s, th) = self.loiter_update(dt, nav);
+                    Outputs {
+                        steering: to_pwm(s),
+                        throttle: to_pwm(th),
+                    }
+                } else {
+                    Outputs {
+                        steering: trim,
+                        throttle: trim,
+                    }
+                }
+            }
+        };
+        self.outputs = if self.armed {
+            out
+        } else {
+            // Disarmed: throttle at trim (MOT_SAFE_DISARM 0); steering still follows the pilot
+            // in MANUAL like AP_MotorsUGV::output_regular, centred otherwise.
+            Outputs {
+                steering: if self.mode == Mode::Manual {
+                    out.steering
+                } else {
+                    trim
+                },
+                throttle: trim,
+            }
+        };
+        self.outputs
+    }
+
+    /// ModeLoiter::update for a boat, then simple speed and heading controllers standing in
+    /// for AR_AttitudeControl. Returns (steering, throttle) as fractions in [-1, 1].
+    fn loiter_update(&mut self, dt: f64, nav: &Nav) -> (f64, f64) {
+        let p = &self.params;
+        let l = &mut self.loiter;
+        let (dn, de) = (l.target.0 - nav.north, l.target.1 - nav.east);
+        let dist = dn.hypot(de);
+        if dist <= p.loit_radius {
+            // Slew the desired speed to zero at ATC_DECEL_MAX; keep the desired heading.
+            let step = p.atc_decel_max * dt;
+            l.desired_speed -= l.desired_speed.clamp(-step, step);
+        } else {
+            let mut speed = ((dist - p.loit_radius) * p.loit_speed_gain).min(p.wp_speed);
+            let mut yaw = de.atan2(dn);
+            let mut err = wrap_pi(yaw - nav.yaw);
+            if (err.abs() > std::f64::consts::FRAC_PI_2 && p.loit_type == 0) || p.loit_type == 2 {
+                yaw = wrap_pi(yaw + std::f64::consts::PI);
+                err = wrap_pi(yaw - nav.yaw);
+                speed = -speed;
+            }
+            // 45 deg of error gives 75 % speed, 90 deg gives 50 %.
+            speed *= 1.0 - (err.abs() / std::f64::consts::FRAC_PI_2).clamp(0.0, 1.0) * 0.5;
+            l.desired_yaw = yaw;
+            l.desired_speed = speed;
+        }
+
+        // Speed: cruise feed-forward plus PI, throttle fraction in [-1, 1].
+        let speed = nav.forward_speed();
+        let speed_err = l.desired_speed - speed;
+        let ff = p.cruise_throttle / 100.0 * l.desired_speed / p.cruise_speed;
+        l.speed_i = (l.speed_i + p.atc_speed_i * speed_err * dt).clamp(-0.5, 0.5);
+        if l.desired_speed == 0.0 && dist <= p.loit_radius {
+            l.speed_i *= (1.0 - dt).max(0.0);
+        }
+        let throttle = (ff + p.atc_speed_p * speed_err + l.speed_i).clamp(-1.0, 1.0);
+
+        // Heading: angle P to a rate, then rate FF + PI (NED rates, clockwise positive).
+        let rate_max = p.atc_str_rat_max.to_radians();
+        let rate_des =
+            (p.atc_str_ang_p * wrap_pi(l.desired_yaw - nav.yaw)).clamp(-rate_max, rate_max);
+        let rate_err = rate_des - nav.yaw_rate;
+        l.rate_i = (l.rate_i + p.atc_str_rat_i * rate_err * dt).clamp(-0.5, 0.5);
+        let mut steering =
+            (p.atc_str_rat_ff * rate_des + p.atc_str_rat_p * rate_err + l.rate_i).clamp(-1.0, 1.0);
+        // A stern thruster going astern turns the other way.
+        if throttle < 0.0 {
+            steering = -steering;
+        }
+        (steering, throttle)
+    }
+}
+
+/// Fraction in [-1, 1] to PWM around trim 1500 with +-400 us (SERVOn_MIN/MAX 1100/1900).
+fn to_pwm(x: f64) -> u16 {
+    if !x.is_finite() {
+        return NO_RECEIVER_PWM;
+    }
+    (1500.0 + 400.0 * x.clamp(-1.0, 1.0)).round() as u16
+}
+
+/// Stopping point: where the boat stops decelerating at `decel` along its velocity.
+pub fn stopping_point(nav: &Nav, decel: f64) -> (f64, f64) {
+    let v = nav.v_north.hypot(nav.v_east);
+    if v < 1e-6 {
+        return (nav.north, nav.east);
+    }
+    let d = v * v / (2.0 * decel);
+    (
+        nav.north + nav.v_north / v * d,
+        nav.east + nav.v_east / v * d,
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn nav_at(north: f64, east: f64, yaw: f64) -> Nav {
+        Nav {
+            north,
+            east,
+            v_north: 0.0,
+            v_east: 0.0,
+            yaw,
+            yaw_rate: 0.0,
+            position_ok: true,
+        }
+    }
+
+    #[test]
+    fn mode_numbers_and_refusals() {
+        let mut a = Autopilot::new(AutopilotParams::default());
+        let n = nav_at(0.0, 0.0, 0.0);
+        assert_eq!(a.mode(), Mode::Manual);
+        assert_eq!(
+            a.set_mode(1, 10, &n),
+            Err(ModeRefusal::Failed),
+            "AUTO is not implemented"
+        );
+        assert_eq!(a.set_mode(0, 4, &n), Err(ModeRefusal::NotCustom));
+        assert_eq!(a.set_mode(1, 4, &n), Ok(()));
+        assert_eq!(a.mode(), Mode::Hold);
+        let lost = Nav {
+            position_ok: false,
+            ..n
+        };
+        assert_eq!(a.set_mode(1, 5, &lost), Err(ModeRefusal::Failed));
+        assert_eq!(a.set_mode(1, 5, &n), Ok(()));
+        assert_eq!(a.set_mode(1, 15, &n), Ok(()));
+    }
+
+    #[test]
+    fn override_rules() {
+        let mut a = Autopilot::new(AutopilotParams::default());
+        let n = nav_at(0.0, 0.0, 0.0);
+        a.set_armed(true);
+        let mut ch = [u16::MAX; 8];
+        ch[0] = 1700;
+        ch[2] = 1800;
+        a.rc_override(200, ch, 0.0); // not the GCS
+        assert_eq!(
+            a.update(0.0, 0.01, &n),
+            Outputs {
+                steering: 1500,
+                throttle: 1500
+            }
+        );
+        a.rc_override(255, ch, 0.0);
+        assert_eq!(
+            a.update(0.1, 0.01, &n),
+            Outputs {
+                steering: 1700,
+                throttle: 1800
+            }
+        );
+        // 65535 leaves alone, 0 releases.
+        let mut ch2 = [u16::MAX; 8];
+        ch2[0] = 0;
+        a.rc_override(255, ch2, 1.0);
+        assert_eq!(
+            a.update(1.0, 0.01, &n),
+            Outputs {
+                steering: 1500,
+                throttle: 1800
+            }
+        );
+        // Lapse after RC_OVERRIDE_TIME from the last override of that channel.
+        assert_eq!(a.update(2.9, 0.01, &n).throttle, 1800);
+        assert_eq!(a.update(3.1, 0.01, &n).throttle, 1500);
+        // HOLD ignores pilot input.
+        a.rc_override(255, ch, 4.0);
+        a.set_mode(1, 4, &n).unwrap();
+        assert_eq!(
+            a.update(4.0, 0.01, &n),
+            Outputs {
+                steering: 1500,
+                throttle: 1500
+            }
+        );
+        // Disarmed: throttle at trim even in MANUAL.
+        a.set_mode(1, 0, &n).unwrap();
+        a.set_armed(false);
+        assert_eq!(a.update(4.1, 0.01, &n).throttle, 1500);
+    }
+
+    #[test]
+    fn override_time_zero_and_negative() {
+        let mut p = AutopilotParams {
+            rc_override_time: 0.0,
+            ..Default::default()
+        };
+        let mut a = Autopilot::new(p.clone());
+        a.rc_override(255, [1600; 8], 0.0);
+        assert_eq!(a.rc_input(0, 0.0), 1500, "0 disables overrides");
+        p.rc_override_time = -1.0;
+        let mut a = Autopilot::new(p);
+        a.rc_override(255, [1600; 8], 0.0);
+        assert_eq!(a.rc_input(0, 1e6), 1600, "-1 never lapses");
+    }
+
+    #[test]
+    fn manual_control_maps_like_ardupilot() {
+        let mut a = Autopilot::new(AutopilotParams::default());
+        a.manual_control(255, 1, 1000, -1000, 0.0);
+        assert_eq!((a.rc_input(0, 0.0), a.rc_input(2, 0.0)), (1900, 1100));
+        a.manual_control(255, 1, 0, 500, 0.0);
+        assert_eq!((a.rc_input(0, 0.0), a.rc_input(2, 0.0)), (1500, 1700));
+        a.manual_control(255, 1, i16::MAX, i16::MAX, 0.0);
+        assert_eq!((a.rc_input(0, 0.0), a.rc_input(2, 0.0)), (1500, 1500));
+        a.manual_control(255, 9, 1000, 1000, 0.0); // wrong target
+        assert_eq!(a.rc_input(0, 0.0), 1500);
+    }
+
+    #[test]
+    fn loiter_drifts_inside_radius_and_drives_back_outside() {
+        let mut a = Autopilot::new(AutopilotParams::default());
+        a.set_armed(true);
+        a.set_mode(1, 5, &nav_at(0.0, 0.0, 0.0)).unwrap();
+        // Inside the radius: no throttle.
+        let o = a.update(0.0, 0.01, &nav_at(1.0, 0.0, 0.0));
+        assert_eq!(o.throttle, 1500);
+        // 5 m north of the target, facing north: target behind, LOIT_TYPE 0 reverses.
+        let o = a.update(0.01, 0.01, &nav_at(5.0, 0.0, 0.0));
+        assert!(o.throttle < 1500, "{o:?}");
+        assert!((a.loiter().desired_speed + 1.5).abs() < 1e-9);
+        // 5 m south, facing north: target ahead, forward.
+        let o = a.update(0.02, 0.01, &nav_at(-5.0, 0.0, 0.0));
+        assert!(o.throttle > 1500, "{o:?}");
+        // Target to the east: turn right (steering > trim).
+        let o = a.update(0.03, 0.01, &nav_at(0.0, -5.0, 0.0));
+        assert!(o.steering > 1500, "{o:?}");
+    }
+
+    #[test]
+    fn stopping_point_projects_along_velocity() {
+        let n = Nav {
+            v_north: 2.0,
+            ..nav_at(0.0, 0.0, 0.0)
+        };
+        let (sn, se) = stopping_point(&n, 1.0);
+        assert!((sn - 2.0).abs() < 1e-12 && se.abs() < 1e-12);
+    }
+}

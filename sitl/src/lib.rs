@@ -1,4 +1,5 @@
 //! holdfast-sitl: the paper's vessel behind the MAVLink face of ArduPilot Rover (boat frame).
+#![allow(deprecated)] // SET_MODE and REQUEST_DATA_STREAM are deprecated but ArduPilot and GCSs still use them.
 //!
 //! - [`physics`]: the truth model (pure, steppable without clock or socket).
 //! - [`autopilot`]: modes, arming, pilot input, boat LOITER (pure state machine).
@@ -12,3 +13,8 @@ pub mod physics;
 pub mod rng;
 
 pub use config::SitlConfig;
+pub mod params;
+pub mod telemetry;
+pub mod vehicle;
+
+pub use vehicle::Vehicle;

@@ -1,0 +1,354 @@
+//! Telemetry: which messages stream to a peer at which interval, and how each is built from
+//! the autopilot's estimate (not the truth), like ArduPilot's GCS_MAVLINK send_* functions.
+
+use holdfast_core::model::frames::LocalFrame;
+use mavlink::dialects::ardupilotmega::*;
+use nalgebra::Vector3;
+
+use crate::autopilot::{Autopilot, Mode, Nav};
+
+/// A message the SITL can stream or send on request.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub enum Stream {
+    Heartbeat,
+    SysStatus,
+    GpsRawInt,
+    Attitude,
+    LocalPositionNed,
+    GlobalPositionInt,
+    ServoOutputRaw,
+    RcChannels,
+    VfrHud,
+    GpsGlobalOrigin,
+    HomePosition,
+}
+
+impl Stream {
+    pub const ALL: [Stream; 11] = [
+        Stream::Heartbeat,
+        Stream::SysStatus,
+        Stream::GpsRawInt,
+        Stream::Attitude,
+        Stream::LocalPositionNed,
+        Stream::GlobalPositionInt,
+        Stream::ServoOutputRaw,
+        Stream::RcChannels,
+        Stream::VfrHud,
+        Stream::GpsGlobalOrigin,
+        Stream::HomePosition,
+    ];
+
+    /// MAVLink message id.
+    pub fn id(self) -> u32 {
+        match self {
+            Stream::Heartbeat => 0,
+            Stream::SysStatus => 1,
+            Stream::GpsRawInt => 24,
+            Stream::Attitude => 30,
+            Stream::LocalPositionNed => 32,
+            Stream::GlobalPositionInt => 33,
+            Stream::ServoOutputRaw => 36,
+            Stream::GpsGlobalOrigin => 49,
+            Stream::RcChannels => 65,
+            Stream::VfrHud => 74,
+            Stream::HomePosition => 242,
+        }
+    }
+
+    pub fn from_id(id: u32) -> Option<Stream> {
+        Stream::ALL.into_iter().find(|s| s.id() == id)
+    }
+
+    /// The legacy REQUEST_DATA_STREAM group (ArduPilot's stream layout for Rover).
+    pub fn group(self) -> Option<MavDataStream> {
+        use MavDataStream::*;
+        Some(match self {
+            Stream::SysStatus | Stream::GpsRawInt => MAV_DATA_STREAM_EXTENDED_STATUS,
+            Stream::ServoOutputRaw | Stream::RcChannels => MAV_DATA_STREAM_RC_CHANNELS,
+            Stream::GlobalPositionInt | Stream::LocalPositionNed => MAV_DATA_STREAM_POSITION,
+            Stream::Attitude => MAV_DATA_STREAM_EXTRA1,
+            Stream::VfrHud => MAV_DATA_STREAM_EXTRA2,
+            _ => return None,
+        })
+    }
+
+    /// Default interval (us) for a peer; `None` = not streamed (HOME_POSITION and
+    /// GPS_GLOBAL_ORIGIN are sent once when a peer appears and on request).
+    pub fn default_interval_us(self, default_hz: f64) -> Option<u64> {
+        match self {
+            Stream::Heartbeat => Some(1_000_000),
+            Stream::GpsGlobalOrigin | Stream::HomePosition => None,
+            _ => Some((1e6 / default_hz).round().max(1000.0) as u64),
+        }
+    }
+}
+
+/// Per-peer stream schedule (ArduPilot keeps one per channel).
+#[derive(Debug, Clone)]
+pub struct Schedule {
+    /// `(interval_us, next_due_us)` per [`Stream::ALL`] entry.
+    slots: [(Option<u64>, u64); 11],
+    default_hz: f64,
+}
+
+impl Schedule {
+    pub fn new(now_us: u64, default_hz: f64) -> Self {
+        let mut slots = [(None, now_us); 11];
+        for (i, s) in Stream::ALL.iter().enumerate() {
+            slots[i] = (s.default_interval_us(default_hz), now_us);
+        }
+        Schedule { slots, default_hz }
+    }
+
+    fn idx(s: Stream) -> usize {
+        Stream::ALL.iter().position(|x| *x == s).unwrap_or(0)
+    }
+
+    /// Set a stream's interval: `None` stops it; the next message is due one interval on.
+    pub fn set_interval(&mut self, s: Stream, interval_us: Option<u64>, now_us: u64) {
+        let slot = &mut self.slots[Self::idx(s)];
+        slot.0 = interval_us;
+        slot.1 = now_us + interval_us.unwrap_or(0);
+    }
+
+    pub fn reset_default(&mut self, s: Stream, now_us: u64) {
+        self.set_interval(s, s.default_interval_us(self.default_hz), now_us);
+    }
+
+    pub fn interval(&self, s: Stream) -> Option<u64> {
+        self.slots[Self::idx(s)].0
+    }
+
+    /// Streams due at `now_us` (advancing their schedule). With `stalled`, only HEARTBEAT.
+    pub fn due(&mut self, now_us: u64, stalled: bool, out: &mut Vec<Stream>) {
+        for (i, slot) in self.slots.iter_mut().enumerate() {
+            if let Some(iv) = slot.0 {
+                if now_us >= slot.1 {
+                    slot.1 = if now_us - slot.1 >= iv {
+                        now_us + iv
+                    } else {
+                        slot.1 + iv
+                    };
+                    let s = Stream::ALL[i];
+                    if !stalled || s == Stream::Heartbeat {
+                        out.push(s);
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// Everything a message builder needs.
+pub struct Snapshot<'a> {
+    pub time_us: u64,
+    pub autopilot: &'a Autopilot,
+    pub nav: &'a Nav,
+    pub gps_fix: bool,
+    pub frame: &'a LocalFrame,
+}
+
+/// HEARTBEAT of Rover in boat frame (GCS_MAVLINK_Rover::base_mode, vehicle_system_status).
+pub fn heartbeat(a: &Autopilot) -> MavMessage {
+    let mut base = MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED;
+    if a.mode().uses_pilot_input() {
+        base |= MavModeFlag::MAV_MODE_FLAG_MANUAL_INPUT_ENABLED;
+    }
+    if matches!(a.mode(), Mode::Loiter | Mode::Guided) {
+        base |= MavModeFlag::MAV_MODE_FLAG_GUIDED_ENABLED;
+    }
+    if a.armed() {
+        base |= MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED;
+    }
+    MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+        custom_mode: a.mode().number(),
+        mavtype: MavType::MAV_TYPE_SURFACE_BOAT,
+        autopilot: MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA,
+        base_mode: base,
+        system_status: if a.mode() == Mode::Hold {
+            MavState::MAV_STATE_STANDBY
+        } else {
+            MavState::MAV_STATE_ACTIVE
+        },
+        mavlink_version: 3,
+    })
+}
+
+fn cdeg(yaw: f64) -> u16 {
+    ((yaw.to_degrees().rem_euclid(360.0) * 100.0).round() as u32 % 36000) as u16
+}
+
+fn sat_i16(x: f64) -> i16 {
+    x.round().clamp(i16::MIN as f64, i16::MAX as f64) as i16
+}
+
+/// Build one message.
+pub fn build(s: Stream, snap: &Snapshot) -> MavMessage {
+    let a = snap.autopilot;
+    let n = snap.nav;
+    let ms = (snap.time_us / 1000) as u32;
+    let home = snap.frame.home();
+    let (hlat, hlon, halt) = home.to_e7();
+    let geo = snap.frame.from_ned(&Vector3::new(n.north, n.east, 0.0));
+    let (lat, lon, _) = geo.to_e7();
+    let out = a.outputs();
+    let ground_speed = n.v_north.hypot(n.v_east);
+    match s {
+        Stream::Heartbeat => heartbeat(a),
+        Stream::SysStatus => {
+            let sensors = MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_3D_GYRO
+                | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_3D_MAG
+                | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_GPS
+                | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS;
+            let mut health = sensors;
+            if !snap.gps_fix {
+                health.remove(MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_GPS);
+            }
+            MavMessage::SYS_STATUS(SYS_STATUS_DATA {
+                onboard_control_sensors_present: sensors,
+                onboard_control_sensors_enabled: sensors,
+                onboard_control_sensors_health: health,
+                load: 100,
+                voltage_battery: 12_600,
+                current_battery: -1,
+                battery_remaining: -1,
+                ..Default::default()
+            })
+        }
+        Stream::GpsRawInt => MavMessage::GPS_RAW_INT(GPS_RAW_INT_DATA {
+            time_usec: snap.time_us,
+            lat: if snap.gps_fix { lat } else { 0 },
+            lon: if snap.gps_fix { lon } else { 0 },
+            alt: halt,
+            eph: if snap.gps_fix { 121 } else { u16::MAX },
+            epv: if snap.gps_fix { 200 } else { u16::MAX },
+            vel: (ground_speed * 100.0).round().min(65534.0) as u16,
+            cog: cdeg(n.v_east.atan2(n.v_north)),
+            fix_type: if snap.gps_fix {
+                GpsFixType::GPS_FIX_TYPE_3D_FIX
+            } else {
+                GpsFixType::GPS_FIX_TYPE_NO_FIX
+            },
+            satellites_visible: if snap.gps_fix { 12 } else { 0 },
+            ..Default::default()
+        }),
+        Stream::Attitude => MavMessage::ATTITUDE(ATTITUDE_DATA {
+            time_boot_ms: ms,
+            roll: 0.0,
+            pitch: 0.0,
+            yaw: n.yaw as f32,
+            rollspeed: 0.0,
+            pitchspeed: 0.0,
+            yawspeed: n.yaw_rate as f32,
+        }),
+        Stream::LocalPositionNed => MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA {
+            time_boot_ms: ms,
+            x: n.north as f32,
+            y: n.east as f32,
+            z: 0.0,
+            vx: n.v_north as f32,
+            vy: n.v_east as f32,
+            vz: 0.0,
+        }),
+        Stream::GlobalPositionInt => MavMessage::GLOBAL_POSITION_INT(GLOBAL_POSITION_INT_DATA {
+            time_boot_ms: ms,
+            lat,
+            lon,
+            alt: halt,
+            relative_alt: 0,
+            vx: sat_i16(n.v_north * 100.0),
+            vy: sat_i16(n.v_east * 100.0),
+            vz: 0,
+            hdg: cdeg(n.yaw),
+        }),
+        Stream::ServoOutputRaw => MavMessage::SERVO_OUTPUT_RAW(SERVO_OUTPUT_RAW_DATA {
+            time_usec: snap.time_us as u32,
+            servo1_raw: out.steering,
+            servo3_raw: out.throttle,
+            ..Default::default()
+        }),
+        Stream::RcChannels => {
+            let t = snap.time_us as f64 * 1e-6;
+            let c = |i: usize| a.rc_input(i, t);
+            MavMessage::RC_CHANNELS(RC_CHANNELS_DATA {
+                time_boot_ms: ms,
+                chan1_raw: c(0),
+                chan2_raw: c(1),
+                chan3_raw: c(2),
+                chan4_raw: c(3),
+                chan5_raw: c(4),
+                chan6_raw: c(5),
+                chan7_raw: c(6),
+                chan8_raw: c(7),
+                chancount: 8,
+                rssi: 0,
+                ..Default::default()
+            })
+        }
+        Stream::VfrHud => MavMessage::VFR_HUD(VFR_HUD_DATA {
+            airspeed: ground_speed as f32,
+            groundspeed: ground_speed as f32,
+            alt: home.alt_m as f32,
+            climb: 0.0,
+            heading: (cdeg(n.yaw) / 100) as i16,
+            throttle: ((out.throttle as f64 - 1500.0).abs() / 4.0)
+                .round()
+                .min(100.0) as u16,
+        }),
+        Stream::GpsGlobalOrigin => MavMessage::GPS_GLOBAL_ORIGIN(GPS_GLOBAL_ORIGIN_DATA {
+            latitude: hlat,
+            longitude: hlon,
+            altitude: halt,
+            time_usec: snap.time_us,
+        }),
+        Stream::HomePosition => MavMessage::HOME_POSITION(HOME_POSITION_DATA {
+            latitude: hlat,
+            longitude: hlon,
+            altitude: halt,
+            q: [1.0, 0.0, 0.0, 0.0],
+            time_usec: snap.time_us,
+            ..Default::default()
+        }),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn schedule_rates() {
+        let mut s = Schedule::new(0, 1.0);
+        let mut out = vec![];
+        for t in (0..=10_000_000u64).step_by(10_000) {
+            s.due(t, false, &mut out);
+        }
+        let hb = out.iter().filter(|x| **x == Stream::Heartbeat).count();
+        assert_eq!(hb, 11);
+        assert!(!out.contains(&Stream::HomePosition));
+        out.clear();
+        s.set_interval(Stream::Attitude, Some(100_000), 10_000_000);
+        for t in (10_010_000..=11_000_000u64).step_by(10_000) {
+            s.due(t, false, &mut out);
+        }
+        assert_eq!(out.iter().filter(|x| **x == Stream::Attitude).count(), 10);
+        out.clear();
+        s.due(20_000_000, true, &mut out);
+        assert_eq!(out, vec![Stream::Heartbeat]);
+    }
+
+    #[test]
+    fn heartbeat_flags() {
+        let mut a = Autopilot::new(Default::default());
+        let MavMessage::HEARTBEAT(h) = heartbeat(&a) else {
+            panic!()
+        };
+        assert_eq!(h.mavtype, MavType::MAV_TYPE_SURFACE_BOAT);
+        assert_eq!(h.base_mode.bits(), 1 | 64);
+        a.set_armed(true);
+        let MavMessage::HEARTBEAT(h) = heartbeat(&a) else {
+            panic!()
+        };
+        assert_eq!(h.base_mode.bits(), 1 | 64 | 128);
+    }
+}

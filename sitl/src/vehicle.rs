@@ -1,0 +1,420 @@
+//! The vehicle: physics + autopilot + the MAVLink behaviour of ArduPilot (commands,
+//! parameters, telemetry streams), without sockets or clock. Messages come in through
+//! [`Vehicle::handle`] with the id of the peer that sent them; everything to send goes into
+//! an output list of [`Outgoing`], addressed to one peer or to all.
+
+use std::collections::BTreeMap;
+
+use holdfast_core::model::frames::LocalFrame;
+use mavlink::dialects::ardupilotmega::*;
+use mavlink::{MavHeader, Message};
+
+use crate::autopilot::{Autopilot, ModeRefusal, Nav};
+use crate::config::{LinkConfig, SitlConfig};
+use crate::params;
+use crate::physics::{Physics, Truth};
+use crate::telemetry::{self, Schedule, Snapshot, Stream};
+
+/// Identifies one remote endpoint (a TCP client or a UDP peer address).
+pub type PeerId = u64;
+
+/// Where an outgoing message goes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Dest {
+    Peer(PeerId),
+    All,
+}
+
+/// A message the vehicle sends (with its own sysid/compid).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Outgoing {
+    pub dest: Dest,
+    pub msg: MavMessage,
+}
+
+/// Link fault settings, runtime-settable through `SIM_` parameters.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Faults {
+    pub tcp_loss: f64,
+    pub tcp_latency_ms: f64,
+    pub udp_loss: f64,
+    pub udp_latency_ms: f64,
+}
+
+impl From<&LinkConfig> for Faults {
+    fn from(l: &LinkConfig) -> Self {
+        Faults {
+            tcp_loss: l.tcp_loss,
+            tcp_latency_ms: l.tcp_latency_ms,
+            udp_loss: l.udp_loss,
+            udp_latency_ms: l.udp_latency_ms,
+        }
+    }
+}
+
+/// The simulated boat with its autopilot.
+pub struct Vehicle {
+    pub physics: Physics,
+    pub autopilot: Autopilot,
+    pub faults: Faults,
+    pub(crate) stall_until: f64,
+    frame: LocalFrame,
+    nav: Nav,
+    peers: BTreeMap<PeerId, Schedule>,
+    default_hz: f64,
+    due: Vec<Stream>,
+}
+
+/// The sender's system id as the 8-bit value of the wire format.
+fn sysid8(h: &MavHeader) -> u8 {
+    u8::try_from(h.system_id).unwrap_or(0)
+}
+
+fn finite_f32(x: f32) -> Option<f64> {
+    x.is_finite().then_some(x as f64)
+}
+
+impl Vehicle {
+    pub fn new(c: &SitlConfig) -> Self {
+        let physics = Physics::new(c);
+        let nav = Nav::from_measurement(&physics.measurement(), 0.0);
+        Vehicle {
+            physics,
+            autopilot: Autopilot::new(c.autopilot.clone()),
+            faults: Faults::from(&c.links),
+            stall_until: 0.0,
+            frame: LocalFrame::new(c.home()),
+            nav,
+            peers: BTreeMap::new(),
+            default_hz: c.links.default_stream_hz,
+            due: Vec::new(),
+        }
+    }
+
+    pub fn sysid(&self) -> u8 {
+        self.autopilot.params.sysid
+    }
+    pub fn compid(&self) -> u8 {
+        self.autopilot.params.compid
+    }
+    pub fn time_us(&self) -> u64 {
+        self.physics.time_us()
+    }
+    pub fn truth(&self) -> Truth {
+        self.physics.truth()
+    }
+    pub fn nav(&self) -> &Nav {
+        &self.nav
+    }
+    pub fn frame(&self) -> &LocalFrame {
+        &self.frame
+    }
+
+    /// Seconds left of a SIM_TLM_STALL.
+    pub fn stall_remaining(&self) -> f64 {
+        (self.stall_until - self.physics.time()).max(0.0)
+    }
+
+    /// A new peer: it gets its own stream schedule, plus HOME_POSITION and GPS_GLOBAL_ORIGIN.
+    pub fn add_peer(&mut self, id: PeerId, out: &mut Vec<Outgoing>) {
+        let now = self.time_us();
+        self.peers.insert(id, Schedule::new(now, self.default_hz));
+        for s in [
+            Stream::Heartbeat,
+            Stream::HomePosition,
+            Stream::GpsGlobalOrigin,
+        ] {
+            out.push(Outgoing {
+                dest: Dest::Peer(id),
+                msg: self.build(s),
+            });
+        }
+    }
+
+    pub fn remove_peer(&mut self, id: PeerId) {
+        self.peers.remove(&id);
+    }
+
+    fn build(&self, s: Stream) -> MavMessage {
+        let snap = Snapshot {
+            time_us: self.time_us(),
+            autopilot: &self.autopilot,
+            nav: &self.nav,
+            gps_fix: self.nav.position_ok,
+            frame: &self.frame,
+        };
+        telemetry::build(s, &snap)
+    }
+
+    /// One physics + autopilot step, then the telemetry that has fallen due.
+    pub fn step(&mut self, out: &mut Vec<Outgoing>) {
+        let t = self.physics.time();
+        let dt = self.physics.dt();
+        let nav = Nav::from_measurement(&self.physics.measurement(), t);
+        if nav.position_ok {
+            self.nav = nav;
+        } else {
+            // Keep the last position (ArduPilot sends stale locations), flag it lost.
+            self.nav = Nav {
+                yaw: nav.yaw,
+                yaw_rate: nav.yaw_rate,
+                position_ok: false,
+                v_north: 0.0,
+                v_east: 0.0,
+                ..self.nav
+            };
+        }
+        let o = self.autopilot.update(t, dt, &self.nav);
+        self.physics.set_pwm(o.steering as f64, o.throttle as f64);
+        self.physics.step();
+        if self.peers.is_empty() {
+            return;
+        }
+        let now = self.time_us();
+        let stalled = self.physics.time() < self.stall_until;
+        let mut due = std::mem::take(&mut self.due);
+        let ids: Vec<PeerId> = self.peers.keys().copied().collect();
+        for id in ids {
+            due.clear();
+            if let Some(s) = self.peers.get_mut(&id) {
+                s.due(now, stalled, &mut due);
+            }
+            for s in due.iter() {
+                out.push(Outgoing {
+                    dest: Dest::Peer(id),
+                    msg: self.build(*s),
+                });
+            }
+        }
+        self.due = due;
+    }
+
+    /// Whether a message addressed by `msg`'s target fields is for us (0 = broadcast).
+    pub fn is_for_us(&self, msg: &MavMessage) -> bool {
+        let sys_ok = msg
+            .target_system_id()
+            .is_none_or(|t| t == 0 || t == self.sysid());
+        let comp_ok = msg
+            .target_component_id()
+            .is_none_or(|t| t == 0 || t == self.compid());
+        sys_ok && comp_ok
+    }
+
+    /// Handle one message from `peer`.
+    pub fn handle(
+        &mut self,
+        peer: PeerId,
+        h: &MavHeader,
+        msg: &MavMessage,
+        out: &mut Vec<Outgoing>,
+    ) {
+        if !self.is_for_us(msg) {
+            return;
+        }
+        let t = self.physics.time();
+        match msg {
+            MavMessage::COMMAND_LONG(c) => {
+                let p = [
+                    c.param1, c.param2, c.param3, c.param4, c.param5, c.param6, c.param7,
+                ];
+                let r = self.command(peer, c.command, p, out);
+                self.ack(peer, h, c.command, r, out);
+            }
+            MavMessage::COMMAND_INT(c) => {
+                let p = [
+                    c.param1, c.param2, c.param3, c.param4, c.x as f32, c.y as f32, c.z,
+                ];
+                let r = self.command(peer, c.command, p, out);
+                self.ack(peer, h, c.command, r, out);
+            }
+            MavMessage::SET_MODE(m) => {
+                // Deprecated; newer ArduPilot handles it but sends no COMMAND_ACK.
+                let _ =
+                    self.autopilot
+                        .set_mode(m.base_mode.bits() as u32, m.custom_mode, &self.nav);
+            }
+            MavMessage::RC_CHANNELS_OVERRIDE(r) => {
+                let ch = [
+                    r.chan1_raw,
+                    r.chan2_raw,
+                    r.chan3_raw,
+                    r.chan4_raw,
+                    r.chan5_raw,
+                    r.chan6_raw,
+                    r.chan7_raw,
+                    r.chan8_raw,
+                ];
+                self.autopilot.rc_override(sysid8(h), ch, t);
+            }
+            MavMessage::MANUAL_CONTROL(m) => {
+                self.autopilot
+                    .manual_control(sysid8(h), m.target, m.y, m.z, t);
+            }
+            MavMessage::REQUEST_DATA_STREAM(r) => self.request_data_stream(peer, r),
+            MavMessage::PARAM_REQUEST_LIST(_) => {
+                for i in 0..params::PARAMS.len() {
+                    out.push(Outgoing {
+                        dest: Dest::Peer(peer),
+                        msg: self.param_value(i),
+                    });
+                }
+            }
+            MavMessage::PARAM_REQUEST_READ(r) => {
+                let idx = if r.param_index >= 0 {
+                    Some(r.param_index as usize).filter(|i| *i < params::PARAMS.len())
+                } else {
+                    r.param_id.to_str().ok().and_then(params::index_of)
+                };
+                if let Some(i) = idx {
+                    out.push(Outgoing {
+                        dest: Dest::Peer(peer),
+                        msg: self.param_value(i),
+                    });
+                }
+            }
+            MavMessage::PARAM_SET(s) => {
+                let Some(name) = s.param_id.to_str().ok().map(str::to_string) else {
+                    return;
+                };
+                let Some(i) = params::index_of(&name) else {
+                    return;
+                };
+                match params::set(self, &name, s.param_value as f64) {
+                    Ok(()) => {
+                        tracing::info!(%name, value = s.param_value, "parameter set");
+                        out.push(Outgoing {
+                            dest: Dest::All,
+                            msg: self.param_value(i),
+                        });
+                    }
+                    Err(_) => out.push(Outgoing {
+                        dest: Dest::Peer(peer),
+                        msg: self.param_value(i),
+                    }),
+                }
+            }
+            _ => {}
+        }
+    }
+
+    fn param_value(&self, i: usize) -> MavMessage {
+        let (name, ty) = params::PARAMS[i];
+        MavMessage::PARAM_VALUE(PARAM_VALUE_DATA {
+            param_value: params::get(self, name).unwrap_or(0.0) as f32,
+            param_count: params::PARAMS.len() as u16,
+            param_index: i as u16,
+            param_id: name.into(),
+            param_type: ty,
+        })
+    }
+
+    fn ack(
+        &self,
+        peer: PeerId,
+        h: &MavHeader,
+        command: MavCmd,
+        result: MavResult,
+        out: &mut Vec<Outgoing>,
+    ) {
+        out.push(Outgoing {
+            dest: Dest::Peer(peer),
+            msg: MavMessage::COMMAND_ACK(COMMAND_ACK_DATA {
+                command,
+                result,
+                progress: 0,
+                result_param2: 0,
+                target_system: sysid8(h),
+                target_component: h.component_id,
+            }),
+        });
+    }
+
+    fn command(
+        &mut self,
+        peer: PeerId,
+        cmd: MavCmd,
+        p: [f32; 7],
+        out: &mut Vec<Outgoing>,
+    ) -> MavResult {
+        use MavResult::*;
+        let now = self.time_us();
+        match cmd {
+            MavCmd::MAV_CMD_DO_SET_MODE => {
+                let (Some(base), Some(mode)) = (finite_f32(p[0]), finite_f32(p[1])) else {
+                    return MAV_RESULT_DENIED;
+                };
+                if base < 0.0 || mode < 0.0 || base > u32::MAX as f64 || mode > u32::MAX as f64 {
+                    return MAV_RESULT_DENIED;
+                }
+                match self.autopilot.set_mode(base as u32, mode as u32, &self.nav) {
+                    Ok(()) => MAV_RESULT_ACCEPTED,
+                    Err(ModeRefusal::NotCustom) => MAV_RESULT_DENIED,
+                    Err(ModeRefusal::Failed) => MAV_RESULT_FAILED,
+                }
+            }
+            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM => match p[0] {
+                x if x == 1.0 => {
+                    self.autopilot.set_armed(true);
+                    MAV_RESULT_ACCEPTED
+                }
+                x if x == 0.0 => {
+                    self.autopilot.set_armed(false);
+                    MAV_RESULT_ACCEPTED
+                }
+                _ => MAV_RESULT_UNSUPPORTED,
+            },
+            MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL => {
+                let (Some(id), Some(us)) = (finite_f32(p[0]), finite_f32(p[1])) else {
+                    return MAV_RESULT_FAILED;
+                };
+                let Some(s) = (id >= 0.0).then(|| Stream::from_id(id as u32)).flatten() else {
+                    return MAV_RESULT_FAILED;
+                };
+                let Some(sched) = self.peers.get_mut(&peer) else {
+                    return MAV_RESULT_FAILED;
+                };
+                let us = us.round() as i64;
+                match us {
+                    0 => sched.reset_default(s, now),
+                    -1 => sched.set_interval(s, None, now),
+                    x if x < -1 => return MAV_RESULT_FAILED,
+                    // GCS_MAVLINK::set_message_interval: sub-ms -> 1 ms, cap at 60 s.
+                    x => sched.set_interval(s, Some((x as u64).clamp(1000, 60_000_000)), now),
+                }
+                MAV_RESULT_ACCEPTED
+            }
+            MavCmd::MAV_CMD_REQUEST_MESSAGE => {
+                let Some(id) = finite_f32(p[0]).filter(|x| *x >= 0.0) else {
+                    return MAV_RESULT_FAILED;
+                };
+                let Some(s) = Stream::from_id(id as u32) else {
+                    return MAV_RESULT_FAILED;
+                };
+                out.push(Outgoing {
+                    dest: Dest::Peer(peer),
+                    msg: self.build(s),
+                });
+                MAV_RESULT_ACCEPTED
+            }
+            _ => MAV_RESULT_UNSUPPORTED,
+        }
+    }
+
+    fn request_data_stream(&mut self, peer: PeerId, r: &REQUEST_DATA_STREAM_DATA) {
+        let now = self.time_us();
+        let Some(sched) = self.peers.get_mut(&peer) else {
+            return;
+        };
+        let interval = if r.start_stop == 0 || r.req_message_rate == 0 {
+            None
+        } else {
+            Some((1e6 / r.req_message_rate as f64).round() as u64)
+        };
+        for s in Stream::ALL {
+            let Some(g) = s.group() else { continue };
+            if r.req_stream_id == MavDataStream::MAV_DATA_STREAM_ALL || r.req_stream_id == g {
+                sched.set_interval(s, interval, now);
+            }
+        }
+    }
+}

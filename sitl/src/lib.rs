@@ -9,12 +9,15 @@
 
 pub mod autopilot;
 pub mod config;
+pub mod links;
 pub mod physics;
 pub mod rng;
+pub mod runtime;
 
 pub use config::SitlConfig;
 pub mod params;
 pub mod telemetry;
 pub mod vehicle;
 
+pub use runtime::{Sitl, SitlError, SitlHandle};
 pub use vehicle::Vehicle;

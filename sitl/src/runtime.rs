@@ -1,0 +1,408 @@
+//! The SITL as a running service: binds the servers, owns the [`Vehicle`], paces simulated
+//! time (real time, a speed-up, or as fast as possible), routes frames and injects faults.
+//! Runs on the caller's tokio runtime: [`Sitl::spawn`] returns a [`SitlHandle`] with the
+//! bound addresses.
+
+use std::collections::BTreeMap;
+use std::net::SocketAddr;
+use std::sync::atomic::AtomicU64;
+use std::sync::Arc;
+use std::time::Duration;
+
+use holdfast_core::ConfigError;
+use mavlink::dialects::ardupilotmega::MavMessage;
+use mavlink::{MavHeader, MavlinkVersion};
+use thiserror::Error;
+use tokio::net::{TcpListener, UdpSocket};
+use tokio::sync::{mpsc, oneshot, watch};
+use tokio::task::JoinHandle;
+use tokio::time::Instant;
+
+use crate::config::SitlConfig;
+use crate::links::{self, Event, LinkKind, Packet, Router};
+use crate::physics::{Truth, TruthLog};
+use crate::rng::Rng;
+use crate::vehicle::{Dest, Outgoing, PeerId, Vehicle};
+
+/// Why the SITL could not start or stopped.
+#[derive(Debug, Error)]
+pub enum SitlError {
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    #[error("cannot bind {what} on {addr}: {source}")]
+    Bind {
+        what: &'static str,
+        addr: String,
+        source: std::io::Error,
+    },
+    #[error("truth log {path}: {source}")]
+    TruthLog {
+        path: String,
+        source: std::io::Error,
+    },
+}
+
+/// Entry point of the in-process SITL.
+pub struct Sitl;
+
+impl Sitl {
+    /// Validate `config`, bind the servers (port 0 picks a free port) and start simulating on
+    /// the current tokio runtime.
+    pub async fn spawn(config: SitlConfig) -> Result<SitlHandle, SitlError> {
+        config.validate()?;
+        let (ev_tx, ev_rx) = mpsc::channel(4096);
+        let ids = Arc::new(AtomicU64::new(1));
+        let mut servers = Vec::new();
+        let mut tcp_addr = None;
+        let mut udp_addr = None;
+        if !config.links.tcp.is_empty() {
+            let l = TcpListener::bind(&config.links.tcp)
+                .await
+                .map_err(|source| SitlError::Bind {
+                    what: "tcp",
+                    addr: config.links.tcp.clone(),
+                    source,
+                })?;
+            tcp_addr = l.local_addr().ok();
+            servers.push(tokio::spawn(links::tcp_server(
+                l,
+                ev_tx.clone(),
+                ids.clone(),
+            )));
+        }
+        if !config.links.udp.is_empty() {
+            let s = UdpSocket::bind(&config.links.udp)
+                .await
+                .map_err(|source| SitlError::Bind {
+                    what: "udp",
+                    addr: config.links.udp.clone(),
+                    source,
+                })?;
+            udp_addr = s.local_addr().ok();
+            servers.push(tokio::spawn(links::udp_server(
+                s,
+                ev_tx.clone(),
+                ids.clone(),
+            )));
+        }
+        drop(ev_tx);
+        let log = if config.sim.truth_log.is_empty() {
+            None
+        } else {
+            let path = config.sim.truth_log.clone();
+            let f = std::fs::File::create(&path).map_err(|source| SitlError::TruthLog {
+                path: path.clone(),
+                source,
+            })?;
+            Some(
+                TruthLog::new(std::io::BufWriter::new(f))
+                    .map_err(|source| SitlError::TruthLog { path, source })?,
+            )
+        };
+        let vehicle = Vehicle::new(&config);
+        let (truth_tx, truth_rx) = watch::channel(vehicle.truth());
+        let (stop_tx, stop_rx) = oneshot::channel();
+        let (speed_tx, speed_rx) = watch::channel(config.sim.speedup);
+        tracing::info!(
+            ?tcp_addr,
+            ?udp_addr,
+            speedup = config.sim.speedup,
+            "SITL started"
+        );
+        let runner = Runner {
+            vehicle,
+            peers: BTreeMap::new(),
+            router: Router::default(),
+            rng: Rng::stream(config.sim.seed, 3),
+            out: Vec::new(),
+            seq: 0,
+            truth_tx,
+            log,
+            log_every: (config.sim.rate_hz / config.sim.truth_log_hz)
+                .round()
+                .max(1.0) as u64,
+            steps: 0,
+            speedup: config.sim.speedup,
+        };
+        let task = tokio::spawn(runner.run(ev_rx, stop_rx, speed_rx, servers));
+        Ok(SitlHandle {
+            tcp_addr,
+            udp_addr,
+            stop: Some(stop_tx),
+            task: Some(task),
+            truth: truth_rx,
+            speed: speed_tx,
+        })
+    }
+}
+
+/// A running SITL. Dropping it stops the simulation.
+pub struct SitlHandle {
+    tcp_addr: Option<SocketAddr>,
+    udp_addr: Option<SocketAddr>,
+    stop: Option<oneshot::Sender<()>>,
+    task: Option<JoinHandle<()>>,
+    truth: watch::Receiver<Truth>,
+    speed: watch::Sender<f64>,
+}
+
+impl SitlHandle {
+    /// Bound TCP server address, if enabled.
+    pub fn tcp_addr(&self) -> Option<SocketAddr> {
+        self.tcp_addr
+    }
+    /// Bound UDP server address, if enabled.
+    pub fn udp_addr(&self) -> Option<SocketAddr> {
+        self.udp_addr
+    }
+    pub fn tcp_port(&self) -> Option<u16> {
+        self.tcp_addr.map(|a| a.port())
+    }
+    pub fn udp_port(&self) -> Option<u16> {
+        self.udp_addr.map(|a| a.port())
+    }
+    /// Latest truth state (updated every few steps).
+    pub fn truth(&self) -> Truth {
+        *self.truth.borrow()
+    }
+    /// A receiver of the truth state, to await changes.
+    pub fn truth_watch(&self) -> watch::Receiver<Truth> {
+        self.truth.clone()
+    }
+    /// Change the speed-up at run time (0 = as fast as possible).
+    pub fn set_speedup(&self, speedup: f64) {
+        if speedup.is_finite() && speedup >= 0.0 {
+            let _ = self.speed.send(speedup);
+        }
+    }
+    /// Stop and wait for the simulation task to end (flushes the truth log).
+    pub async fn shutdown(mut self) {
+        if let Some(s) = self.stop.take() {
+            let _ = s.send(());
+        }
+        if let Some(t) = self.task.take() {
+            let _ = t.await;
+        }
+    }
+}
+
+impl Drop for SitlHandle {
+    fn drop(&mut self) {
+        if let Some(s) = self.stop.take() {
+            let _ = s.send(());
+        }
+    }
+}
+
+struct PeerLink {
+    kind: LinkKind,
+    tx: mpsc::Sender<Packet>,
+}
+
+struct Runner {
+    vehicle: Vehicle,
+    peers: BTreeMap<PeerId, PeerLink>,
+    router: Router,
+    rng: Rng,
+    out: Vec<Outgoing>,
+    seq: u8,
+    truth_tx: watch::Sender<Truth>,
+    log: Option<TruthLog<std::io::BufWriter<std::fs::File>>>,
+    log_every: u64,
+    steps: u64,
+    /// Current speed-up, to turn simulated latency into wall time.
+    speedup: f64,
+}
+
+impl Runner {
+    async fn run(
+        mut self,
+        mut events: mpsc::Receiver<Event>,
+        mut stop: oneshot::Receiver<()>,
+        mut speed: watch::Receiver<f64>,
+        servers: Vec<JoinHandle<()>>,
+    ) {
+        let dt = self.vehicle.physics.dt();
+        // Pacing origin: simulated time `sim0` at wall instant `wall0`.
+        let mut speedup = *speed.borrow();
+        let mut wall0 = Instant::now();
+        let mut sim0 = self.vehicle.physics.time();
+        loop {
+            while let Ok(ev) = events.try_recv() {
+                self.on_event(ev);
+            }
+            if speed.has_changed().unwrap_or(false) {
+                speedup = *speed.borrow_and_update();
+                self.speedup = speedup;
+                wall0 = Instant::now();
+                sim0 = self.vehicle.physics.time();
+            }
+            if speedup <= 0.0 {
+                // As fast as possible: a batch of steps, then let the links run.
+                for _ in 0..50 {
+                    self.step();
+                }
+                tokio::task::yield_now().await;
+                if stop_requested(&mut stop) {
+                    break;
+                }
+                continue;
+            }
+            let target = sim0 + wall0.elapsed().as_secs_f64() * speedup;
+            let mut n = 0;
+            while self.vehicle.physics.time() + dt <= target + 1e-9 && n < 2000 {
+                self.step();
+                n += 1;
+            }
+            let next_sim = self.vehicle.physics.time() + dt;
+            let wake = wall0 + Duration::from_secs_f64(((next_sim - sim0) / speedup).max(0.0));
+            let wake = wake.max(Instant::now() + Duration::from_micros(500));
+            tokio::select! {
+                ev = events.recv() => if let Some(ev) = ev { self.on_event(ev) },
+                _ = tokio::time::sleep_until(wake) => {}
+                _ = &mut stop => break,
+            }
+        }
+        for s in servers {
+            s.abort();
+        }
+        if let Some(l) = self.log.as_mut() {
+            let _ = l.flush();
+        }
+        tracing::info!(t = self.vehicle.physics.time(), "SITL stopped");
+    }
+
+    fn step(&mut self) {
+        let mut out = std::mem::take(&mut self.out);
+        self.vehicle.step(&mut out);
+        self.steps += 1;
+        self.send_all(&mut out);
+        self.out = out;
+        if self.steps % self.log_every == 0 {
+            let truth = self.vehicle.truth();
+            let _ = self.truth_tx.send(truth);
+            if let Some(l) = self.log.as_mut() {
+                if let Err(e) = l.write(&truth) {
+                    tracing::error!(%e, "truth log write failed; logging stopped");
+                    self.log = None;
+                }
+            }
+        }
+    }
+
+    fn loss(&self, kind: LinkKind) -> f64 {
+        match kind {
+            LinkKind::Tcp => self.vehicle.faults.tcp_loss,
+            LinkKind::Udp => self.vehicle.faults.udp_loss,
+        }
+    }
+
+    fn deliver_at(&self, kind: LinkKind, speedup: f64) -> Instant {
+        let ms = match kind {
+            LinkKind::Tcp => self.vehicle.faults.tcp_latency_ms,
+            LinkKind::Udp => self.vehicle.faults.udp_latency_ms,
+        };
+        if ms <= 0.0 || speedup <= 0.0 {
+            Instant::now()
+        } else {
+            Instant::now() + Duration::from_secs_f64(ms / 1000.0 / speedup)
+        }
+    }
+
+    fn push(&mut self, id: PeerId, bytes: &Arc<Vec<u8>>) {
+        let Some(p) = self.peers.get(&id) else { return };
+        let kind = p.kind;
+        if self.rng.chance(self.loss(kind)) {
+            return;
+        }
+        let at = self.deliver_at(kind, self.speedup);
+        if let Some(p) = self.peers.get(&id) {
+            // A full queue is a saturated link: drop, as a serial port would.
+            let _ = p.tx.try_send(Packet {
+                bytes: bytes.clone(),
+                at,
+            });
+        }
+    }
+
+    fn encode(&mut self, msg: &MavMessage) -> Arc<Vec<u8>> {
+        let header = MavHeader {
+            system_id: self.vehicle.sysid() as u32,
+            component_id: self.vehicle.compid(),
+            sequence: self.seq,
+        };
+        self.seq = self.seq.wrapping_add(1);
+        let mut buf = Vec::with_capacity(64);
+        if let Err(e) = mavlink::write_versioned_msg(&mut buf, MavlinkVersion::V2, header, msg) {
+            tracing::error!(%e, "encode failed");
+        }
+        Arc::new(buf)
+    }
+
+    fn send_all(&mut self, out: &mut Vec<Outgoing>) {
+        for o in out.drain(..) {
+            let bytes = self.encode(&o.msg);
+            match o.dest {
+                Dest::Peer(id) => self.push(id, &bytes),
+                Dest::All => {
+                    let ids: Vec<PeerId> = self.peers.keys().copied().collect();
+                    for id in ids {
+                        self.push(id, &bytes);
+                    }
+                }
+            }
+        }
+    }
+
+    fn on_event(&mut self, ev: Event) {
+        let mut out = std::mem::take(&mut self.out);
+        match ev {
+            Event::Up { id, kind, tx, addr } => {
+                tracing::debug!(id, ?kind, %addr, "peer up");
+                self.peers.insert(id, PeerLink { kind, tx });
+                self.vehicle.add_peer(id, &mut out);
+            }
+            Event::Down { id } => {
+                self.peers.remove(&id);
+                self.router.forget(id);
+                self.vehicle.remove_peer(id);
+            }
+            Event::Frame { id, frame } => {
+                let Some(kind) = self.peers.get(&id).map(|p| p.kind) else {
+                    self.out = out;
+                    return;
+                };
+                if self.rng.chance(self.loss(kind)) {
+                    self.out = out;
+                    return;
+                }
+                // Our own sysid/compid arriving from outside is a loop or an impostor.
+                if frame.header.system_id == self.vehicle.sysid() as u32
+                    && frame.header.component_id == self.vehicle.compid()
+                {
+                    self.out = out;
+                    return;
+                }
+                self.router.learn(id, &frame.header);
+                let ours = (self.vehicle.sysid(), self.vehicle.compid());
+                let (fwd, local) =
+                    self.router
+                        .route(id, frame.target, ours, self.peers.keys().copied());
+                for p in fwd {
+                    self.push(p, &frame.raw);
+                }
+                if local {
+                    if let Some(msg) = frame.msg.as_ref() {
+                        self.vehicle.handle(id, &frame.header, msg, &mut out);
+                    }
+                }
+            }
+        }
+        self.send_all(&mut out);
+        self.out = out;
+    }
+}
+
+fn stop_requested(stop: &mut oneshot::Receiver<()>) -> bool {
+    !matches!(stop.try_recv(), Err(oneshot::error::TryRecvError::Empty))
+}

@@ -217,15 +217,21 @@ impl Vehicle {
                 let p = [
                     c.param1, c.param2, c.param3, c.param4, c.param5, c.param6, c.param7,
                 ];
-                let r = self.command(peer, c.command, p, out);
+                // ArduPilot acknowledges first, then sends what was asked for.
+                let mut extra = Vec::new();
+                let r = self.command(peer, c.command, p, &mut extra);
                 self.ack(peer, h, c.command, r, out);
+                out.append(&mut extra);
             }
             MavMessage::COMMAND_INT(c) => {
                 let p = [
                     c.param1, c.param2, c.param3, c.param4, c.x as f32, c.y as f32, c.z,
                 ];
-                let r = self.command(peer, c.command, p, out);
+                // ArduPilot acknowledges first, then sends what was asked for.
+                let mut extra = Vec::new();
+                let r = self.command(peer, c.command, p, &mut extra);
                 self.ack(peer, h, c.command, r, out);
+                out.append(&mut extra);
             }
             MavMessage::SET_MODE(m) => {
                 // Deprecated; newer ArduPilot handles it but sends no COMMAND_ACK.

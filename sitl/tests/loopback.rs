@@ -1,0 +1,591 @@
+//! The SITL over real loopback sockets, in-process: a ground station (sysid 255) checks the
+//! ArduPilot behaviour. Assertions are on simulated time (time_boot_ms), never wall time.
+
+#![allow(deprecated)] // SET_MODE and REQUEST_DATA_STREAM are tested on purpose.
+
+mod common;
+
+use common::*;
+use mavlink::dialects::ardupilotmega::*;
+use mavlink::MavlinkVersion;
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn heartbeat_is_rover_boat_and_arming_sets_the_flag() {
+    let sitl = spawn(quiet_config(20.0)).await;
+    let mut g = Gcs::tcp(sitl.tcp_addr().unwrap(), 255, 190).await;
+    let hb = g.heartbeat().await;
+    assert_eq!(hb.mavtype, MavType::MAV_TYPE_SURFACE_BOAT);
+    assert_eq!(hb.autopilot, MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA);
+    assert_eq!(hb.custom_mode, 0, "boots in MANUAL");
+    assert_eq!(
+        hb.base_mode.bits(),
+        1 | 64,
+        "custom + manual input, disarmed"
+    );
+    assert_eq!(hb.system_status, MavState::MAV_STATE_ACTIVE);
+    assert_eq!(g.arm(true).await, MavResult::MAV_RESULT_ACCEPTED);
+    g.drain();
+    let hb = g.heartbeat().await;
+    let hb = if hb.base_mode.bits() & 128 == 0 {
+        g.heartbeat().await
+    } else {
+        hb
+    };
+    assert_eq!(hb.base_mode.bits(), 1 | 64 | 128);
+    assert_eq!(g.set_mode(4).await, MavResult::MAV_RESULT_ACCEPTED);
+    g.drain();
+    let mut hb = g.heartbeat().await;
+    if hb.custom_mode != 4 {
+        hb = g.heartbeat().await;
+    }
+    assert_eq!((hb.custom_mode, hb.base_mode.bits()), (4, 1 | 128));
+    assert_eq!(hb.system_status, MavState::MAV_STATE_STANDBY);
+    assert_eq!(g.arm(false).await, MavResult::MAV_RESULT_ACCEPTED);
+    sitl.shutdown().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn mode_refusals_and_unsupported_commands() {
+    let sitl = spawn(quiet_config(20.0)).await;
+    let mut g = Gcs::tcp(sitl.tcp_addr().unwrap(), 255, 190).await;
+    g.heartbeat().await;
+    assert_eq!(
+        g.set_mode(10).await,
+        MavResult::MAV_RESULT_FAILED,
+        "AUTO not implemented"
+    );
+    assert_eq!(
+        g.set_mode(3).await,
+        MavResult::MAV_RESULT_FAILED,
+        "STEERING not implemented"
+    );
+    let r = g
+        .command(
+            MavCmd::MAV_CMD_DO_SET_MODE,
+            [0.0, 4.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        )
+        .await;
+    assert_eq!(r, MavResult::MAV_RESULT_DENIED, "no custom-mode flag");
+    for m in [0, 4, 5, 15] {
+        assert_eq!(
+            g.set_mode(m).await,
+            MavResult::MAV_RESULT_ACCEPTED,
+            "mode {m}"
+        );
+    }
+    let r = g.command(MavCmd::MAV_CMD_NAV_TAKEOFF, [0.0; 7]).await;
+    assert_eq!(r, MavResult::MAV_RESULT_UNSUPPORTED);
+    // COMMAND_INT is acknowledged too.
+    g.send(&MavMessage::COMMAND_INT(COMMAND_INT_DATA {
+        param1: 1.0,
+        param2: 4.0,
+        command: MavCmd::MAV_CMD_DO_SET_MODE,
+        target_system: 1,
+        target_component: 1,
+        ..Default::default()
+    }))
+    .await;
+    assert_eq!(
+        g.ack(MavCmd::MAV_CMD_DO_SET_MODE).await,
+        MavResult::MAV_RESULT_ACCEPTED
+    );
+    // Deprecated SET_MODE still works (no ACK).
+    g.send(&MavMessage::SET_MODE(SET_MODE_DATA {
+        custom_mode: 0,
+        target_system: 1,
+        base_mode: MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+    }))
+    .await;
+    g.recv_match(
+        "HEARTBEAT in MANUAL",
+        |_, m| matches!(m, MavMessage::HEARTBEAT(h) if h.custom_mode == 0),
+    )
+    .await;
+    sitl.shutdown().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn manual_override_moves_the_boat_and_hold_stops_it() {
+    let mut c = quiet_config(20.0);
+    // Never lapse here, so a slow test client cannot make the override drop out.
+    c.autopilot.rc_override_time = -1.0;
+    let sitl = spawn(c).await;
+    let mut g = Gcs::tcp(sitl.tcp_addr().unwrap(), 255, 190).await;
+    g.heartbeat().await;
+    assert_eq!(g.set_rate(33, 10.0).await, MavResult::MAV_RESULT_ACCEPTED);
+    assert_eq!(g.set_rate(36, 10.0).await, MavResult::MAV_RESULT_ACCEPTED);
+    assert_eq!(g.arm(true).await, MavResult::MAV_RESULT_ACCEPTED);
+    assert_eq!(g.set_mode(0).await, MavResult::MAV_RESULT_ACCEPTED);
+    let p0 = g.position().await;
+    g.send(&Gcs::rc_override_msg(1500, 1900)).await;
+    let s = g
+        .recv_match(
+            "servo3 at 1900",
+            |_, m| matches!(m, MavMessage::SERVO_OUTPUT_RAW(s) if s.servo3_raw == 1900),
+        )
+        .await;
+    let MavMessage::SERVO_OUTPUT_RAW(s) = s else {
+        unreachable!()
+    };
+    assert_eq!(s.servo1_raw, 1500);
+    // Drive north (initial heading) until 5 m away.
+    let p1 = loop {
+        let p = g.position().await;
+        if ne_between(&p0, &p).0 > 5.0 {
+            break p;
+        }
+        assert!(
+            p.time_boot_ms < p0.time_boot_ms + 60_000,
+            "boat did not move"
+        );
+    };
+    let (_, de) = ne_between(&p0, &p1);
+    assert!(de.abs() < 0.5, "straight north: {de}");
+    assert!(p1.vx > 50, "moving north at {} cm/s", p1.vx);
+    // HOLD: thrust stops and overrides are ignored.
+    assert_eq!(g.set_mode(4).await, MavResult::MAV_RESULT_ACCEPTED);
+    g.send(&Gcs::rc_override_msg(1900, 1900)).await;
+    let t_hold = g.sim_ms;
+    loop {
+        let s = g.servo().await;
+        g.send(&Gcs::rc_override_msg(1900, 1900)).await;
+        if s.time_usec / 1000 > t_hold + 500 {
+            assert_eq!(
+                (s.servo1_raw, s.servo3_raw),
+                (1500, 1500),
+                "HOLD ignores overrides"
+            );
+        }
+        if s.time_usec / 1000 > t_hold + 3000 {
+            break;
+        }
+    }
+    // Coasting to a stop: speed decays.
+    let p = g.position().await;
+    assert!((p.vx as f64) < p1.vx as f64 * 0.9, "{} vs {}", p.vx, p1.vx);
+    sitl.shutdown().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn overrides_lapse_after_rc_override_time_and_respect_sysid() {
+    let sitl = spawn(quiet_config(20.0)).await;
+    let mut g = Gcs::tcp(sitl.tcp_addr().unwrap(), 255, 190).await;
+    g.heartbeat().await;
+    assert_eq!(g.set_rate(36, 20.0).await, MavResult::MAV_RESULT_ACCEPTED);
+    assert_eq!(g.arm(true).await, MavResult::MAV_RESULT_ACCEPTED);
+    // A companion with another sysid is not the GCS: ignored.
+    let mut other = Gcs::tcp(sitl.tcp_addr().unwrap(), 42, 191).await;
+    other.send(&Gcs::rc_override_msg(1500, 1700)).await;
+    // The GCS sends one override and stops.
+    g.send(&Gcs::rc_override_msg(1600, 1800)).await;
+    let s = g
+        .recv_match(
+            "servo3 1800",
+            |_, m| matches!(m, MavMessage::SERVO_OUTPUT_RAW(s) if s.servo3_raw == 1800),
+        )
+        .await;
+    let MavMessage::SERVO_OUTPUT_RAW(s) = s else {
+        unreachable!()
+    };
+    let t_on = s.time_usec / 1000;
+    assert_eq!(s.servo1_raw, 1600);
+    let s = g
+        .recv_match(
+            "servo3 back to 1500",
+            |_, m| matches!(m, MavMessage::SERVO_OUTPUT_RAW(s) if s.servo3_raw == 1500),
+        )
+        .await;
+    let MavMessage::SERVO_OUTPUT_RAW(s) = s else {
+        unreachable!()
+    };
+    let t_off = s.time_usec / 1000;
+    // Sent at or before t_on; lapses 3 s after it was received (20 Hz samples: +-50 ms).
+    let lapse = t_off - t_on;
+    assert!(
+        (2900..=3200).contains(&lapse),
+        "override lapsed after {lapse} ms"
+    );
+    assert_eq!(s.servo1_raw, 1500);
+    // Never the other sysid's 1700.
+    g.drain();
+    for _ in 0..10 {
+        assert_eq!(g.servo().await.servo3_raw, 1500);
+    }
+    // MANUAL_CONTROL works likewise (z = 500 -> 1700).
+    g.send(&MavMessage::MANUAL_CONTROL(MANUAL_CONTROL_DATA {
+        x: 0,
+        y: 0,
+        z: 500,
+        r: 0,
+        target: 1,
+        ..Default::default()
+    }))
+    .await;
+    g.recv_match(
+        "servo3 1700 from MANUAL_CONTROL",
+        |_, m| matches!(m, MavMessage::SERVO_OUTPUT_RAW(s) if s.servo3_raw == 1700),
+    )
+    .await;
+    sitl.shutdown().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn stream_rates_change_on_request() {
+    let sitl = spawn(quiet_config(20.0)).await;
+    let mut g = Gcs::udp(sitl.udp_addr().unwrap(), 255, 190).await;
+    // A UDP server answers once a peer has spoken.
+    g.send(&MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+        mavtype: MavType::MAV_TYPE_GCS,
+        autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
+        base_mode: MavModeFlag::empty(),
+        ..Default::default()
+    }))
+    .await;
+    g.heartbeat().await;
+    async fn attitudes_in(g: &mut Gcs, sim_ms: u32) -> usize {
+        let first = match g
+            .recv_match("ATTITUDE", |_, m| matches!(m, MavMessage::ATTITUDE(_)))
+            .await
+        {
+            MavMessage::ATTITUDE(a) => a.time_boot_ms,
+            _ => unreachable!(),
+        };
+        let mut n = 0;
+        loop {
+            let MavMessage::ATTITUDE(a) = g
+                .recv_match("ATTITUDE", |_, m| matches!(m, MavMessage::ATTITUDE(_)))
+                .await
+            else {
+                unreachable!()
+            };
+            if a.time_boot_ms > first + sim_ms {
+                return n;
+            }
+            n += 1;
+        }
+    }
+    assert_eq!(g.set_rate(30, 10.0).await, MavResult::MAV_RESULT_ACCEPTED);
+    g.drain();
+    let n = attitudes_in(&mut g, 3000).await;
+    assert!((29..=31).contains(&n), "10 Hz for 3 s gave {n}");
+    // REQUEST_DATA_STREAM EXTRA1 (ATTITUDE) at 2 Hz.
+    g.send(&MavMessage::REQUEST_DATA_STREAM(REQUEST_DATA_STREAM_DATA {
+        req_message_rate: 2,
+        target_system: 1,
+        target_component: 1,
+        req_stream_id: MavDataStream::MAV_DATA_STREAM_EXTRA1,
+        start_stop: 1,
+    }))
+    .await;
+    // Let the change take effect, then count.
+    g.recv_match("ATTITUDE", |_, m| matches!(m, MavMessage::ATTITUDE(_)))
+        .await;
+    g.recv_match("ATTITUDE", |_, m| matches!(m, MavMessage::ATTITUDE(_)))
+        .await;
+    let n = attitudes_in(&mut g, 5000).await;
+    assert!((9..=11).contains(&n), "2 Hz for 5 s gave {n}");
+    // Stop it; REQUEST_MESSAGE still answers once.
+    assert_eq!(
+        g.command(
+            MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+            [30.0, -1.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+        )
+        .await,
+        MavResult::MAV_RESULT_ACCEPTED
+    );
+    assert_eq!(
+        g.command(
+            MavCmd::MAV_CMD_REQUEST_MESSAGE,
+            [242.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+        )
+        .await,
+        MavResult::MAV_RESULT_ACCEPTED
+    );
+    g.recv_match("HOME_POSITION", |_, m| {
+        matches!(m, MavMessage::HOME_POSITION(_))
+    })
+    .await;
+    assert_eq!(
+        g.command(
+            MavCmd::MAV_CMD_REQUEST_MESSAGE,
+            [9999.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+        )
+        .await,
+        MavResult::MAV_RESULT_FAILED
+    );
+    g.drain();
+    let mut att = 0;
+    let mut hb = 0;
+    while hb < 4 {
+        match g.recv_match("messages", |_, _| true).await {
+            MavMessage::ATTITUDE(_) => att += 1,
+            MavMessage::HEARTBEAT(_) => hb += 1,
+            _ => {}
+        }
+    }
+    assert!(att <= 1, "ATTITUDE stopped, got {att}");
+    sitl.shutdown().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn parameters_list_read_and_set() {
+    let sitl = spawn(quiet_config(20.0)).await;
+    let mut g = Gcs::tcp(sitl.tcp_addr().unwrap(), 255, 190).await;
+    g.heartbeat().await;
+    g.send(&MavMessage::PARAM_REQUEST_LIST(PARAM_REQUEST_LIST_DATA {
+        target_system: 1,
+        target_component: 1,
+    }))
+    .await;
+    let mut seen = std::collections::BTreeMap::new();
+    let mut total = usize::MAX;
+    while seen.len() < total {
+        if let MavMessage::PARAM_VALUE(p) = g
+            .recv_match("PARAM_VALUE", |_, m| {
+                matches!(m, MavMessage::PARAM_VALUE(_))
+            })
+            .await
+        {
+            total = p.param_count as usize;
+            seen.insert(
+                p.param_index,
+                (p.param_id.to_str().unwrap().to_string(), p.param_value),
+            );
+        }
+    }
+    let names: Vec<&str> = seen.values().map(|(n, _)| n.as_str()).collect();
+    for n in [
+        "RC_OVERRIDE_TIME",
+        "SYSID_MYGCS",
+        "LOIT_RADIUS",
+        "LOIT_TYPE",
+        "WP_SPEED",
+        "SIM_TLM_STALL",
+    ] {
+        assert!(names.contains(&n), "{n} missing from {names:?}");
+    }
+    let set = |g: &mut Gcs, name: &str, v: f32| {
+        let m = MavMessage::PARAM_SET(PARAM_SET_DATA {
+            param_value: v,
+            target_system: 1,
+            target_component: 1,
+            param_id: name.into(),
+            param_type: MavParamType::MAV_PARAM_TYPE_REAL32,
+        });
+        g.encode(&m)
+    };
+    let b = set(&mut g, "LOIT_RADIUS", 3.5);
+    g.send_raw(&b).await;
+    g.recv_match("LOIT_RADIUS = 3.5", |_, m| {
+        matches!(m, MavMessage::PARAM_VALUE(p) if p.param_id.to_str() == Ok("LOIT_RADIUS") && p.param_value == 3.5)
+    })
+    .await;
+    // Out of range and NaN are refused: the current value comes back.
+    let b = set(&mut g, "LOIT_TYPE", 7.0);
+    g.send_raw(&b).await;
+    g.recv_match("LOIT_TYPE unchanged", |_, m| {
+        matches!(m, MavMessage::PARAM_VALUE(p) if p.param_id.to_str() == Ok("LOIT_TYPE") && p.param_value == 0.0)
+    })
+    .await;
+    let b = set(&mut g, "WP_SPEED", f32::NAN);
+    g.send_raw(&b).await;
+    g.recv_match("WP_SPEED unchanged", |_, m| {
+        matches!(m, MavMessage::PARAM_VALUE(p) if p.param_id.to_str() == Ok("WP_SPEED") && p.param_value == 2.0)
+    })
+    .await;
+    g.send(&MavMessage::PARAM_REQUEST_READ(PARAM_REQUEST_READ_DATA {
+        param_index: -1,
+        target_system: 1,
+        target_component: 1,
+        param_id: "SYSID_MYGCS".into(),
+    }))
+    .await;
+    g.recv_match("SYSID_MYGCS", |_, m| {
+        matches!(m, MavMessage::PARAM_VALUE(p) if p.param_id.to_str() == Ok("SYSID_MYGCS") && p.param_value == 255.0)
+    })
+    .await;
+    sitl.shutdown().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn bad_packets_neither_crash_nor_move_the_boat() {
+    let sitl = spawn(quiet_config(20.0)).await;
+    let mut g = Gcs::tcp(sitl.tcp_addr().unwrap(), 255, 190).await;
+    g.heartbeat().await;
+    assert_eq!(g.set_rate(33, 10.0).await, MavResult::MAV_RESULT_ACCEPTED);
+    assert_eq!(g.arm(true).await, MavResult::MAV_RESULT_ACCEPTED);
+    let p0 = g.position().await;
+    // Random bytes, including stray start markers, on TCP and UDP.
+    let mut x: u64 = 0x1234_5678;
+    let mut junk = Vec::new();
+    for i in 0..20_000 {
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        junk.push(if i % 97 == 0 {
+            0xFD
+        } else if i % 89 == 0 {
+            0xFE
+        } else {
+            x as u8
+        });
+    }
+    g.send_raw(&junk).await;
+    // A stray start marker near the end may open a frame that swallows what follows until
+    // its length is reached and its CRC fails; fill it, as a GCS's retries would.
+    g.send_raw(&[0u8; 600]).await;
+    let mut u = Gcs::udp(sitl.udp_addr().unwrap(), 255, 190).await;
+    for chunk in junk.chunks(300) {
+        u.send_raw(chunk).await;
+    }
+    // NaN and nonsense in commands.
+    let nan = [f32::NAN; 7];
+    assert_eq!(
+        g.command(MavCmd::MAV_CMD_DO_SET_MODE, nan).await,
+        MavResult::MAV_RESULT_DENIED
+    );
+    assert_eq!(
+        g.command(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, nan).await,
+        MavResult::MAV_RESULT_UNSUPPORTED
+    );
+    assert_eq!(
+        g.command(MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL, nan).await,
+        MavResult::MAV_RESULT_FAILED
+    );
+    assert_eq!(
+        g.command(MavCmd::MAV_CMD_REQUEST_MESSAGE, nan).await,
+        MavResult::MAV_RESULT_FAILED
+    );
+    let inf = [f32::INFINITY, -1e30, 1e30, 0.0, 0.0, 0.0, 0.0];
+    assert_eq!(
+        g.command(MavCmd::MAV_CMD_DO_SET_MODE, inf).await,
+        MavResult::MAV_RESULT_DENIED
+    );
+    assert_eq!(g.set_mode(1_000_000).await, MavResult::MAV_RESULT_FAILED);
+    // Wrong target: ignored (no ACK, no effect).
+    let mut m = g.command_long_msg(
+        MavCmd::MAV_CMD_DO_SET_MODE,
+        [1.0, 4.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    );
+    if let MavMessage::COMMAND_LONG(c) = &mut m {
+        c.target_system = 7;
+    }
+    g.send(&m).await;
+    // Out-of-range overrides in MANUAL are clamped, and with throttle at trim nothing moves:
+    // steering 3000 alone must not move the boat.
+    let mut o = Gcs::rc_override_msg(3000, u16::MAX);
+    if let MavMessage::RC_CHANNELS_OVERRIDE(r) = &mut o {
+        r.target_system = 1;
+    }
+    g.send(&o).await;
+    let hb = g.heartbeat().await;
+    assert_eq!(
+        hb.custom_mode, 0,
+        "still MANUAL: the wrong-target command was ignored"
+    );
+    assert!(hb.base_mode.bits() & 128 != 0, "still armed");
+    // Several seconds later the boat is where it was.
+    let t0 = g.sim_ms;
+    let p = loop {
+        let p = g.position().await;
+        if p.time_boot_ms > t0 + 5000 {
+            break p;
+        }
+    };
+    let (dn, de) = ne_between(&p0, &p);
+    assert!(dn.hypot(de) < 0.05, "boat moved {dn} {de}");
+    // And the SITL still answers.
+    assert_eq!(g.set_mode(4).await, MavResult::MAV_RESULT_ACCEPTED);
+    sitl.shutdown().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn routes_between_links_and_accepts_mavlink1() {
+    let sitl = spawn(quiet_config(20.0)).await;
+    let addr = sitl.tcp_addr().unwrap();
+    let mut gcs = Gcs::tcp(addr, 255, 190).await;
+    let mut companion = Gcs::tcp(addr, 1, 191).await;
+    let mut udp_gcs = Gcs::udp(sitl.udp_addr().unwrap(), 254, 190).await;
+    udp_gcs.version = MavlinkVersion::V1;
+    gcs.heartbeat().await;
+    companion.heartbeat().await;
+    // MAVLink 1 from the UDP GCS is understood (and registers the peer).
+    assert_eq!(
+        udp_gcs.set_rate(30, 5.0).await,
+        MavResult::MAV_RESULT_ACCEPTED
+    );
+    // The companion's HEARTBEAT and STATUSTEXT reach both ground stations.
+    for _ in 0..3 {
+        companion
+            .send(&MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+                mavtype: MavType::MAV_TYPE_ONBOARD_CONTROLLER,
+                autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
+                base_mode: MavModeFlag::empty(),
+                ..Default::default()
+            }))
+            .await;
+        companion
+            .send(&MavMessage::STATUSTEXT(STATUSTEXT_DATA {
+                severity: MavSeverity::MAV_SEVERITY_INFO,
+                text: "holdfast: ready".into(),
+                ..Default::default()
+            }))
+            .await;
+    }
+    for g in [&mut gcs, &mut udp_gcs] {
+        g.recv_match("companion HEARTBEAT", |h, m| {
+            h.system_id == 1 && h.component_id == 191 && matches!(m, MavMessage::HEARTBEAT(_))
+        })
+        .await;
+        g.recv_match("companion STATUSTEXT", |h, m| {
+            h.component_id == 191 && matches!(m, MavMessage::STATUSTEXT(_))
+        })
+        .await;
+    }
+    // A command from the GCS to the companion's component is forwarded, not executed here.
+    let mut m = gcs.command_long_msg(
+        MavCmd::MAV_CMD_DO_SET_MODE,
+        [1.0, 4.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    );
+    if let MavMessage::COMMAND_LONG(c) = &mut m {
+        c.target_component = 191;
+    }
+    gcs.send(&m).await;
+    companion
+        .recv_match("forwarded COMMAND_LONG", |h, m| {
+            h.system_id == 255 && matches!(m, MavMessage::COMMAND_LONG(_))
+        })
+        .await;
+    gcs.drain();
+    let hb = gcs.heartbeat().await;
+    assert_eq!(hb.custom_mode, 0, "not executed by the autopilot");
+    sitl.shutdown().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn loiter_holds_near_the_stopping_point_against_a_current() {
+    let mut c = quiet_config(50.0);
+    c.disturbance.force_n = 8.0;
+    c.disturbance.from_deg = 90.0; // pushes west
+    let sitl = spawn(c).await;
+    let mut g = Gcs::tcp(sitl.tcp_addr().unwrap(), 255, 190).await;
+    g.heartbeat().await;
+    assert_eq!(g.set_rate(33, 5.0).await, MavResult::MAV_RESULT_ACCEPTED);
+    assert_eq!(g.arm(true).await, MavResult::MAV_RESULT_ACCEPTED);
+    let p0 = g.position().await;
+    assert_eq!(g.set_mode(5).await, MavResult::MAV_RESULT_ACCEPTED);
+    // After 120 s of simulated time the boat is within a few metres of where it started.
+    let mut worst_late = 0.0f64;
+    loop {
+        let p = g.position().await;
+        let (dn, de) = ne_between(&p0, &p);
+        if p.time_boot_ms > p0.time_boot_ms + 60_000 {
+            worst_late = worst_late.max(dn.hypot(de));
+        }
+        if p.time_boot_ms > p0.time_boot_ms + 120_000 {
+            break;
+        }
+    }
+    assert!(worst_late < 6.0, "loiter drifted {worst_late} m");
+    sitl.shutdown().await;
+}

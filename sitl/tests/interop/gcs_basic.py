@@ -1,0 +1,179 @@
+#!/usr/bin/env python3
+"""A pymavlink ground station (sysid 255) against holdfast-sitl.
+
+Flow (issue 3 acceptance): see the boat heartbeat, fetch the parameters, arm, switch MANUAL,
+drive with RC_CHANNELS_OVERRIDE and see the boat move in GLOBAL_POSITION_INT, switch HOLD and
+see the thrust stop with overrides ignored, stop sending and see an override lapse after
+RC_OVERRIDE_TIME, change a stream rate and see it. Every time check uses the simulated time
+in the messages, never the wall clock.
+
+Usage: gcs_basic.py --connect tcp:127.0.0.1:5760
+Exit 0 and print PASS on success; exit 1 with the failed check otherwise.
+"""
+import argparse
+import math
+import os
+import sys
+import time
+
+os.environ.setdefault("MAVLINK20", "1")
+from pymavlink import mavutil  # noqa: E402
+
+WALL_TIMEOUT = 60.0
+
+
+class Fail(Exception):
+    pass
+
+
+def check(cond, what):
+    if not cond:
+        raise Fail(what)
+    print("ok:", what, flush=True)
+
+
+class Gcs:
+    def __init__(self, url):
+        self.m = mavutil.mavlink_connection(url, source_system=255, source_component=190)
+        self.sim_ms = 0
+
+    def recv(self, types, cond=lambda m: True, what=None):
+        deadline = time.monotonic() + WALL_TIMEOUT
+        while time.monotonic() < deadline:
+            msg = self.m.recv_match(blocking=True, timeout=1.0)
+            if msg is None:
+                continue
+            t = msg.get_type()
+            if t == "BAD_DATA":
+                continue
+            if hasattr(msg, "time_boot_ms"):
+                self.sim_ms = max(self.sim_ms, msg.time_boot_ms)
+            if t in types and cond(msg):
+                return msg
+        raise Fail("timed out waiting for %s" % (what or types))
+
+    def command(self, cmd, *params):
+        p = list(params) + [0.0] * (7 - len(params))
+        self.m.mav.command_long_send(1, 1, cmd, 0, *p)
+        ack = self.recv(["COMMAND_ACK"], lambda a: a.command == cmd, "COMMAND_ACK %d" % cmd)
+        return ack.result
+
+    def set_mode(self, mode):
+        return self.command(mavutil.mavlink.MAV_CMD_DO_SET_MODE, 1, mode)
+
+    def set_interval(self, msg_id, hz):
+        return self.command(mavutil.mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 1e6 / hz)
+
+    def override(self, steering, throttle):
+        u = 65535
+        self.m.mav.rc_channels_override_send(1, 1, steering, u, throttle, u, u, u, u, u)
+
+    def param_set(self, name, value):
+        self.m.mav.param_set_send(1, 1, name.encode(), value, mavutil.mavlink.MAV_PARAM_TYPE_REAL32)
+        self.recv(["PARAM_VALUE"], lambda p: p.param_id == name and abs(p.param_value - value) < 1e-6,
+                  "PARAM_VALUE %s=%s" % (name, value))
+
+
+def metres(a, b):
+    dn = (b.lat - a.lat) * 1e-7 * 111132.0
+    de = (b.lon - a.lon) * 1e-7 * 111320.0 * math.cos(math.radians(a.lat * 1e-7))
+    return dn, de
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--connect", required=True)
+    args = ap.parse_args()
+    g = Gcs(args.connect)
+    ACCEPTED = mavutil.mavlink.MAV_RESULT_ACCEPTED
+
+    hb = g.recv(["HEARTBEAT"], lambda h: h.get_srcSystem() == 1 and h.get_srcComponent() == 1, "autopilot HEARTBEAT")
+    check(hb.type == mavutil.mavlink.MAV_TYPE_SURFACE_BOAT, "heartbeat type SURFACE_BOAT")
+    check(hb.autopilot == mavutil.mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, "heartbeat autopilot ARDUPILOTMEGA")
+    check(hb.base_mode & mavutil.mavlink.MAV_MODE_FLAG_SAFETY_ARMED == 0, "disarmed at boot")
+    check(g.m.mode_mapping() is not None and g.m.flightmode == "MANUAL", "pymavlink sees Rover MANUAL")
+
+    # Parameter fetch, as MAVProxy does at start-up.
+    g.m.mav.param_request_list_send(1, 1)
+    seen, total = {}, None
+    while total is None or len(seen) < total:
+        p = g.recv(["PARAM_VALUE"], what="PARAM_VALUE")
+        total = p.param_count
+        seen[p.param_index] = p.param_id
+    names = set(seen.values())
+    for n in ["RC_OVERRIDE_TIME", "SYSID_MYGCS", "LOIT_RADIUS", "LOIT_TYPE", "WP_SPEED"]:
+        check(n in names, "parameter %s listed" % n)
+
+    check(g.set_interval(33, 10) == ACCEPTED, "GLOBAL_POSITION_INT at 10 Hz")
+    check(g.set_interval(36, 10) == ACCEPTED, "SERVO_OUTPUT_RAW at 10 Hz")
+    check(g.command(mavutil.mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1) == ACCEPTED, "arm accepted")
+    g.recv(["HEARTBEAT"], lambda h: h.get_srcComponent() == 1 and h.base_mode & 128, "armed HEARTBEAT")
+    check(g.set_mode(0) == ACCEPTED, "MANUAL accepted")
+
+    # Drive: overrides must not lapse while a slow client sends them.
+    g.param_set("RC_OVERRIDE_TIME", -1.0)
+    p0 = g.recv(["GLOBAL_POSITION_INT"])
+    while True:
+        g.override(1500, 1900)
+        p = g.recv(["GLOBAL_POSITION_INT"])
+        dn, de = metres(p0, p)
+        if math.hypot(dn, de) > 5.0:
+            break
+        if p.time_boot_ms > p0.time_boot_ms + 60000:
+            raise Fail("the boat did not move under RC override")
+    check(dn > 4.5, "the boat moved %.1f m north under RC override" % dn)
+
+    # HOLD: thrust stops, overrides ignored.
+    check(g.set_mode(4) == ACCEPTED, "HOLD accepted")
+    t_hold = g.sim_ms
+    while True:
+        g.override(1900, 1900)
+        s = g.recv(["SERVO_OUTPUT_RAW"])
+        t = s.time_usec // 1000
+        if t > t_hold + 500 and (s.servo1_raw, s.servo3_raw) != (1500, 1500):
+            raise Fail("HOLD output %d/%d at %d ms" % (s.servo1_raw, s.servo3_raw, t))
+        if t > t_hold + 3000:
+            break
+    check(True, "HOLD outputs 1500/1500 and ignores overrides")
+
+    # Lapse: one override, then silence.
+    g.param_set("RC_OVERRIDE_TIME", 3.0)
+    check(g.set_mode(0) == ACCEPTED, "MANUAL again")
+    g.override(1500, 1800)
+    s = g.recv(["SERVO_OUTPUT_RAW"], lambda s: s.servo3_raw == 1800, "servo3 1800")
+    t_on = s.time_usec // 1000
+    s = g.recv(["SERVO_OUTPUT_RAW"], lambda s: s.servo3_raw == 1500, "servo3 back to 1500")
+    lapse = s.time_usec // 1000 - t_on
+    check(2800 <= lapse <= 3300, "override lapsed after %d ms of simulated time" % lapse)
+
+    # Stream rate change.
+    def count(msg_type, span_ms):
+        first = g.recv([msg_type])
+        field = "time_boot_ms"
+        n = 0
+        while True:
+            m = g.recv([msg_type])
+            if getattr(m, field) > getattr(first, field) + span_ms:
+                return n
+            n += 1
+
+    check(g.set_interval(30, 5) == ACCEPTED, "ATTITUDE at 5 Hz")
+    g.recv(["ATTITUDE"])
+    n = count("ATTITUDE", 4000)
+    check(18 <= n <= 21, "ATTITUDE 5 Hz: %d in 4 s" % n)
+    check(g.set_interval(30, 20) == ACCEPTED, "ATTITUDE at 20 Hz")
+    g.recv(["ATTITUDE"])
+    g.recv(["ATTITUDE"])
+    n = count("ATTITUDE", 2000)
+    check(38 <= n <= 41, "ATTITUDE 20 Hz: %d in 2 s" % n)
+
+    check(g.command(mavutil.mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0) == ACCEPTED, "disarm accepted")
+    print("PASS", flush=True)
+
+
+if __name__ == "__main__":
+    try:
+        main()
+    except Fail as e:
+        print("FAIL:", e, flush=True)
+        sys.exit(1)

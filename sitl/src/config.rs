@@ -140,11 +140,11 @@ pub struct LinkConfig {
     pub udp: String,
     /// Probability of dropping each packet, both directions, on TCP clients.
     pub tcp_loss: f64,
-    /// Added one-way latency on TCP clients (ms, simulated time).
+    /// Latency added to packets sent to TCP clients (ms, simulated time).
     pub tcp_latency_ms: f64,
     /// Probability of dropping each packet, both directions, on UDP peers.
     pub udp_loss: f64,
-    /// Added one-way latency on UDP peers (ms, simulated time).
+    /// Latency added to packets sent to UDP peers (ms, simulated time).
     pub udp_latency_ms: f64,
     /// Default interval of every telemetry stream (Hz), like ArduPilot's SRx_ defaults.
     pub default_stream_hz: f64,
@@ -318,6 +318,12 @@ mod tests {
         assert!(e.to_string().contains("speeed"), "{e}");
         let e = SitlConfig::from_toml("[links]\ntcp = \"localhost:x\"").unwrap_err();
         assert!(e.to_string().contains("links.tcp"), "{e}");
+    }
+
+    #[test]
+    fn shipped_config_is_the_defaults() {
+        let c = SitlConfig::from_toml(include_str!("../../config/sitl.toml")).unwrap();
+        assert_eq!(c, SitlConfig::default());
     }
 
     #[test]

@@ -165,6 +165,16 @@ impl Gcs {
         }
     }
 
+    /// Wait a little (wall time) and count what arrived.
+    pub async fn drain_count(&mut self) -> usize {
+        tokio::time::sleep(std::time::Duration::from_millis(300)).await;
+        let mut n = 0;
+        while self.rx.try_recv().is_ok() {
+            n += 1;
+        }
+        n
+    }
+
     /// Discard queued messages.
     pub fn drain(&mut self) {
         while let Ok((_, m)) = self.rx.try_recv() {

@@ -145,3 +145,45 @@ fn a_force_across_the_goal_heading_cannot_be_held() {
     let p = predictor(&cfg, PredictorParams::default());
     assert!(p.predict(&State::zeros()).is_ok());
 }
+
+#[test]
+fn directional_derivatives_match_the_full_gradient() {
+    use holdfast_core::control::mcc::{mcc_directions, tau_mc, tau_mc_directional};
+    let cfg = ControllerConfig::paper();
+    let p = predictor(&cfg, PredictorParams::default());
+    for x in states() {
+        let (_, g) = p.predict_with_gradient(&x).unwrap();
+        let d = mcc_directions(&p.cl, &x);
+        let (_, gd) = p.predict_with_directional(&x, &d).unwrap();
+        let expect = g.transpose() * d;
+        for k in 0..3 {
+            assert!((gd[k] - expect[k]).abs() <= 1e-9 * expect.amax().max(1.0), "{gd:?} vs {expect:?}");
+        }
+        let z = p.predict(&x).unwrap().z2_inf;
+        let a = tau_mc(&p.cl, &x, z, &g, 5.0);
+        let b = tau_mc_directional(z, &gd, 5.0);
+        assert!((a - b).norm() < 1e-9, "{a:?} vs {b:?}");
+    }
+}
+
+/// Eq (20) with c_v = -V/T_V: under tau_SF + tau_MC (unsaturated), dV/dt along the model equals
+/// -V/T_V. Checked by finite differences in time of the predicted z2_inf.
+#[test]
+fn mcc_makes_v_decay_at_rate_one_over_t_v() {
+    use holdfast_core::control::mcc::tau_mc;
+    let mut cfg = ControllerConfig::paper();
+    cfg.limits.tau_x_max = 1e3;
+    cfg.limits.tau_x_min = -1e3;
+    cfg.limits.tau_y_max = 1e3;
+    let p = predictor(&cfg, PredictorParams { dt: 0.05, horizon: 400.0, tol: 1e-7 });
+    let x = State::from([0.05, 0.0, 0.0, 0.4, 0.6, 0.1]);
+    let (pred, g) = p.predict_with_gradient(&x).unwrap();
+    let t_v = 5.0;
+    let tau = p.cl.tau_sf(&x) + tau_mc(&p.cl, &x, pred.z2_inf, &g, t_v);
+    let h = 1e-4;
+    let xd = p.cl.x_dot_with(&x, &tau);
+    let v = |x: &State| 0.5 * p.predict(x).unwrap().z2_inf.powi(2);
+    let v_dot = (v(&(x + xd * h)) - v(&(x - xd * h))) / (2.0 * h);
+    let expect = -v(&x) / t_v;
+    assert!((v_dot - expect).abs() < 1e-3 * expect.abs(), "dV/dt {v_dot} vs -V/T_V {expect}");
+}

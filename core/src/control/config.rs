@@ -91,9 +91,9 @@ pub struct PredictorParams {
 impl Default for PredictorParams {
     fn default() -> Self {
         PredictorParams {
-            dt: 0.2,
+            dt: 0.5,
             horizon: 200.0,
-            tol: 1e-4,
+            tol: 3e-3,
         }
     }
 }

@@ -8,7 +8,7 @@ use crate::model::vessel::{State, Tau};
 use super::closed_loop::{saturate, ClosedLoop};
 use super::config::ControllerConfig;
 use super::lqr::{lqr_gain, Gain, LqrError};
-use super::mcc::{tau_mc, Hysteresis};
+use super::mcc::{mcc_directions, tau_mc_directional, Hysteresis};
 use super::predictor::{PredictError, Predictor};
 
 #[derive(Debug, Error, Clone, PartialEq)]
@@ -121,12 +121,13 @@ impl DpController {
         }
         let cl = &self.predictor.cl;
         let tau_sf = cl.tau_sf(x);
-        let (z2_inf, tau_mc, fallback) = match self.predictor.predict_with_gradient(x) {
-            Ok((p, grad)) => {
+        let dirs = mcc_directions(cl, x);
+        let (z2_inf, tau_mc, fallback) = match self.predictor.predict_with_directional(x, &dirs) {
+            Ok((p, g_dirs)) => {
                 let m = &self.cfg.mcc;
                 let on = self.hysteresis.update(p.z2_inf, m.z2_tol1, m.z2_tol2);
                 let t = if on {
-                    tau_mc(cl, x, p.z2_inf, &grad, m.t_v)
+                    tau_mc_directional(p.z2_inf, &g_dirs, m.t_v)
                 } else {
                     Tau::zeros()
                 };

@@ -10,29 +10,46 @@
 //! `2 T_V` while `V` decays with `T_V` (Figure 7), and the division by `z2_inf` cancels, so the
 //! law has no singularity on the manifold.
 
-use nalgebra::SVector;
+use nalgebra::{SMatrix, SVector};
 
 use crate::model::vessel::{State, Tau};
 
 use super::closed_loop::ClosedLoop;
 
-/// `tau_MC` of eq (24) at state `x`, given `z2_inf(x)` and its gradient. `f_SF` is the
-/// unsaturated state-feedback closed loop of eq (20), including the known disturbance. Zero when
-/// `g B` vanishes (the inputs cannot move `z2_inf`) or anything is not finite.
-pub fn tau_mc(cl: &ClosedLoop, x: &State, z2_inf: f64, grad: &SVector<f64, 6>, t_v: f64) -> Tau {
-    let gb = Tau::new(grad[0] * cl.vessel.b1, grad[1] * cl.vessel.b2 + grad[2] * cl.vessel.b3);
+/// The three directions along which eq (24) needs the gradient `g = d z2_inf / dx`: the two
+/// columns of `B` (eq 8) and `f_SF(x)`, the unsaturated state-feedback closed loop of eq (20)
+/// including the known disturbance.
+pub fn mcc_directions(cl: &ClosedLoop, x: &State) -> SMatrix<f64, 6, 3> {
+    let b = cl.vessel.b_matrix();
+    let f_sf = cl.x_dot_with(x, &cl.tau_sf(x));
+    let mut d = SMatrix::<f64, 6, 3>::zeros();
+    d.fixed_view_mut::<6, 2>(0, 0).copy_from(&b);
+    d.set_column(2, &f_sf);
+    d
+}
+
+/// `tau_MC` of eq (24) from `z2_inf` and the directional derivatives `[g B, g f_SF]` (see
+/// [`mcc_directions`]). Zero when `g B` vanishes (the inputs cannot move `z2_inf`) or anything
+/// is not finite.
+pub fn tau_mc_directional(z2_inf: f64, g_dirs: &SMatrix<f64, 1, 3>, t_v: f64) -> Tau {
+    let gb = Tau::new(g_dirs[0], g_dirs[1]);
     let gb2 = gb.norm_squared();
     if !(gb2.is_finite() && gb2 > 1e-12) {
         return Tau::zeros();
     }
-    let f_sf = cl.x_dot_with(x, &cl.tau_sf(x));
-    let bracket = z2_inf / (2.0 * t_v) + grad.dot(&f_sf);
+    let bracket = z2_inf / (2.0 * t_v) + g_dirs[2];
     let tau = -gb * (bracket / gb2);
     if tau.iter().all(|v| v.is_finite()) {
         tau
     } else {
         Tau::zeros()
     }
+}
+
+/// `tau_MC` of eq (24) at state `x`, given `z2_inf(x)` and its full gradient.
+pub fn tau_mc(cl: &ClosedLoop, x: &State, z2_inf: f64, grad: &SVector<f64, 6>, t_v: f64) -> Tau {
+    let g = grad.transpose() * mcc_directions(cl, x);
+    tau_mc_directional(z2_inf, &g, t_v)
 }
 
 /// The hysteresis of Figure 4: the MCC switches off when `|z2_inf| < z2_tol1` and back on when

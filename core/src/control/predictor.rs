@@ -97,8 +97,10 @@ impl Predictor {
         x + (k1 + (k2 + k3) * 2.0 + k4) * (h / 6.0)
     }
 
+    /// One RK4 step of `x` and of the sensitivities `S = dx/dx0 * D` along the columns of
+    /// some directions `D`: the variational equation `S_dot = J_cl(x) S` at the same stages.
     #[inline]
-    fn rk4_sens(&self, x: &State, s: &Mat6) -> (State, Mat6) {
+    fn rk4_sens<const C: usize>(&self, x: &State, s: &SMatrix<f64, 6, C>) -> (State, SMatrix<f64, 6, C>) {
         let h = self.params.dt;
         let (k1, j1) = self.cl.f_cl_jac(x);
         let s1 = j1 * s;
@@ -226,9 +228,21 @@ impl Predictor {
 
     /// `z2_inf` and `d z2_inf / dx` by forward sensitivity in one integration.
     pub fn predict_with_gradient(&self, x0: &State) -> Result<(Prediction, SVector<f64, 6>), PredictError> {
+        let (p, g) = self.predict_with_directional(x0, &Mat6::identity())?;
+        Ok((p, g.transpose()))
+    }
+
+    /// `z2_inf` and its directional derivatives `(d z2_inf / dx) D` along the columns of `D`,
+    /// by forward sensitivity. The MCC needs only three directions (the two columns of `B` and
+    /// `f_SF(x)`, eq 24), which halves the work of the full gradient.
+    pub fn predict_with_directional<const C: usize>(
+        &self,
+        x0: &State,
+        dirs: &SMatrix<f64, 6, C>,
+    ) -> Result<(Prediction, SMatrix<f64, 1, C>), PredictError> {
         Self::check_start(x0)?;
         let mut x = *x0;
-        let mut s = Mat6::identity();
+        let mut s = *dirs;
         let mut residual = f64::INFINITY;
         for step in 0..=self.max_steps() {
             let (xd, j) = self.cl.f_cl_jac(&x);
@@ -241,7 +255,6 @@ impl Predictor {
                     for (a, &ia) in X5.iter().enumerate() {
                         w -= j.row(ia) * tail.c[a];
                     }
-                    let g = (w * s).transpose();
                     return Ok((
                         Prediction {
                             z2_inf,
@@ -249,7 +262,7 @@ impl Predictor {
                             steps: step,
                             tail: z2_inf - x[ix::Z2],
                         },
-                        g,
+                        w * s,
                     ));
                 }
                 Some(Err(drift)) => residual = drift,

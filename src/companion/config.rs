@@ -1,0 +1,435 @@
+//! `holdfast.toml`: the controller sections shared with `holdfast simulate` (`[vessel]`,
+//! `[lqr]`, `[mcc]`, `[limits]`, `[predictor]`, `[disturbance]`), the `[actuator]` section
+//! shared with the SITL, and the companion's own `[link]`, `[rc]`, `[engage]` and `[log]`.
+//!
+//! Every section refuses unknown keys; [`CompanionConfig::validate`] names the offending key
+//! (`engage.stale_limit_s`, ...). Missing sections take their defaults; missing controller
+//! sections are the paper's Section 5 values.
+
+use std::path::{Path, PathBuf};
+
+use holdfast_core::actuator::ActuatorParams;
+use holdfast_core::config::{finite, parse_toml, positive, ConfigError};
+use holdfast_core::control::{ControllerConfig, LqrWeights, MccParams, PredictorParams, TauLimits};
+use holdfast_core::model::vessel::{Disturbance, VesselParams};
+use serde::{Deserialize, Serialize};
+
+/// ArduPilot Rover mode numbers (HEARTBEAT `custom_mode`).
+pub mod rover_mode {
+    pub const MANUAL: u32 = 0;
+    pub const ACRO: u32 = 1;
+    pub const STEERING: u32 = 3;
+    pub const HOLD: u32 = 4;
+    pub const LOITER: u32 = 5;
+    pub const GUIDED: u32 = 15;
+
+    pub fn name(mode: u32) -> String {
+        match mode {
+            0 => "MANUAL".into(),
+            1 => "ACRO".into(),
+            3 => "STEERING".into(),
+            4 => "HOLD".into(),
+            5 => "LOITER".into(),
+            6 => "FOLLOW".into(),
+            7 => "SIMPLE".into(),
+            8 => "DOCK".into(),
+            9 => "CIRCLE".into(),
+            10 => "AUTO".into(),
+            11 => "RTL".into(),
+            12 => "SMART_RTL".into(),
+            15 => "GUIDED".into(),
+            16 => "INITIALISING".into(),
+            m => format!("mode {m}"),
+        }
+    }
+}
+
+/// `[link]`: how to reach the autopilot and who holdfast is on the link.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LinkConfig {
+    /// `tcpout:host:port`, `udpin:host:port`, `udpout:host:port` or `serial:/dev/ttyX:baud`.
+    pub address: String,
+    /// The system id holdfast sends with. ArduPilot accepts RC_CHANNELS_OVERRIDE only from its
+    /// `SYSID_MYGCS` (default 255), so this must equal that parameter.
+    pub sysid: u8,
+    /// holdfast's component id (191 = MAV_COMP_ID_ONBOARD_COMPUTER).
+    pub compid: u8,
+    /// The autopilot's system id; 0 = the first autopilot heard.
+    pub target_sysid: u8,
+    /// The autopilot's component id.
+    pub target_compid: u8,
+    /// Rate (Hz, autopilot time) asked for GLOBAL_POSITION_INT and ATTITUDE.
+    pub telemetry_hz: f64,
+    /// Rate (Hz) asked for RC_CHANNELS.
+    pub rc_channels_hz: f64,
+    /// No HEARTBEAT from the autopilot for this long (s, autopilot time): the link is lost.
+    pub timeout_s: f64,
+    /// Wait between reconnection attempts (s, wall clock).
+    pub reconnect_s: f64,
+}
+
+impl Default for LinkConfig {
+    fn default() -> Self {
+        LinkConfig {
+            address: "tcpout:127.0.0.1:5760".into(),
+            sysid: 255,
+            compid: 191,
+            target_sysid: 0,
+            target_compid: 1,
+            telemetry_hz: 10.0,
+            rc_channels_hz: 5.0,
+            timeout_s: 3.0,
+            reconnect_s: 1.0,
+        }
+    }
+}
+
+/// `[rc]`: which RC channels holdfast drives and watches.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RcConfig {
+    /// Steering channel (ArduPilot RCMAP_ROLL default 1).
+    pub steering_channel: u8,
+    /// Throttle channel (ArduPilot RCMAP_THROTTLE default 3).
+    pub throttle_channel: u8,
+    /// Channels of RC_CHANNELS watched for pilot stick input while holdfast controls.
+    pub watch_channels: Vec<u8>,
+    /// A watched channel further than this (us) from both its trim and holdfast's own
+    /// override is pilot input.
+    pub deadband_pwm: u16,
+}
+
+impl Default for RcConfig {
+    fn default() -> Self {
+        RcConfig {
+            steering_channel: 1,
+            throttle_channel: 3,
+            watch_channels: vec![1, 3],
+            deadband_pwm: 50,
+        }
+    }
+}
+
+/// `[engage]`: when holdfast takes and gives back control.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EngageConfig {
+    /// The mode holdfast switches the autopilot to so that its RC overrides drive the thruster
+    /// (Rover MANUAL = 0).
+    pub takeover_mode: u32,
+    /// The mode that triggers holdfast (Rover HOLD = 4); also the mode holdfast leaves the boat
+    /// in when it lets go with nobody at the sticks.
+    pub trigger_mode: u32,
+    /// Position or attitude older than this (s, autopilot time) is stale: holdfast lets go.
+    pub stale_limit_s: f64,
+    /// Controller rate (Hz, autopilot time). Steps are taken on telemetry arrival.
+    pub control_rate_hz: f64,
+    /// How long to wait (s, autopilot time) for the autopilot to confirm a mode change before
+    /// retrying; after 3 attempts holdfast gives up.
+    pub mode_timeout_s: f64,
+}
+
+impl Default for EngageConfig {
+    fn default() -> Self {
+        EngageConfig {
+            takeover_mode: rover_mode::MANUAL,
+            trigger_mode: rover_mode::HOLD,
+            stale_limit_s: 0.5,
+            control_rate_hz: 10.0,
+            mode_timeout_s: 1.5,
+        }
+    }
+}
+
+/// `[log]`: what holdfast records and reports.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct LogConfig {
+    /// CSV flight log, one row per control step; empty = none.
+    pub csv: Option<PathBuf>,
+    /// NAMED_VALUE_FLOAT rate (Hz, autopilot time) while controlling; 0 = every step.
+    pub named_value_hz: f64,
+}
+
+/// The file as written; optional controller sections default to the paper's values.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct FileConfig {
+    #[serde(default = "VesselParams::paper")]
+    vessel: VesselParams,
+    #[serde(default = "LqrWeights::paper")]
+    lqr: LqrWeights,
+    #[serde(default = "MccParams::paper")]
+    mcc: MccParams,
+    #[serde(default)]
+    limits: TauLimits,
+    #[serde(default)]
+    predictor: PredictorParams,
+    #[serde(default)]
+    disturbance: Disturbance,
+    #[serde(default)]
+    actuator: ActuatorParams,
+    #[serde(default)]
+    link: LinkConfig,
+    #[serde(default)]
+    rc: RcConfig,
+    #[serde(default)]
+    engage: EngageConfig,
+    #[serde(default)]
+    log: LogConfig,
+}
+
+/// Everything `holdfast run` needs.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CompanionConfig {
+    pub controller: ControllerConfig,
+    pub actuator: ActuatorParams,
+    pub link: LinkConfig,
+    pub rc: RcConfig,
+    pub engage: EngageConfig,
+    pub log: LogConfig,
+}
+
+impl Default for CompanionConfig {
+    fn default() -> Self {
+        CompanionConfig {
+            controller: ControllerConfig::paper(),
+            actuator: ActuatorParams::default(),
+            link: LinkConfig::default(),
+            rc: RcConfig::default(),
+            engage: EngageConfig::default(),
+            log: LogConfig {
+                csv: None,
+                named_value_hz: 2.0,
+            },
+        }
+    }
+}
+
+impl CompanionConfig {
+    /// Parse and validate TOML text.
+    pub fn from_toml(text: &str) -> Result<Self, ConfigError> {
+        let f: FileConfig = parse_toml(text)?;
+        let cfg = CompanionConfig {
+            controller: ControllerConfig {
+                vessel: f.vessel,
+                lqr: f.lqr,
+                mcc: f.mcc,
+                limits: f.limits,
+                predictor: f.predictor,
+                disturbance: f.disturbance,
+            },
+            actuator: f.actuator,
+            link: f.link,
+            rc: f.rc,
+            engage: f.engage,
+            log: f.log,
+        };
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    /// Read, parse and validate a file; the error names the file.
+    pub fn load(path: &Path) -> anyhow::Result<Self> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| anyhow::anyhow!("cannot read config {}: {e}", path.display()))?;
+        CompanionConfig::from_toml(&text)
+            .map_err(|e| anyhow::anyhow!("config {}: {e}", path.display()))
+    }
+
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        self.controller.validate()?;
+        self.actuator.validate("actuator")?;
+        validate_address(&self.link.address)?;
+        if self.link.sysid == 0 {
+            return Err(ConfigError::invalid("link.sysid", "must be 1..=255"));
+        }
+        if self.link.compid == 0 {
+            return Err(ConfigError::invalid("link.compid", "must be 1..=255"));
+        }
+        if self.link.target_compid == 0 {
+            return Err(ConfigError::invalid(
+                "link.target_compid",
+                "must be 1..=255",
+            ));
+        }
+        rate("link.telemetry_hz", self.link.telemetry_hz)?;
+        rate("link.rc_channels_hz", self.link.rc_channels_hz)?;
+        positive("link.timeout_s", self.link.timeout_s)?;
+        positive("link.reconnect_s", self.link.reconnect_s)?;
+        for (key, ch) in [
+            ("rc.steering_channel", self.rc.steering_channel),
+            ("rc.throttle_channel", self.rc.throttle_channel),
+        ] {
+            if !(1..=8).contains(&ch) {
+                return Err(ConfigError::invalid(
+                    key,
+                    format!("must be 1..=8, got {ch}"),
+                ));
+            }
+        }
+        if self.rc.steering_channel == self.rc.throttle_channel {
+            return Err(ConfigError::invalid(
+                "rc.throttle_channel",
+                "must differ from rc.steering_channel",
+            ));
+        }
+        for ch in &self.rc.watch_channels {
+            if !(1..=18).contains(ch) {
+                return Err(ConfigError::invalid(
+                    "rc.watch_channels",
+                    format!("channels are 1..=18, got {ch}"),
+                ));
+            }
+        }
+        if self.rc.deadband_pwm == 0 || self.rc.deadband_pwm > 500 {
+            return Err(ConfigError::invalid(
+                "rc.deadband_pwm",
+                "must be 1..=500 us",
+            ));
+        }
+        if self.engage.takeover_mode == self.engage.trigger_mode {
+            return Err(ConfigError::invalid(
+                "engage.takeover_mode",
+                "must differ from engage.trigger_mode",
+            ));
+        }
+        positive("engage.stale_limit_s", self.engage.stale_limit_s)?;
+        rate("engage.control_rate_hz", self.engage.control_rate_hz)?;
+        positive("engage.mode_timeout_s", self.engage.mode_timeout_s)?;
+        finite("log.named_value_hz", self.log.named_value_hz)?;
+        if self.log.named_value_hz < 0.0 {
+            return Err(ConfigError::invalid("log.named_value_hz", "must be >= 0"));
+        }
+        Ok(())
+    }
+
+    /// Controller period (s).
+    pub fn control_period(&self) -> f64 {
+        1.0 / self.engage.control_rate_hz
+    }
+}
+
+fn rate(key: &str, hz: f64) -> Result<(), ConfigError> {
+    positive(key, hz)?;
+    if hz > 100.0 {
+        return Err(ConfigError::invalid(
+            key,
+            format!("must be <= 100 Hz, got {hz}"),
+        ));
+    }
+    Ok(())
+}
+
+/// Check a MAVLink address string without opening it: a known scheme, and a host:port (or a
+/// serial device and baud rate) that parse.
+pub fn validate_address(address: &str) -> Result<(), ConfigError> {
+    let bad =
+        |reason: String| ConfigError::invalid("link.address", format!("`{address}`: {reason}"));
+    let (scheme, rest) = address
+        .split_once(':')
+        .ok_or_else(|| bad("expected scheme:..., e.g. tcpout:127.0.0.1:5760".into()))?;
+    match scheme {
+        "tcpout" | "tcpin" | "udpin" | "udpout" | "udpbcast" => {
+            let (host, port) = rest
+                .rsplit_once(':')
+                .ok_or_else(|| bad("expected host:port".into()))?;
+            if host.is_empty() {
+                return Err(bad("empty host".into()));
+            }
+            port.parse::<u16>()
+                .map_err(|_| bad(format!("port `{port}` is not a number 0..=65535")))?;
+            let host_ok = host.parse::<std::net::IpAddr>().is_ok()
+                || host
+                    .chars()
+                    .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '.');
+            if !host_ok {
+                return Err(bad(format!("`{host}` is not an IP address or host name")));
+            }
+            Ok(())
+        }
+        "serial" => {
+            let (dev, baud) = rest
+                .rsplit_once(':')
+                .ok_or_else(|| bad("expected serial:/dev/ttyX:baud".into()))?;
+            if dev.is_empty() {
+                return Err(bad("empty device".into()));
+            }
+            let b: u32 = baud
+                .parse()
+                .map_err(|_| bad(format!("baud rate `{baud}` is not a number")))?;
+            if b == 0 {
+                return Err(bad("baud rate must be > 0".into()));
+            }
+            Ok(())
+        }
+        other => Err(bad(format!(
+            "unknown scheme `{other}` (use tcpout, tcpin, udpin, udpout, udpbcast or serial)"
+        ))),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn empty_file_is_the_default() {
+        let c = CompanionConfig::from_toml("").unwrap();
+        assert_eq!(c.controller, ControllerConfig::paper());
+        assert_eq!(c.link.address, "tcpout:127.0.0.1:5760");
+        assert_eq!((c.link.sysid, c.link.compid), (255, 191));
+        assert_eq!(c.engage.takeover_mode, 0);
+        assert_eq!(c.engage.stale_limit_s, 0.5);
+    }
+
+    #[test]
+    fn shipped_config_parses() {
+        let text = include_str!("../../config/holdfast.toml");
+        let c = CompanionConfig::from_toml(text).unwrap();
+        assert_eq!(c.controller.vessel, VesselParams::paper());
+    }
+
+    #[test]
+    fn unknown_and_bad_keys_are_named() {
+        let e = CompanionConfig::from_toml("[engage]\nstale_limit = 1.0\n").unwrap_err();
+        assert!(e.to_string().contains("stale_limit"), "{e}");
+        let e = CompanionConfig::from_toml("[engage]\nstale_limit_s = -1.0\n").unwrap_err();
+        assert!(e.to_string().contains("engage.stale_limit_s"), "{e}");
+        let e = CompanionConfig::from_toml("[rc]\nthrottle_channel = 1\n").unwrap_err();
+        assert!(e.to_string().contains("rc.throttle_channel"), "{e}");
+        let e = CompanionConfig::from_toml("[mcc]\nt_v = 0.0\nz2_tol1 = 0.1\nz2_tol2 = 0.2\n")
+            .unwrap_err();
+        assert!(e.to_string().contains("mcc.t_v"), "{e}");
+        let e = CompanionConfig::from_toml("[actuator]\npwm_max = 1400.0\n").unwrap_err();
+        assert!(e.to_string().contains("actuator.pwm_max"), "{e}");
+        let e = CompanionConfig::from_toml("[bogus]\n").unwrap_err();
+        assert!(e.to_string().contains("bogus"), "{e}");
+    }
+
+    #[test]
+    fn addresses() {
+        for ok in [
+            "tcpout:127.0.0.1:5760",
+            "udpin:0.0.0.0:14550",
+            "udpout:127.0.0.1:14551",
+            "serial:/dev/ttyUSB0:57600",
+            "tcpout:localhost:5760",
+        ] {
+            validate_address(ok).unwrap_or_else(|e| panic!("{ok}: {e}"));
+        }
+        for bad in [
+            "127.0.0.1:5760",
+            "tcp:127.0.0.1:5760",
+            "tcpout:127.0.0.1",
+            "tcpout:127.0.0.1:99999",
+            "udpin::14550",
+            "serial:/dev/ttyUSB0:fast",
+            "tcpout:bad host:5760",
+        ] {
+            let e = validate_address(bad).unwrap_err().to_string();
+            assert!(e.contains("link.address") && e.contains(bad), "{bad}: {e}");
+        }
+    }
+}

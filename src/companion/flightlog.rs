@@ -1,0 +1,137 @@
+//! The CSV flight log: one row per control step.
+
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::Path;
+
+use holdfast_core::control::{DpStep, Fallback};
+use holdfast_core::model::frames::Pose;
+use holdfast_core::model::vessel::State;
+
+pub const HEADER: &str = "t_s,mode,phase,target_x,target_y,target_psi,x_east,y_north,psi,\
+u,v,r,z1,z2,psi_err,tau_x,tau_y,tau_sf_x,tau_sf_y,tau_mc_x,tau_mc_y,pwm_steering,pwm_throttle,\
+z2_inf,lyapunov_v,mcc_on,fallback";
+
+/// One control step, as logged.
+pub struct Row<'a> {
+    pub t: f64,
+    pub mode: Option<u32>,
+    pub phase: &'a str,
+    pub target: &'a Pose,
+    pub pose: &'a Pose,
+    pub x: &'a State,
+    pub step: &'a DpStep,
+    pub pwm: (u16, u16),
+}
+
+pub struct FlightLog {
+    out: BufWriter<File>,
+}
+
+fn opt(v: Option<f64>) -> String {
+    v.map(|v| format!("{v:.6}")).unwrap_or_default()
+}
+
+impl FlightLog {
+    pub fn create(path: &Path) -> std::io::Result<Self> {
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir)?;
+        }
+        let mut out = BufWriter::new(File::create(path)?);
+        writeln!(out, "{HEADER}")?;
+        Ok(FlightLog { out })
+    }
+
+    pub fn write(&mut self, r: &Row) -> std::io::Result<()> {
+        let s = r.step;
+        let fallback = match s.fallback {
+            None => "",
+            Some(Fallback::NotConverging(_)) => "not_converging",
+            Some(Fallback::NonFiniteState) => "non_finite_state",
+        };
+        writeln!(
+            self.out,
+            "{:.3},{},{},{:.4},{:.4},{:.5},{:.4},{:.4},{:.5},{:.5},{:.5},{:.5},{:.4},{:.4},{:.5},\
+{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{},{},{},{},{},{}",
+            r.t,
+            r.mode.map(|m| m.to_string()).unwrap_or_default(),
+            r.phase,
+            r.target.x,
+            r.target.y,
+            r.target.psi,
+            r.pose.x,
+            r.pose.y,
+            r.pose.psi,
+            r.x[0],
+            r.x[1],
+            r.x[2],
+            r.x[3],
+            r.x[4],
+            r.x[5],
+            s.tau[0],
+            s.tau[1],
+            s.tau_sf[0],
+            s.tau_sf[1],
+            s.tau_mc[0],
+            s.tau_mc[1],
+            r.pwm.0,
+            r.pwm.1,
+            opt(s.z2_inf),
+            opt(s.lyapunov_v),
+            s.mcc_on as u8,
+            fallback
+        )
+    }
+
+    pub fn flush(&mut self) -> std::io::Result<()> {
+        self.out.flush()
+    }
+}
+
+impl Drop for FlightLog {
+    fn drop(&mut self) {
+        let _ = self.out.flush();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use holdfast_core::control::PredictError;
+    use holdfast_core::model::vessel::Tau;
+
+    #[test]
+    fn rows_have_as_many_fields_as_the_header() {
+        let dir = std::env::temp_dir().join(format!("holdfast-flightlog-{}", std::process::id()));
+        let path = dir.join("log.csv");
+        let step = DpStep {
+            tau: Tau::new(0.1, -0.2),
+            tau_sf: Tau::zeros(),
+            tau_mc: Tau::zeros(),
+            z2_inf: Some(0.3),
+            lyapunov_v: None,
+            mcc_on: true,
+            fallback: Some(Fallback::NotConverging(PredictError::NonFinite)),
+        };
+        {
+            let mut log = FlightLog::create(&path).unwrap();
+            log.write(&Row {
+                t: 1.0,
+                mode: Some(0),
+                phase: "engaged",
+                target: &Pose::default(),
+                pose: &Pose::new(1.0, 2.0, 0.3),
+                x: &State::zeros(),
+                step: &step,
+                pwm: (1500, 1600),
+            })
+            .unwrap();
+        }
+        let text = std::fs::read_to_string(&path).unwrap();
+        let lines: Vec<_> = text.lines().collect();
+        assert_eq!(lines.len(), 2);
+        assert_eq!(lines[0].split(',').count(), lines[1].split(',').count());
+        assert!(lines[1].ends_with(",1,not_converging"), "{}", lines[1]);
+        std::fs::remove_dir_all(dir).ok();
+    }
+}

@@ -46,6 +46,9 @@ pub struct Frame {
     pub header: MavHeader,
     pub msg: Option<MavMessage>,
     pub target: (u8, u8),
+    /// A COMMAND_LONG / COMMAND_INT whose command id the dialect does not know: its id, so
+    /// it can still be answered UNSUPPORTED as ArduPilot does.
+    pub unknown_command: Option<u16>,
 }
 
 /// What link tasks tell the runtime.
@@ -75,7 +78,7 @@ fn decode(raw: &MAVLinkMessageRaw) -> Frame {
         sequence: raw.sequence(),
     };
     let msg = MavMessage::parse(raw.version(), raw.message_id(), raw.payload()).ok();
-    let target = msg
+    let mut target = msg
         .as_ref()
         .map(|m| {
             (
@@ -84,6 +87,15 @@ fn decode(raw: &MAVLinkMessageRaw) -> Frame {
             )
         })
         .unwrap_or((0, 0));
+    let mut unknown_command = None;
+    if msg.is_none() && matches!(raw.message_id(), 75 | 76) {
+        // COMMAND_INT and COMMAND_LONG both carry command (u16) at 28 and the targets at 30,
+        // 31; MAVLink 2 trims trailing zeros, so read past the end as zero.
+        let p = raw.payload();
+        let b = |i: usize| p.get(i).copied().unwrap_or(0);
+        unknown_command = Some(u16::from_le_bytes([b(28), b(29)]));
+        target = (b(30), b(31));
+    }
     Frame {
         raw: Arc::new(match raw {
             MAVLinkMessageRaw::V1(m) => m.raw_bytes().to_vec(),
@@ -92,6 +104,7 @@ fn decode(raw: &MAVLinkMessageRaw) -> Frame {
         header,
         msg,
         target,
+        unknown_command,
     }
 }
 

@@ -10,8 +10,8 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use holdfast_core::ConfigError;
-use mavlink::dialects::ardupilotmega::MavMessage;
-use mavlink::{MavHeader, MavlinkVersion};
+use mavlink::dialects::ardupilotmega::{MavCmd, MavMessage, MavResult, COMMAND_ACK_DATA};
+use mavlink::{MavHeader, MavlinkVersion, Message};
 use thiserror::Error;
 use tokio::net::{TcpListener, UdpSocket};
 use tokio::sync::{mpsc, oneshot, watch};
@@ -339,6 +339,29 @@ impl Runner {
         Arc::new(buf)
     }
 
+    /// COMMAND_ACK UNSUPPORTED for a command id the dialect's `MavCmd` cannot represent:
+    /// encode with a placeholder command, patch the id in and recompute the CRC.
+    fn unsupported_ack(&mut self, command: u16, to: &MavHeader) -> Arc<Vec<u8>> {
+        let msg = MavMessage::COMMAND_ACK(COMMAND_ACK_DATA {
+            command: MavCmd::MAV_CMD_NAV_WAYPOINT,
+            result: MavResult::MAV_RESULT_UNSUPPORTED,
+            progress: 0,
+            result_param2: 0,
+            target_system: u8::try_from(to.system_id).unwrap_or(0),
+            target_component: to.component_id,
+        });
+        let bytes = self.encode(&msg);
+        let mut b = (*bytes).clone();
+        // MAVLink 2: 10 header bytes, payload (command first), 2 CRC bytes.
+        let len = b[1] as usize;
+        if b.len() >= 12 + len && len >= 2 {
+            b[10..12].copy_from_slice(&command.to_le_bytes());
+            let crc = mavlink::calculate_crc(&b[1..10 + len], MavMessage::extra_crc(77));
+            b[10 + len..12 + len].copy_from_slice(&crc.to_le_bytes());
+        }
+        Arc::new(b)
+    }
+
     fn send_all(&mut self, out: &mut Vec<Outgoing>) {
         for o in out.drain(..) {
             let bytes = self.encode(&o.msg);
@@ -394,6 +417,9 @@ impl Runner {
                 if local {
                     if let Some(msg) = frame.msg.as_ref() {
                         self.vehicle.handle(id, &frame.header, msg, &mut out);
+                    } else if let Some(cmd) = frame.unknown_command {
+                        let ack = self.unsupported_ack(cmd, &frame.header);
+                        self.push(id, &ack);
                     }
                 }
             }

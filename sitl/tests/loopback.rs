@@ -589,3 +589,52 @@ async fn loiter_holds_near_the_stopping_point_against_a_current() {
     assert!(worst_late < 6.0, "loiter drifted {worst_late} m");
     sitl.shutdown().await;
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn unknown_command_id_is_answered_unsupported() {
+    use mavlink::Message;
+    let sitl = spawn(quiet_config(20.0)).await;
+    let s = tokio::net::TcpStream::connect(sitl.tcp_addr().unwrap())
+        .await
+        .unwrap();
+    let (rd, mut wr) = s.into_split();
+    // A COMMAND_LONG with command id 65000, which MavCmd cannot represent.
+    let msg = MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+        command: MavCmd::MAV_CMD_NAV_WAYPOINT,
+        target_system: 1,
+        target_component: 1,
+        ..Default::default()
+    });
+    let h = mavlink::MavHeader {
+        system_id: 255,
+        component_id: 190,
+        sequence: 0,
+    };
+    let mut b = Vec::new();
+    mavlink::write_versioned_msg(&mut b, MavlinkVersion::V2, h, &msg).unwrap();
+    let len = b[1] as usize;
+    b[10 + 28..10 + 30].copy_from_slice(&65000u16.to_le_bytes());
+    let crc = mavlink::calculate_crc(&b[1..10 + len], MavMessage::extra_crc(76));
+    b[10 + len..12 + len].copy_from_slice(&crc.to_le_bytes());
+    tokio::io::AsyncWriteExt::write_all(&mut wr, &b)
+        .await
+        .unwrap();
+    let mut r = mavlink::AsyncMavlinkReader::new(rd);
+    let found = tokio::time::timeout(WALL_TIMEOUT, async {
+        loop {
+            let raw = r.read_any_raw_message::<MavMessage>().await.unwrap();
+            if raw.message_id() == 77 {
+                let p = raw.payload();
+                let g = |i: usize| p.get(i).copied().unwrap_or(0);
+                break (u16::from_le_bytes([g(0), g(1)]), g(2), g(8), g(9));
+            }
+        }
+    })
+    .await
+    .expect("COMMAND_ACK for the unknown command");
+    assert_eq!(
+        found,
+        (65000, MavResult::MAV_RESULT_UNSUPPORTED as u8, 255, 190)
+    );
+    sitl.shutdown().await;
+}

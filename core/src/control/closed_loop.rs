@@ -54,7 +54,11 @@ impl ClosedLoop {
 
     #[inline]
     fn body_force(&self, x: &State) -> Vector2<f64> {
-        self.disturbance.body_force(x[ix::PSI])
+        if self.disturbance.is_zero() {
+            Vector2::zeros()
+        } else {
+            self.disturbance.body_force(x[ix::PSI])
+        }
     }
 
     /// `x_dot` for an arbitrary command (used by the MCC for eq 20 and by plants).

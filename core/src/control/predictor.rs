@@ -87,10 +87,10 @@ impl Predictor {
         (self.params.horizon / self.params.dt).ceil() as usize
     }
 
+    /// One RK4 step from `x`, with `k1 = f_cl(x)` already known.
     #[inline]
-    fn rk4(&self, x: &State) -> State {
+    fn rk4(&self, x: &State, k1: State) -> State {
         let h = self.params.dt;
-        let k1 = self.cl.f_cl(x);
         let k2 = self.cl.f_cl(&(x + k1 * (0.5 * h)));
         let k3 = self.cl.f_cl(&(x + k2 * (0.5 * h)));
         let k4 = self.cl.f_cl(&(x + k3 * h));
@@ -100,9 +100,13 @@ impl Predictor {
     /// One RK4 step of `x` and of the sensitivities `S = dx/dx0 * D` along the columns of
     /// some directions `D`: the variational equation `S_dot = J_cl(x) S` at the same stages.
     #[inline]
-    fn rk4_sens<const C: usize>(&self, x: &State, s: &SMatrix<f64, 6, C>) -> (State, SMatrix<f64, 6, C>) {
+    fn rk4_sens<const C: usize>(
+        &self,
+        x: &State,
+        (k1, j1): (State, Mat6),
+        s: &SMatrix<f64, 6, C>,
+    ) -> (State, SMatrix<f64, 6, C>) {
         let h = self.params.dt;
-        let (k1, j1) = self.cl.f_cl_jac(x);
         let s1 = j1 * s;
         let (k2, j2) = self.cl.f_cl_jac(&(x + k1 * (0.5 * h)));
         let s2 = j2 * (s + s1 * (0.5 * h));
@@ -116,14 +120,16 @@ impl Predictor {
         )
     }
 
-    /// Whether the run may stop at `x` (with `xd = f_cl(x)` and Jacobian `j`): the regulated
-    /// rates have settled, the command is unsaturated, and `z2` is not drifting. Returns the tail.
+    /// Whether the regulated rates `x5_dot` have settled and the command is unsaturated at `x`.
+    #[inline]
+    fn settled(&self, x: &State, xd: &State) -> bool {
+        x5_of(xd).amax() < self.params.tol && self.cl.unsaturated(x)
+    }
+
+    /// At a settled `x` (with `xd = f_cl(x)` and Jacobian `j`), the tail, or the drift of `z2`
+    /// if the equilibrium is not fixed.
     fn try_tail(&self, x: &State, xd: &State, j: &Mat6) -> Option<Result<Tail, f64>> {
         let x5d = x5_of(xd);
-        let residual = x5d.amax();
-        if residual >= self.params.tol || !self.cl.unsaturated(x) {
-            return None;
-        }
         let mut m = Mat5::zeros();
         let mut e = Row5::zeros();
         for (a, &ia) in X5.iter().enumerate() {
@@ -166,8 +172,13 @@ impl Predictor {
         let mut x = *x0;
         let mut residual = f64::INFINITY;
         for step in 0..=self.max_steps() {
-            let (xd, j) = self.cl.f_cl_jac(&x);
-            match self.try_tail(&x, &xd, &j) {
+            let xd = self.cl.f_cl(&x);
+            let stop = if self.settled(&x, &xd) {
+                Some(self.try_tail(&x, &xd, &self.cl.f_cl_jac(&x).1))
+            } else {
+                None
+            };
+            match stop.flatten() {
                 Some(Ok(tail)) => {
                     let z2_inf = tail.value(&x, &xd);
                     return Ok((
@@ -186,7 +197,7 @@ impl Predictor {
             if step == self.max_steps() {
                 break;
             }
-            x = self.rk4(&x);
+            x = self.rk4(&x, xd);
             if let Some(e) = self.diverged(&x, step + 1) {
                 return Err(e);
             }
@@ -207,7 +218,7 @@ impl Predictor {
     fn run_fixed(&self, x0: &State, steps: usize, tail: &Tail) -> f64 {
         let mut x = *x0;
         for _ in 0..steps {
-            x = self.rk4(&x);
+            x = self.rk4(&x, self.cl.f_cl(&x));
         }
         tail.value(&x, &self.cl.f_cl(&x))
     }
@@ -246,7 +257,12 @@ impl Predictor {
         let mut residual = f64::INFINITY;
         for step in 0..=self.max_steps() {
             let (xd, j) = self.cl.f_cl_jac(&x);
-            match self.try_tail(&x, &xd, &j) {
+            let stop = if self.settled(&x, &xd) {
+                self.try_tail(&x, &xd, &j)
+            } else {
+                None
+            };
+            match stop {
                 Some(Ok(tail)) => {
                     let z2_inf = tail.value(&x, &xd);
                     // d z2_inf / dx(T) = e_z2 - c^T J5(x(T)).
@@ -271,7 +287,7 @@ impl Predictor {
             if step == self.max_steps() {
                 break;
             }
-            (x, s) = self.rk4_sens(&x, &s);
+            (x, s) = self.rk4_sens(&x, (xd, j), &s);
             if let Some(e) = self.diverged(&x, step + 1) {
                 return Err(e);
             }

@@ -9,4 +9,5 @@
 pub mod companion;
 pub mod demo;
 pub mod logging;
+pub mod plots;
 pub mod simulate;

@@ -63,6 +63,9 @@ pub struct LinkConfig {
     pub telemetry_hz: f64,
     /// Rate (Hz) asked for RC_CHANNELS.
     pub rc_channels_hz: f64,
+    /// Rate (Hz) asked for the autopilot's HEARTBEAT on this link, so that an operator's mode
+    /// change is seen within a control step (ArduPilot streams HEARTBEAT at 1 Hz by default).
+    pub heartbeat_hz: f64,
     /// No HEARTBEAT from the autopilot for this long (s, autopilot time): the link is lost.
     pub timeout_s: f64,
     /// Wait between reconnection attempts (s, wall clock).
@@ -79,6 +82,7 @@ impl Default for LinkConfig {
             target_compid: 1,
             telemetry_hz: 10.0,
             rc_channels_hz: 5.0,
+            heartbeat_hz: 10.0,
             timeout_s: 3.0,
             reconnect_s: 1.0,
         }
@@ -256,6 +260,7 @@ impl CompanionConfig {
         }
         rate("link.telemetry_hz", self.link.telemetry_hz)?;
         rate("link.rc_channels_hz", self.link.rc_channels_hz)?;
+        rate("link.heartbeat_hz", self.link.heartbeat_hz)?;
         positive("link.timeout_s", self.link.timeout_s)?;
         positive("link.reconnect_s", self.link.reconnect_s)?;
         for (key, ch) in [

@@ -30,10 +30,11 @@ use super::messages as msg;
 use super::params::{self, Tunables, PARAMS};
 use super::telemetry::Telemetry;
 
-/// GLOBAL_POSITION_INT, ATTITUDE and RC_CHANNELS message ids.
+/// Message ids holdfast asks the autopilot to stream.
 const MSG_GLOBAL_POSITION_INT: u32 = 33;
 const MSG_ATTITUDE: u32 = 30;
 const MSG_RC_CHANNELS: u32 = 65;
+const MSG_HEARTBEAT: u32 = 0;
 /// Wall-clock period of the housekeeping tick.
 const TICK: Duration = Duration::from_millis(20);
 /// Override values remembered per channel for telling the pilot's sticks from holdfast's own
@@ -649,6 +650,7 @@ impl Companion {
             (MSG_GLOBAL_POSITION_INT, hz),
             (MSG_ATTITUDE, hz),
             (MSG_RC_CHANNELS, self.cfg.link.rc_channels_hz),
+            (MSG_HEARTBEAT, self.cfg.link.heartbeat_hz),
         ]
         .into_iter()
         .map(|(id, hz)| IntervalRequest {

@@ -128,7 +128,7 @@ impl Predictor {
 
     /// At a settled `x` (with `xd = f_cl(x)` and Jacobian `j`), the tail, or the drift of `z2`
     /// if the equilibrium is not fixed.
-    fn try_tail(&self, x: &State, xd: &State, j: &Mat6) -> Option<Result<Tail, f64>> {
+    fn try_tail(&self, xd: &State, j: &Mat6) -> Option<Result<Tail, f64>> {
         let x5d = x5_of(xd);
         let mut m = Mat5::zeros();
         let mut e = Row5::zeros();
@@ -174,7 +174,7 @@ impl Predictor {
         for step in 0..=self.max_steps() {
             let xd = self.cl.f_cl(&x);
             let stop = if self.settled(&x, &xd) {
-                Some(self.try_tail(&x, &xd, &self.cl.f_cl_jac(&x).1))
+                Some(self.try_tail(&xd, &self.cl.f_cl_jac(&x).1))
             } else {
                 None
             };
@@ -258,7 +258,7 @@ impl Predictor {
         for step in 0..=self.max_steps() {
             let (xd, j) = self.cl.f_cl_jac(&x);
             let stop = if self.settled(&x, &xd) {
-                self.try_tail(&x, &xd, &j)
+                self.try_tail(&xd, &j)
             } else {
                 None
             };

@@ -65,7 +65,7 @@ pub enum Event {
     },
     Frame {
         id: PeerId,
-        frame: Frame,
+        frame: Box<Frame>,
     },
 }
 
@@ -153,7 +153,7 @@ pub async fn tcp_server(listener: TcpListener, events: mpsc::Sender<Event>, ids:
             loop {
                 match reader.read_any_raw_message::<MavMessage>().await {
                     Ok(raw) => {
-                        let frame = decode(&raw);
+                        let frame = Box::new(decode(&raw));
                         if ev.send(Event::Frame { id, frame }).await.is_err() {
                             return;
                         }
@@ -215,7 +215,7 @@ pub async fn udp_server(socket: UdpSocket, events: mpsc::Sender<Event>, ids: Arc
         loop {
             match reader.read_any_raw_message::<MavMessage>() {
                 Ok(raw) => {
-                    let frame = decode(&raw);
+                    let frame = Box::new(decode(&raw));
                     if events.send(Event::Frame { id, frame }).await.is_err() {
                         return;
                     }

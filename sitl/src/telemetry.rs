@@ -337,6 +337,39 @@ mod tests {
         assert_eq!(out, vec![Stream::Heartbeat]);
     }
 
+    /// GLOBAL_POSITION_INT goes through the shared WGS84 frame: a known NED offset comes back
+    /// within degE7 quantisation (~1 cm), and NED velocity / heading keep their signs.
+    #[test]
+    fn global_position_uses_the_local_frame() {
+        let frame = LocalFrame::new(holdfast_core::model::GeoPoint::new(42.3555, -71.088, 0.0));
+        let a = Autopilot::new(Default::default());
+        let nav = Nav {
+            north: 1500.0,
+            east: -800.0,
+            v_north: 1.0,
+            v_east: -0.5,
+            yaw: 100f64.to_radians(),
+            yaw_rate: 0.0,
+            position_ok: true,
+        };
+        let snap = Snapshot {
+            time_us: 1_234_000,
+            autopilot: &a,
+            nav: &nav,
+            gps_fix: true,
+            frame: &frame,
+        };
+        let MavMessage::GLOBAL_POSITION_INT(g) = build(Stream::GlobalPositionInt, &snap) else {
+            panic!()
+        };
+        let back = frame.to_ned(&holdfast_core::model::GeoPoint::from_e7(g.lat, g.lon, 0));
+        assert!(
+            (back[0] - 1500.0).abs() < 0.02 && (back[1] + 800.0).abs() < 0.02,
+            "{back:?}"
+        );
+        assert_eq!((g.vx, g.vy, g.hdg, g.time_boot_ms), (100, -50, 10000, 1234));
+    }
+
     #[test]
     fn heartbeat_flags() {
         let mut a = Autopilot::new(Default::default());

@@ -115,7 +115,8 @@ impl Vehicle {
         (self.stall_until - self.physics.time()).max(0.0)
     }
 
-    /// A new peer: it gets its own stream schedule, plus HOME_POSITION and GPS_GLOBAL_ORIGIN.
+    /// A new peer: it gets its own stream schedule (HEARTBEAT at the next step), plus
+    /// HOME_POSITION and GPS_GLOBAL_ORIGIN at once.
     pub fn add_peer(&mut self, id: PeerId, out: &mut Vec<Outgoing>) {
         let now = self.time_us();
         self.peers.insert(id, Schedule::new(now, self.default_hz));
@@ -358,17 +359,15 @@ impl Vehicle {
                     Err(ModeRefusal::Failed) => MAV_RESULT_FAILED,
                 }
             }
-            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM => match p[0] {
-                x if x == 1.0 => {
-                    self.autopilot.set_armed(true);
+            // handle_command_component_arm_disarm: exactly 1 arms, exactly 0 disarms.
+            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM => {
+                if p[0] == 1.0 || p[0] == 0.0 {
+                    self.autopilot.set_armed(p[0] == 1.0);
                     MAV_RESULT_ACCEPTED
+                } else {
+                    MAV_RESULT_UNSUPPORTED
                 }
-                x if x == 0.0 => {
-                    self.autopilot.set_armed(false);
-                    MAV_RESULT_ACCEPTED
-                }
-                _ => MAV_RESULT_UNSUPPORTED,
-            },
+            }
             MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL => {
                 let (Some(id), Some(us)) = (finite_f32(p[0]), finite_f32(p[1])) else {
                     return MAV_RESULT_FAILED;

@@ -101,6 +101,7 @@ pub fn trajectory(path: &Path, title: &str, track: &[TrackPoint], goal: (f64, f6
         .map_err(err)?;
     chart
         .configure_series_labels()
+        .position(SeriesLabelPosition::UpperLeft)
         .background_style(WHITE.mix(0.8))
         .border_style(BLACK)
         .label_font((FAMILY, 14))

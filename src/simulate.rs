@@ -99,6 +99,9 @@ pub const CSV_HEADER: &str = "t,x,y,psi,u,v,r,tau_x,tau_y,z2_inf,lyapunov_v,mcc_
 /// Write the run as CSV with [`CSV_HEADER`] (empty `z2_inf`/`lyapunov_v` where the predictor
 /// did not converge).
 pub fn write_csv(path: &Path, run: &[Sample]) -> Result<()> {
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create directory {}", dir.display()))?;
+    }
     let file = std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
     let mut w = std::io::BufWriter::new(file);
     writeln!(w, "{CSV_HEADER}")?;

@@ -144,3 +144,29 @@ async fn truth_log_is_written() {
     assert!(rows[0].starts_with("0.100,"), "{}", rows[0]);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn latency_delays_packets_by_simulated_time() {
+    let mut c = quiet_config(20.0);
+    c.links.tcp_latency_ms = 2000.0;
+    let sitl = spawn(c).await;
+    let mut g = Gcs::tcp(sitl.tcp_addr().unwrap(), 255, 190).await;
+    g.heartbeat().await;
+    for _ in 0..5 {
+        let MavMessage::ATTITUDE(a) = g
+            .recv_match("ATTITUDE", |_, m| matches!(m, MavMessage::ATTITUDE(_)))
+            .await
+        else {
+            unreachable!()
+        };
+        // When it arrives, the simulation is at least the latency past the message's time.
+        let now_ms = sitl.truth().t * 1000.0;
+        let lag = now_ms - a.time_boot_ms as f64;
+        assert!(
+            lag >= 1900.0,
+            "ATTITUDE of {} ms arrived at {now_ms} ms",
+            a.time_boot_ms
+        );
+    }
+    sitl.shutdown().await;
+}

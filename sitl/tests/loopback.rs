@@ -638,3 +638,63 @@ async fn unknown_command_id_is_answered_unsupported() {
     );
     sitl.shutdown().await;
 }
+
+/// CRC-valid frames with random payloads for every message id of the dialect: whatever they
+/// decode to, the SITL keeps serving a well-behaved client.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn random_crc_valid_frames_do_not_crash() {
+    use mavlink::Message;
+    let sitl = spawn(quiet_config(20.0)).await;
+    let mut clean = Gcs::tcp(sitl.tcp_addr().unwrap(), 255, 190).await;
+    clean.heartbeat().await;
+    let mut fuzz = Gcs::tcp(sitl.tcp_addr().unwrap(), 77, 1).await;
+    let mut udp = Gcs::udp(sitl.udp_addr().unwrap(), 78, 1).await;
+    let mut x: u64 = 0x9E37_79B9_7F4A_7C15;
+    let mut rnd = move || {
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        x
+    };
+    let mut seq = 0u8;
+    for round in 0..4 {
+        let mut bytes = Vec::new();
+        for id in 0u32..400 {
+            if MavMessage::default_message_from_id(id).is_none() {
+                continue;
+            }
+            let len = (rnd() % 256) as usize;
+            let mut f = vec![
+                0xFD,
+                len as u8,
+                0,
+                0,
+                seq,
+                77,
+                1,
+                id as u8,
+                (id >> 8) as u8,
+                (id >> 16) as u8,
+            ];
+            seq = seq.wrapping_add(1);
+            f.extend((0..len).map(|_| rnd() as u8));
+            // Point most of them at us.
+            if len > 1 && round % 2 == 0 {
+                f[10] = 1;
+            }
+            let crc = mavlink::calculate_crc(&f[1..], MavMessage::extra_crc(id));
+            f.extend_from_slice(&crc.to_le_bytes());
+            bytes.extend_from_slice(&f);
+            if round == 3 {
+                udp.send_raw(&f).await;
+            }
+        }
+        fuzz.send_raw(&bytes).await;
+    }
+    // Still alive and answering the clean ground station.
+    clean.drain();
+    clean.heartbeat().await;
+    assert_eq!(clean.set_mode(4).await, MavResult::MAV_RESULT_ACCEPTED);
+    assert_eq!(clean.set_mode(0).await, MavResult::MAV_RESULT_ACCEPTED);
+    sitl.shutdown().await;
+}

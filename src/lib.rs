@@ -8,6 +8,7 @@
 
 pub mod companion;
 pub mod demo;
+pub mod gcs;
 pub mod logging;
 pub mod plots;
 pub mod simulate;

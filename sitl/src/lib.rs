@@ -1,23 +1,38 @@
 //! holdfast-sitl: the paper's vessel behind the MAVLink face of ArduPilot Rover (boat frame).
-#![allow(deprecated)] // SET_MODE and REQUEST_DATA_STREAM are deprecated but ArduPilot and GCSs still use them.
 //!
 //! - [`physics`]: the truth model (pure, steppable without clock or socket).
 //! - [`autopilot`]: modes, arming, pilot input, boat LOITER (pure state machine).
 //! - [`vehicle`]: the MAVLink behaviour (commands, parameters, telemetry streams), pure.
 //! - [`links`] and [`runtime`]: TCP/UDP servers, routing, fault injection and the clock;
 //!   [`Sitl::spawn`] runs it all on the caller's tokio runtime.
+//!
+//! ```no_run
+//! # async fn demo() -> Result<(), holdfast_sitl::SitlError> {
+//! let mut cfg = holdfast_sitl::SitlConfig::for_tests(); // loopback, OS-chosen ports
+//! cfg.sim.speedup = 20.0;
+//! cfg.disturbance.force_n = 10.0;
+//! let sitl = holdfast_sitl::Sitl::spawn(cfg).await?;
+//! let tcp = sitl.tcp_addr().expect("TCP enabled"); // connect the companion here
+//! let truth = sitl.truth(); // simulated time, pose, velocities, tau
+//! # let _ = (tcp, truth);
+//! sitl.shutdown().await;
+//! # Ok(())
+//! # }
+//! ```
+
+// SET_MODE and REQUEST_DATA_STREAM are deprecated but ArduPilot and ground stations use them.
+#![allow(deprecated)]
 
 pub mod autopilot;
 pub mod config;
 pub mod links;
+pub mod params;
 pub mod physics;
 pub mod rng;
 pub mod runtime;
-
-pub use config::SitlConfig;
-pub mod params;
 pub mod telemetry;
 pub mod vehicle;
 
+pub use config::SitlConfig;
 pub use runtime::{Sitl, SitlError, SitlHandle};
 pub use vehicle::Vehicle;

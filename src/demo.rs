@@ -182,7 +182,7 @@ async fn record(
     let mut out = Vec::new();
     let mut next = 0.0;
     loop {
-        let t = w.borrow_and_update().clone();
+        let t = *w.borrow_and_update();
         if t.t >= next {
             out.push(TrackPoint { t: t.t, x: t.eta[0], y: t.eta[1], psi: t.eta[2] });
             next = t.t + 0.1;

@@ -61,7 +61,11 @@ fn setup_msgs() -> Vec<MavMessage> {
         cmd(MavCmd::MAV_CMD_DO_SET_MODE, 1.0, 5.0),
     ];
     for s in Stream::ALL {
-        v.push(cmd(MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL, s.id() as f32, 100_000.0));
+        v.push(cmd(
+            MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+            s.id() as f32,
+            100_000.0,
+        ));
     }
     v
 }
@@ -103,7 +107,9 @@ async fn full_stack() -> (f64, f64) {
     let mut c = config();
     c.sim.speedup = 0.0;
     let sitl = Sitl::spawn(c).await.unwrap();
-    let stream = tokio::net::TcpStream::connect(sitl.tcp_addr().unwrap()).await.unwrap();
+    let stream = tokio::net::TcpStream::connect(sitl.tcp_addr().unwrap())
+        .await
+        .unwrap();
     let (rd, mut wr) = stream.into_split();
     let mut bytes = Vec::new();
     for (i, m) in setup_msgs().iter().enumerate() {
@@ -113,7 +119,9 @@ async fn full_stack() -> (f64, f64) {
         };
         mavlink::write_versioned_msg(&mut bytes, MavlinkVersion::V2, h, m).unwrap();
     }
-    tokio::io::AsyncWriteExt::write_all(&mut wr, &bytes).await.unwrap();
+    tokio::io::AsyncWriteExt::write_all(&mut wr, &bytes)
+        .await
+        .unwrap();
     let counter = tokio::spawn(async move {
         let mut r = mavlink::AsyncMavlinkReader::new(rd);
         let mut n = 0u64;
@@ -143,12 +151,16 @@ fn main() {
     let p = physics_only();
     println!("physics only (no MAVLink):            {p:>12.0} x real time");
     let (v, rate) = vehicle_with_streams();
-    println!("vehicle + 11 streams at 10 Hz, no I/O: {v:>12.0} x real time ({rate:.0} msgs/s encoded)");
+    println!(
+        "vehicle + 11 streams at 10 Hz, no I/O: {v:>12.0} x real time ({rate:.0} msgs/s encoded)"
+    );
     let rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .enable_all()
         .build()
         .unwrap();
     let (f, rate) = rt.block_on(full_stack());
-    println!("full SITL, TCP client, 10 Hz streams:  {f:>12.0} x real time ({rate:.0} msgs/s received)");
+    println!(
+        "full SITL, TCP client, 10 Hz streams:  {f:>12.0} x real time ({rate:.0} msgs/s received)"
+    );
 }

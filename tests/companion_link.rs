@@ -1,0 +1,73 @@
+//! The link: holdfast over UDP (udpout) to the SITL's UDP server, and a lost link (the
+//! autopilot goes away and comes back on the same port): holdfast lets go, reconnects, and puts
+//! the boat it finds in MANUAL into HOLD.
+
+mod companion_support;
+
+use companion_support::*;
+use holdfast::companion::spawn;
+use mavlink::dialects::ardupilotmega::*;
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn engages_over_udpout() {
+    let mut c = sitl_config(5.0);
+    c.links.udp = "127.0.0.1:0".into();
+    let sitl = spawn_sitl(c).await;
+    let mut cfg = holdfast_config(&sitl);
+    cfg.link.address = format!("udpout:{}", sitl.udp_addr().unwrap());
+    let holdfast = spawn(cfg).unwrap();
+    let mut g = Gcs::connect(sitl.tcp_addr().unwrap()).await;
+    arm_and_drive(&mut g, &sitl, 1500, 1700, 3.0).await;
+    wait_for(&sitl, "holdfast hears the autopilot", 10.0, || {
+        holdfast.status().connected
+    })
+    .await;
+    assert_eq!(g.set_mode(HOLD).await, MavResult::MAV_RESULT_ACCEPTED);
+    g.wait_mode(MANUAL).await;
+    g.wait_text("engaged").await;
+    until_sim(&sitl, sitl.truth().t + 3.0).await;
+    assert!(holdfast.status().steps > 10);
+    holdfast.stop().await.unwrap();
+    g.wait_mode(HOLD).await;
+    sitl.shutdown().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn lost_link_lets_go_reconnects_and_commands_hold() {
+    let sitl = spawn_sitl(sitl_config(5.0)).await;
+    let addr = sitl.tcp_addr().unwrap();
+    let holdfast = spawn(holdfast_config(&sitl)).unwrap();
+    let mut g = Gcs::connect(addr).await;
+    arm_and_drive(&mut g, &sitl, 1500, 1700, 3.0).await;
+    assert_eq!(g.set_mode(HOLD).await, MavResult::MAV_RESULT_ACCEPTED);
+    g.wait_text("engaged").await;
+    drop(g);
+    sitl.shutdown().await;
+    let mut w = holdfast.watch();
+    tokio::time::timeout(
+        WALL_TIMEOUT,
+        w.wait_for(|s| !s.connected && s.phase == "idle"),
+    )
+    .await
+    .expect("holdfast notices the lost link")
+    .unwrap();
+    assert!(holdfast.status().pwm.is_none());
+    // The autopilot comes back on the same port (rebooted: disarmed, MANUAL).
+    let mut c = sitl_config(5.0);
+    c.links.tcp = addr.to_string();
+    let sitl = spawn_sitl(c).await;
+    let mut g = Gcs::connect(addr).await;
+    tokio::time::timeout(
+        WALL_TIMEOUT,
+        w.wait_for(|s| s.connected && s.reconnects >= 1),
+    )
+    .await
+    .expect("holdfast reconnects")
+    .unwrap();
+    // holdfast let go with the boat in MANUAL: it puts it in HOLD, and does not engage on it.
+    g.wait_mode(HOLD).await;
+    until_sim(&sitl, sitl.truth().t + 2.0).await;
+    assert_eq!(holdfast.status().phase, "idle");
+    holdfast.stop().await.unwrap();
+    sitl.shutdown().await;
+}

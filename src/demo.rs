@@ -12,7 +12,7 @@ use holdfast_sitl::{Sitl, SitlConfig, SitlHandle};
 use mavlink::dialects::ardupilotmega::MavResult;
 
 use crate::companion::{self, CompanionConfig};
-use crate::gcs::{Gcs, HOLD, MANUAL};
+use crate::gcs::{Gcs, HOLD, LOITER, MANUAL};
 use crate::plots::{self, TrackPoint};
 
 /// The embedded defaults: the repository's `config/sitl.toml` and `config/holdfast.toml`.
@@ -91,42 +91,106 @@ pub fn run(args: DemoArgs) -> Result<()> {
     Ok(())
 }
 
-/// Run the demo on the current tokio runtime.
-pub async fn demo(args: &DemoArgs) -> Result<DemoReport> {
+/// Who keeps the boat in place once the operator presses the button.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Keeper {
+    /// The operator presses HOLD and holdfast takes over.
+    Holdfast,
+    /// The operator presses LOITER: the SITL's imitation of ArduPilot's boat loiter, no holdfast.
+    Loiter,
+}
+
+/// A scripted session: drive away in MANUAL, press the button, keep station.
+#[derive(Debug, Clone, Copy)]
+pub struct Session {
+    pub keeper: Keeper,
+    pub speedup: f64,
+    pub seed: u64,
+    /// Steady force (N) and the direction it comes from (deg from north).
+    pub wind_n: f64,
+    pub wind_from_deg: f64,
+    pub gust_std_n: f64,
+    /// Seconds of driving (steering, throttle PWM) before the press.
+    pub drive_s: f64,
+    pub drive_pwm: (u16, u16),
+    /// Simulated seconds after the press.
+    pub hold_s: f64,
+}
+
+impl Session {
+    pub fn demo(args: &DemoArgs) -> Self {
+        Session {
+            keeper: Keeper::Holdfast,
+            speedup: args.speedup,
+            seed: args.seed,
+            wind_n: args.wind,
+            wind_from_deg: 45.0,
+            gust_std_n: 0.0,
+            drive_s: 12.0,
+            drive_pwm: (1620, 1800),
+            hold_s: args.hold_seconds,
+        }
+    }
+}
+
+/// The truth track of a session, the press time and the pose to keep, all in the SITL's
+/// paper frame (the holdfast target for [`Keeper::Holdfast`], the pose at the press for LOITER).
+#[derive(Debug, Clone)]
+pub struct SessionRun {
+    pub track: Vec<TrackPoint>,
+    pub t_press: f64,
+    pub target: Target,
+}
+
+/// Run a session on the current tokio runtime: SITL, (holdfast), operator, all over loopback.
+pub async fn run_session(s: &Session) -> Result<SessionRun> {
     let mut sitl_cfg = SitlConfig::from_toml(SITL_TOML).context("embedded config/sitl.toml")?;
-    sitl_cfg.sim.speedup = args.speedup;
-    sitl_cfg.sim.seed = args.seed;
+    sitl_cfg.sim.speedup = s.speedup;
+    sitl_cfg.sim.seed = s.seed;
     sitl_cfg.links.tcp = "127.0.0.1:0".into();
     sitl_cfg.links.udp = String::new();
-    sitl_cfg.disturbance.force_n = args.wind;
-    sitl_cfg.disturbance.from_deg = 45.0;
+    sitl_cfg.disturbance.force_n = s.wind_n;
+    sitl_cfg.disturbance.from_deg = s.wind_from_deg;
+    sitl_cfg.disturbance.gust_std_n = s.gust_std_n;
     let home = sitl_cfg.home();
     let sitl = Sitl::spawn(sitl_cfg).await.context("starting holdfast-sitl")?;
     let addr = sitl.tcp_addr().context("SITL has no TCP port")?;
-    tracing::info!(%addr, speedup = args.speedup, "SITL up");
+    tracing::info!(%addr, speedup = s.speedup, keeper = ?s.keeper, "SITL up");
 
-    let mut hf_cfg = CompanionConfig::from_toml(HOLDFAST_TOML).context("embedded config/holdfast.toml")?;
-    hf_cfg.link.address = format!("tcpout:{addr}");
-    let holdfast = companion::spawn(hf_cfg)?;
-
+    let holdfast = match s.keeper {
+        Keeper::Holdfast => {
+            let mut hf_cfg = CompanionConfig::from_toml(HOLDFAST_TOML).context("embedded config/holdfast.toml")?;
+            hf_cfg.link.address = format!("tcpout:{addr}");
+            Some(companion::spawn(hf_cfg)?)
+        }
+        Keeper::Loiter => None,
+    };
     let (stop_rec, stopped) = tokio::sync::oneshot::channel();
     let recorder = tokio::spawn(record(sitl.truth_watch(), stopped));
-    let result = operate(&sitl, &holdfast, args, home).await;
+    let result = operate(&sitl, holdfast.as_ref(), s, home).await;
     let _ = stop_rec.send(());
     let track = recorder.await.context("truth recorder")?;
-    let _ = holdfast.stop().await;
+    if let Some(h) = holdfast {
+        let _ = h.stop().await;
+    }
     sitl.shutdown().await;
     let (t_press, target) = result?;
-    report(args, &track, t_press, target)
+    Ok(SessionRun { track, t_press, target })
+}
+
+/// Run the demo on the current tokio runtime.
+pub async fn demo(args: &DemoArgs) -> Result<DemoReport> {
+    let run = run_session(&Session::demo(args)).await?;
+    report(args, &run.track, run.t_press, run.target)
 }
 
 /// The target in the SITL's paper frame: (X east, Y north, psi).
-type Target = (f64, f64, f64);
+pub type Target = (f64, f64, f64);
 
 async fn operate(
     sitl: &SitlHandle,
-    holdfast: &companion::CompanionHandle,
-    args: &DemoArgs,
+    holdfast: Option<&companion::CompanionHandle>,
+    s: &Session,
     home: holdfast_core::model::GeoPoint,
 ) -> Result<(f64, Target)> {
     let mut g = Gcs::connect(sitl.tcp_addr().context("no TCP")?).await?;
@@ -136,14 +200,23 @@ async fn operate(
         bail!("MANUAL refused");
     }
     tracing::info!("operator: driving away in MANUAL");
-    let t_end = sitl.truth().t + 12.0;
+    let t_end = sitl.truth().t + s.drive_s;
     while sitl.truth().t < t_end {
-        g.rc_override(1620, 1800).await?;
+        g.rc_override(s.drive_pwm.0, s.drive_pwm.1).await?;
         until_sim(sitl, sitl.truth().t + 0.2).await?;
         g.drain();
     }
     g.rc_override(0, 0).await?;
     let t_press = sitl.truth().t;
+    let Some(holdfast) = holdfast else {
+        tracing::info!(t = t_press, "operator: pressing LOITER");
+        let pose = sitl.truth().eta;
+        if g.set_mode(LOITER).await? != MavResult::MAV_RESULT_ACCEPTED {
+            bail!("LOITER refused");
+        }
+        until_sim(sitl, t_press + s.hold_s).await?;
+        return Ok((t_press, (pose[0], pose[1], pose[2])));
+    };
     tracing::info!(t = t_press, "operator: pressing HOLD");
     if g.set_mode(HOLD).await? != MavResult::MAV_RESULT_ACCEPTED {
         bail!("HOLD refused");
@@ -153,9 +226,9 @@ async fn operate(
     let geo = status.target_geo.context("holdfast engaged without a target")?;
     let psi = status.target.context("no target pose")?.psi;
     let ned = LocalFrame::new(home).to_ned(&holdfast_core::model::GeoPoint::new(geo.lat_deg, geo.lon_deg, home.alt_m));
-    until_sim(sitl, t_press + args.hold_seconds).await?;
+    until_sim(sitl, t_press + s.hold_s).await?;
     g.drain();
-    if !g.saw_text("engaged") || holdfast.status().phase != "engaged" {
+    if holdfast.status().phase != "engaged" {
         bail!("holdfast is no longer engaged: {:?}", holdfast.status().phase);
     }
     Ok((t_press, (ned[1], ned[0], psi)))

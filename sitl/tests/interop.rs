@@ -1,6 +1,8 @@
-//! pymavlink interoperability: `interop/gcs_basic.py` (a ground station, sysid 255) against
-//! the real `holdfast-sitl` binary over TCP. Needs the venv made by `scripts/python-env.sh`;
-//! without it this test FAILS (it does not skip), saying what to run.
+//! Interoperability with real MAVLink ground-station software against the `holdfast-sitl`
+//! binary over TCP: `interop/gcs_basic.py` (pymavlink, sysid 255) runs the whole acceptance
+//! flow, and MAVProxy connects, detects the Rover, fetches every parameter and arms. Needs the
+//! venv made by `scripts/python-env.sh`; without it these tests FAIL (they do not skip),
+//! saying what to run.
 
 use std::io::{BufRead, BufReader};
 use std::path::PathBuf;
@@ -40,12 +42,11 @@ fn venv_python() -> PathBuf {
     py
 }
 
-#[test]
-fn pymavlink_ground_station_flow() {
-    let py = venv_python();
+/// Start the binary on a free TCP port; returns the process and `host:port`.
+fn start_sitl(speedup: &str) -> (Kill, String) {
     let mut sitl = Kill(
         Command::new(env!("CARGO_BIN_EXE_holdfast-sitl"))
-            .args(["--tcp", "127.0.0.1:0", "--udp", "", "--speedup", "10"])
+            .args(["--tcp", "127.0.0.1:0", "--udp", "", "--speedup", speedup])
             .args([
                 "--set",
                 "sensors.gps_noise_m=0",
@@ -66,6 +67,77 @@ fn pymavlink_ground_station_flow() {
         .find_map(|w| w.strip_prefix("tcp="))
         .unwrap_or_else(|| panic!("no tcp address in {line:?}"))
         .to_string();
+    (sitl, tcp)
+}
+
+#[test]
+fn mavproxy_detects_rover_fetches_parameters_and_arms() {
+    let py = venv_python();
+    let mavproxy = py.with_file_name("mavproxy.py");
+    assert!(
+        mavproxy.exists(),
+        "{} is missing: run scripts/python-env.sh",
+        mavproxy.display()
+    );
+    let (_sitl, tcp) = start_sitl("1");
+    // MAVProxy writes mav.tlog and mav.parm to its working directory.
+    let dir = std::env::temp_dir().join(format!("holdfast-mavproxy-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let mut child = Kill(
+        Command::new(&py)
+            .arg(&mavproxy)
+            .arg(format!("--master=tcp:{tcp}"))
+            .args(["--non-interactive", "--cmd=arm throttle"])
+            .current_dir(&dir)
+            .stdin(Stdio::null())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("start mavproxy"),
+    );
+    let (tx, rx) = std::sync::mpsc::channel();
+    let out = child.0.stdout.take().unwrap();
+    std::thread::spawn(move || {
+        for line in BufReader::new(out).lines() {
+            let Ok(line) = line else { break };
+            if tx.send(line).is_err() {
+                break;
+            }
+        }
+    });
+    let want_params = format!(
+        "Received {} parameters",
+        holdfast_sitl::params::PARAMS.len()
+    );
+    let mut seen = Vec::new();
+    let (mut detected, mut params, mut armed) = (false, false, false);
+    let deadline = Instant::now() + Duration::from_secs(120);
+    while !(detected && params && armed) {
+        let left = deadline.saturating_duration_since(Instant::now());
+        let Ok(line) = rx.recv_timeout(left) else {
+            panic!(
+                "MAVProxy did not finish start-up; output:\n{}",
+                seen.join("\n")
+            );
+        };
+        detected |= line.contains("Detected vehicle 1:1");
+        params |= line.contains(&want_params);
+        armed |= line.trim() == "ARMED";
+        seen.push(line);
+    }
+    let text = seen.join("\n");
+    assert!(
+        text.contains("Mode MANUAL"),
+        "MAVProxy did not see Rover MANUAL:\n{text}"
+    );
+    drop(child);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn pymavlink_ground_station_flow() {
+    let py = venv_python();
+    let (_sitl, tcp) = start_sitl("10");
     let script = workspace().join("sitl/tests/interop/gcs_basic.py");
     let mut child = Command::new(&py)
         .arg(&script)

@@ -822,7 +822,11 @@ impl Companion {
                 step,
                 pwm,
             };
-            if let Err(e) = log.write(&row) {
+            let flush = self.status.steps % 50 == 0;
+            if let Err(e) = log
+                .write(&row)
+                .and_then(|_| if flush { log.flush() } else { Ok(()) })
+            {
                 error!("flight log: {e}; logging stops");
                 self.log = None;
             }

@@ -43,7 +43,10 @@ pub async fn spawn_sitl(c: SitlConfig) -> SitlHandle {
 
 /// holdfast's default configuration pointed at the SITL.
 pub fn holdfast_config(sitl: &SitlHandle) -> CompanionConfig {
-    let mut c = CompanionConfig::default();
+    let mut c = match std::env::var("HOLDFAST_TEST_TOML") {
+        Ok(p) => CompanionConfig::load(std::path::Path::new(&p)).expect("HOLDFAST_TEST_TOML"),
+        Err(_) => CompanionConfig::default(),
+    };
     c.link.address = format!("tcpout:{}", sitl.tcp_addr().unwrap());
     c.link.reconnect_s = 0.2;
     if let Ok(p) = std::env::var("HOLDFAST_TEST_CSV") {

@@ -203,6 +203,11 @@ async fn telemetry_stall_stops_overriding_within_the_stale_limit() {
     })
     .await;
     let last_step = holdfast.status().last_step_t.unwrap();
+    eprintln!(
+        "stall: last step {:.3} s, released {:.3} s after the stall was requested",
+        last_step - t_stall,
+        t_released - t_stall
+    );
     // The last sample before the stall is at most one telemetry period before it; release
     // comes at most the stale limit after that sample, plus scheduling slack.
     assert!(

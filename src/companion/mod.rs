@@ -1,15 +1,15 @@
 //! The MAVLink companion (`holdfast run`): it holds position and heading with the paper's
 //! LQR + MCC when the autopilot is put in HOLD.
 //!
-//! - [`config`]: `holdfast.toml`.
-//! - [`link`]: the MAVLink connection.
-//! - [`clock`]: the autopilot's clock (`time_boot_ms`) as seen from here.
-//! - [`telemetry`]: the state estimate of eq (5) from GLOBAL_POSITION_INT and ATTITUDE.
-//! - [`engage`]: when holdfast takes and gives back control (pure state machine).
-//! - [`params`]: the parameter protocol for the tuning.
-//! - [`messages`]: the MAVLink messages it sends.
-//! - [`flightlog`]: the CSV flight log.
-//! - [`runner`]: the loop; [`spawn`] and [`run_until`] run it in-process.
+//! - [`config`] — `holdfast.toml`.
+//! - [`link`] — the MAVLink connection.
+//! - [`clock`] — the autopilot's clock (`time_boot_ms`) as seen from here.
+//! - [`telemetry`] — the state estimate of eq (5) from GLOBAL_POSITION_INT and ATTITUDE.
+//! - [`engage`] — when holdfast takes and gives back control (pure state machine).
+//! - [`params`] — the parameter protocol for the tuning.
+//! - [`messages`] — the MAVLink messages it sends.
+//! - [`flightlog`] — the CSV flight log.
+//! - [`runner`] — the loop; [`spawn`] and [`run_until`] run it in-process.
 //!
 //! In-process use (tests, `holdfast demo`):
 //!

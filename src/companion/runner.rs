@@ -351,10 +351,8 @@ impl Companion {
                 }
                 self.maybe_step(wall);
             }
-            MavMessage::SYSTEM_TIME(t) if from_ap => {
-                if t.time_boot_ms > 0 {
-                    self.clock.observe(wall, t.time_boot_ms as f64 * 1e-3);
-                }
+            MavMessage::SYSTEM_TIME(t) if from_ap && t.time_boot_ms > 0 => {
+                self.clock.observe(wall, t.time_boot_ms as f64 * 1e-3);
             }
             MavMessage::RC_CHANNELS(rc) if from_ap => {
                 self.clock.observe(wall, rc.time_boot_ms as f64 * 1e-3);
@@ -838,9 +836,23 @@ impl Companion {
         self.event(wall, Event::Tick);
         let now = self.now(wall);
         if self.sm.controlling().is_some() && !self.tel.fresh(now, self.stale_limit()) {
+            let limit = self.stale_limit();
             let age = self.tel.age(now).unwrap_or(f64::INFINITY);
-            info!("telemetry age {age:.2} s > {:.2} s", self.stale_limit());
-            self.event(wall, Event::Stale);
+            // Autopilot time is extrapolated from the wall clock here; a HEARTBEAT heard while
+            // the data was already going stale shows that the autopilot is running and
+            // sending, but not telemetry. Without one (the autopilot process or holdfast's own
+            // reader was not scheduled), wait for it, or for twice the limit.
+            let alive = match (self.tel.age(now), self.last_heartbeat) {
+                (Some(age), Some(hb)) => self
+                    .clock
+                    .wall_at(now - age + 0.8 * limit)
+                    .is_none_or(|w| hb >= w),
+                _ => true,
+            };
+            if alive || age > 2.0 * limit {
+                info!("telemetry age {age:.2} s > {limit:.2} s");
+                self.event(wall, Event::Stale);
+            }
         }
         if self.link_up {
             let silent = self

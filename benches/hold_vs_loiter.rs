@@ -13,7 +13,10 @@ const SETTLE_S: f64 = 40.0;
 const HOLD_S: f64 = 160.0;
 
 fn env<T: std::str::FromStr>(name: &str, default: T) -> T {
-    std::env::var(name).ok().and_then(|v| v.parse().ok()).unwrap_or(default)
+    std::env::var(name)
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(default)
 }
 
 struct Stats {
@@ -38,10 +41,18 @@ fn stats(run: &SessionRun) -> Stats {
         .collect();
     assert!(pts.len() > 100, "too few samples after settling");
     let n = pts.len() as f64;
-    let (mx, my) = pts.iter().fold((0.0, 0.0), |a, p| (a.0 + p.x / n, a.1 + p.y / n));
+    let (mx, my) = pts
+        .iter()
+        .fold((0.0, 0.0), |a, p| (a.0 + p.x / n, a.1 + p.y / n));
     Stats {
         p95_m: p95(pts.iter().map(|p| (p.x - tx).hypot(p.y - ty)).collect()),
-        rms_heading_deg: (pts.iter().map(|p| wrap_pi(p.psi - tpsi).powi(2)).sum::<f64>() / n).sqrt().to_degrees(),
+        rms_heading_deg: (pts
+            .iter()
+            .map(|p| wrap_pi(p.psi - tpsi).powi(2))
+            .sum::<f64>()
+            / n)
+            .sqrt()
+            .to_degrees(),
         offset_m: (mx - tx).hypot(my - ty),
         p95_spread_m: p95(pts.iter().map(|p| (p.x - mx).hypot(p.y - my)).collect()),
     }
@@ -56,12 +67,18 @@ fn main() -> anyhow::Result<()> {
     let wind_from: f64 = env("HOLDFAST_WIND_FROM_DEG", 45.0);
     let gust: f64 = env("HOLDFAST_GUST_N", 1.0);
     let speedup: f64 = env("HOLDFAST_SPEEDUP", 20.0);
-    let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build()?;
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()?;
     println!(
         "station keeping: wind {wind_n} N from {wind_from} deg, gusts {gust} N std, SITL GPS noise 0.2 m, compass 1 deg; \
          statistics over t_press + [{SETTLE_S}, {HOLD_S}] s"
     );
-    println!("{:>4} {:>9} {:>12} {:>16} {:>10} {:>14}", "seed", "keeper", "p95 err [m]", "RMS heading [deg]", "offset [m]", "p95 spread [m]");
+    println!(
+        "{:>4} {:>9} {:>12} {:>16} {:>10} {:>14}",
+        "seed", "keeper", "p95 err [m]", "RMS heading [deg]", "offset [m]", "p95 spread [m]"
+    );
     let mut all: Vec<(Keeper, Stats)> = Vec::new();
     for seed in 1..=seeds {
         for keeper in [Keeper::Holdfast, Keeper::Loiter] {
@@ -90,7 +107,11 @@ fn main() -> anyhow::Result<()> {
         }
     }
     for keeper in [Keeper::Holdfast, Keeper::Loiter] {
-        let v: Vec<&Stats> = all.iter().filter(|(k, _)| *k == keeper).map(|(_, s)| s).collect();
+        let v: Vec<&Stats> = all
+            .iter()
+            .filter(|(k, _)| *k == keeper)
+            .map(|(_, s)| s)
+            .collect();
         let n = v.len() as f64;
         println!(
             "mean {:>9} {:>12.2} {:>16.1} {:>10.2} {:>14.2}",

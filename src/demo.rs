@@ -69,9 +69,15 @@ pub fn run(args: DemoArgs) -> Result<()> {
         bail!("--speedup must be a positive number, got {}", args.speedup);
     }
     if !(args.hold_seconds.is_finite() && args.hold_seconds >= 10.0) {
-        bail!("--hold-seconds must be at least 10, got {}", args.hold_seconds);
+        bail!(
+            "--hold-seconds must be at least 10, got {}",
+            args.hold_seconds
+        );
     }
-    let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build()?;
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()?;
     let r = rt.block_on(demo(&args))?;
     println!(
         "HOLD pressed at t = {:.1} s; within 0.5 m / 5 deg for good {}; over the last {:.0} s: worst {:.2} m / {:.1} deg; final {:.2} m / {:.1} deg",
@@ -86,7 +92,11 @@ pub fn run(args: DemoArgs) -> Result<()> {
     println!("trajectory plot: {}", r.plot.display());
     println!("truth CSV: {}", r.csv.display());
     if r.settled_max.0 > 0.5 || r.settled_max.1 > 5.0 {
-        bail!("the hold was not achieved (worst settled error {:.2} m / {:.1} deg)", r.settled_max.0, r.settled_max.1);
+        bail!(
+            "the hold was not achieved (worst settled error {:.2} m / {:.1} deg)",
+            r.settled_max.0,
+            r.settled_max.1
+        );
     }
     Ok(())
 }
@@ -153,13 +163,16 @@ pub async fn run_session(s: &Session) -> Result<SessionRun> {
     sitl_cfg.disturbance.from_deg = s.wind_from_deg;
     sitl_cfg.disturbance.gust_std_n = s.gust_std_n;
     let home = sitl_cfg.home();
-    let sitl = Sitl::spawn(sitl_cfg).await.context("starting holdfast-sitl")?;
+    let sitl = Sitl::spawn(sitl_cfg)
+        .await
+        .context("starting holdfast-sitl")?;
     let addr = sitl.tcp_addr().context("SITL has no TCP port")?;
     tracing::info!(%addr, speedup = s.speedup, keeper = ?s.keeper, "SITL up");
 
     let holdfast = match s.keeper {
         Keeper::Holdfast => {
-            let mut hf_cfg = CompanionConfig::from_toml(HOLDFAST_TOML).context("embedded config/holdfast.toml")?;
+            let mut hf_cfg = CompanionConfig::from_toml(HOLDFAST_TOML)
+                .context("embedded config/holdfast.toml")?;
             hf_cfg.link.address = format!("tcpout:{addr}");
             Some(companion::spawn(hf_cfg)?)
         }
@@ -175,7 +188,11 @@ pub async fn run_session(s: &Session) -> Result<SessionRun> {
     }
     sitl.shutdown().await;
     let (t_press, target) = result?;
-    Ok(SessionRun { track, t_press, target })
+    Ok(SessionRun {
+        track,
+        t_press,
+        target,
+    })
 }
 
 /// Run the demo on the current tokio runtime.
@@ -221,15 +238,26 @@ async fn operate(
     if g.set_mode(HOLD).await? != MavResult::MAV_RESULT_ACCEPTED {
         bail!("HOLD refused");
     }
-    g.wait_text("engaged").await.context("holdfast did not engage")?;
+    g.wait_text("engaged")
+        .await
+        .context("holdfast did not engage")?;
     let status = holdfast.status();
-    let geo = status.target_geo.context("holdfast engaged without a target")?;
+    let geo = status
+        .target_geo
+        .context("holdfast engaged without a target")?;
     let psi = status.target.context("no target pose")?.psi;
-    let ned = LocalFrame::new(home).to_ned(&holdfast_core::model::GeoPoint::new(geo.lat_deg, geo.lon_deg, home.alt_m));
+    let ned = LocalFrame::new(home).to_ned(&holdfast_core::model::GeoPoint::new(
+        geo.lat_deg,
+        geo.lon_deg,
+        home.alt_m,
+    ));
     until_sim(sitl, t_press + s.hold_s).await?;
     g.drain();
     if holdfast.status().phase != "engaged" {
-        bail!("holdfast is no longer engaged: {:?}", holdfast.status().phase);
+        bail!(
+            "holdfast is no longer engaged: {:?}",
+            holdfast.status().phase
+        );
     }
     Ok((t_press, (ned[1], ned[0], psi)))
 }
@@ -257,7 +285,12 @@ async fn record(
     loop {
         let t = *w.borrow_and_update();
         if t.t >= next {
-            out.push(TrackPoint { t: t.t, x: t.eta[0], y: t.eta[1], psi: t.eta[2] });
+            out.push(TrackPoint {
+                t: t.t,
+                x: t.eta[0],
+                y: t.eta[1],
+                psi: t.eta[2],
+            });
             next = t.t + 0.1;
         }
         tokio::select! {
@@ -267,8 +300,18 @@ async fn record(
     }
 }
 
-fn report(args: &DemoArgs, track: &[TrackPoint], t_press: f64, target: Target) -> Result<DemoReport> {
-    let err = |p: &TrackPoint| ((p.x - target.0).hypot(p.y - target.1), wrap_pi(p.psi - target.2).abs().to_degrees());
+fn report(
+    args: &DemoArgs,
+    track: &[TrackPoint],
+    t_press: f64,
+    target: Target,
+) -> Result<DemoReport> {
+    let err = |p: &TrackPoint| {
+        (
+            (p.x - target.0).hypot(p.y - target.1),
+            wrap_pi(p.psi - target.2).abs().to_degrees(),
+        )
+    };
     let after: Vec<&TrackPoint> = track.iter().filter(|p| p.t >= t_press).collect();
     // The first time after which the boat stayed within 0.5 m and 5 deg.
     let t_within = match after.iter().rposition(|p| {
@@ -278,13 +321,19 @@ fn report(args: &DemoArgs, track: &[TrackPoint], t_press: f64, target: Target) -
         None => after.first(),
         Some(i) => after.get(i + 1),
     };
-    let settled = after.iter().filter(|p| p.t >= t_press + args.hold_seconds / 2.0);
+    let settled = after
+        .iter()
+        .filter(|p| p.t >= t_press + args.hold_seconds / 2.0);
     let settled_max = settled.fold((0.0f64, 0.0f64), |a, p| {
         let (d, h) = err(p);
         (a.0.max(d), a.1.max(h))
     });
-    let last = after.last().map(|p| err(p)).context("no samples after HOLD")?;
-    std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;
+    let last = after
+        .last()
+        .map(|p| err(p))
+        .context("no samples after HOLD")?;
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("cannot create {}", args.out.display()))?;
     let plot = plots::in_dir(&args.out, "trajectory.png")?;
     plots::trajectory(
         &plot,
@@ -296,7 +345,14 @@ fn report(args: &DemoArgs, track: &[TrackPoint], t_press: f64, target: Target) -
     let csv = args.out.join("truth.csv");
     let mut text = String::from("t,x_east,y_north,psi,held\n");
     for p in track {
-        text.push_str(&format!("{:.2},{:.4},{:.4},{:.5},{}\n", p.t, p.x, p.y, p.psi, u8::from(p.t >= t_press)));
+        text.push_str(&format!(
+            "{:.2},{:.4},{:.4},{:.5},{}\n",
+            p.t,
+            p.x,
+            p.y,
+            p.psi,
+            u8::from(p.t >= t_press)
+        ));
     }
     std::fs::write(&csv, text).with_context(|| format!("cannot write {}", csv.display()))?;
     Ok(DemoReport {

@@ -38,7 +38,9 @@ pub struct Gcs {
 impl Gcs {
     /// Connect to a MAVLink TCP server and announce a GCS HEARTBEAT.
     pub async fn connect(addr: SocketAddr) -> Result<Gcs> {
-        let s = TcpStream::connect(addr).await.with_context(|| format!("GCS cannot connect to {addr}"))?;
+        let s = TcpStream::connect(addr)
+            .await
+            .with_context(|| format!("GCS cannot connect to {addr}"))?;
         let (rd, wr) = s.into_split();
         let (tx, rx) = mpsc::unbounded_channel();
         tokio::spawn(async move {
@@ -90,7 +92,8 @@ impl Gcs {
         };
         self.seq = self.seq.wrapping_add(1);
         let mut buf = Vec::new();
-        mavlink::write_versioned_msg(&mut buf, MavlinkVersion::V2, h, msg).map_err(|e| anyhow!("encode: {e:?}"))?;
+        mavlink::write_versioned_msg(&mut buf, MavlinkVersion::V2, h, msg)
+            .map_err(|e| anyhow!("encode: {e:?}"))?;
         self.wr.write_all(&buf).await.context("GCS link closed")?;
         Ok(())
     }
@@ -102,7 +105,9 @@ impl Gcs {
                 h.component_id,
                 s.text.to_str().unwrap_or("").to_string(),
             )),
-            MavMessage::NAMED_VALUE_FLOAT(n) => self.named.push((n.name.to_str().unwrap_or("").to_string(), n.value)),
+            MavMessage::NAMED_VALUE_FLOAT(n) => self
+                .named
+                .push((n.name.to_str().unwrap_or("").to_string(), n.value)),
             MavMessage::HEARTBEAT(hb) if (h.system_id as u8, h.component_id) == AUTOPILOT => {
                 self.last_heartbeat = Some(hb.clone())
             }
@@ -111,7 +116,11 @@ impl Gcs {
     }
 
     /// The next message matching `f`; everything read on the way is noted.
-    pub async fn recv_match(&mut self, what: &str, mut f: impl FnMut(&MavHeader, &MavMessage) -> bool) -> Result<MavMessage> {
+    pub async fn recv_match(
+        &mut self,
+        what: &str,
+        mut f: impl FnMut(&MavHeader, &MavMessage) -> bool,
+    ) -> Result<MavMessage> {
         let deadline = tokio::time::Instant::now() + self.timeout;
         loop {
             let (h, m) = match tokio::time::timeout_at(deadline, self.rx.recv()).await {
@@ -136,11 +145,18 @@ impl Gcs {
     /// Whether holdfast sent a STATUSTEXT containing `needle`.
     pub fn saw_text(&mut self, needle: &str) -> bool {
         self.drain();
-        self.statustexts.iter().any(|(_, c, t)| *c == HOLDFAST_COMPID && t.contains(needle))
+        self.statustexts
+            .iter()
+            .any(|(_, c, t)| *c == HOLDFAST_COMPID && t.contains(needle))
     }
 
     /// COMMAND_LONG to `target`; waits for its COMMAND_ACK.
-    pub async fn command_to(&mut self, target: (u8, u8), command: MavCmd, p: [f32; 7]) -> Result<MavResult> {
+    pub async fn command_to(
+        &mut self,
+        target: (u8, u8),
+        command: MavCmd,
+        p: [f32; 7],
+    ) -> Result<MavResult> {
         self.send(&MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
             param1: p[0],
             param2: p[1],
@@ -171,13 +187,21 @@ impl Gcs {
 
     /// MAV_CMD_DO_SET_MODE with the custom-mode flag, as MAVProxy's `mode` command sends it.
     pub async fn set_mode(&mut self, mode: u32) -> Result<MavResult> {
-        self.command_to(AUTOPILOT, MavCmd::MAV_CMD_DO_SET_MODE, [1.0, mode as f32, 0.0, 0.0, 0.0, 0.0, 0.0])
-            .await
+        self.command_to(
+            AUTOPILOT,
+            MavCmd::MAV_CMD_DO_SET_MODE,
+            [1.0, mode as f32, 0.0, 0.0, 0.0, 0.0, 0.0],
+        )
+        .await
     }
 
     pub async fn arm(&mut self) -> Result<()> {
         let r = self
-            .command_to(AUTOPILOT, MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+            .command_to(
+                AUTOPILOT,
+                MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+                [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            )
             .await?;
         if r != MavResult::MAV_RESULT_ACCEPTED {
             bail!("arming refused: {r:?}");
@@ -187,19 +211,21 @@ impl Gcs {
 
     /// RC_CHANNELS_OVERRIDE of steering (ch1) and throttle (ch3); 65535 elsewhere.
     pub async fn rc_override(&mut self, steering: u16, throttle: u16) -> Result<()> {
-        self.send(&MavMessage::RC_CHANNELS_OVERRIDE(RC_CHANNELS_OVERRIDE_DATA {
-            chan1_raw: steering,
-            chan2_raw: u16::MAX,
-            chan3_raw: throttle,
-            chan4_raw: u16::MAX,
-            chan5_raw: u16::MAX,
-            chan6_raw: u16::MAX,
-            chan7_raw: u16::MAX,
-            chan8_raw: u16::MAX,
-            target_system: AUTOPILOT.0,
-            target_component: AUTOPILOT.1,
-            ..Default::default()
-        }))
+        self.send(&MavMessage::RC_CHANNELS_OVERRIDE(
+            RC_CHANNELS_OVERRIDE_DATA {
+                chan1_raw: steering,
+                chan2_raw: u16::MAX,
+                chan3_raw: throttle,
+                chan4_raw: u16::MAX,
+                chan5_raw: u16::MAX,
+                chan6_raw: u16::MAX,
+                chan7_raw: u16::MAX,
+                chan8_raw: u16::MAX,
+                target_system: AUTOPILOT.0,
+                target_component: AUTOPILOT.1,
+                ..Default::default()
+            },
+        ))
         .await
     }
 
@@ -223,7 +249,11 @@ impl Gcs {
 
     /// Wait for a STATUSTEXT from holdfast containing `needle`.
     pub async fn wait_text(&mut self, needle: &str) -> Result<String> {
-        if let Some((_, _, t)) = self.statustexts.iter().find(|(_, c, t)| *c == HOLDFAST_COMPID && t.contains(needle)) {
+        if let Some((_, _, t)) = self
+            .statustexts
+            .iter()
+            .find(|(_, c, t)| *c == HOLDFAST_COMPID && t.contains(needle))
+        {
             return Ok(t.clone());
         }
         match self

@@ -3,7 +3,11 @@
 use clap::{Parser, Subcommand};
 
 #[derive(Parser)]
-#[command(name = "holdfast", version, about = "Dynamic positioning for underactuated boats over MAVLink")]
+#[command(
+    name = "holdfast",
+    version,
+    about = "Dynamic positioning for underactuated boats over MAVLink"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,

@@ -33,7 +33,13 @@ fn err<E: std::fmt::Debug>(e: E) -> anyhow::Error {
 
 /// The trajectory (X east, Y north, equal axes) with heading arrows every `arrow_every` seconds
 /// and the goal marked with its heading.
-pub fn trajectory(path: &Path, title: &str, track: &[TrackPoint], goal: (f64, f64, f64), arrow_every: f64) -> Result<()> {
+pub fn trajectory(
+    path: &Path,
+    title: &str,
+    track: &[TrackPoint],
+    goal: (f64, f64, f64),
+    arrow_every: f64,
+) -> Result<()> {
     register_font();
     if track.is_empty() {
         return Err(anyhow!("nothing to plot"));
@@ -47,7 +53,12 @@ pub fn trajectory(path: &Path, title: &str, track: &[TrackPoint], goal: (f64, f6
     }
     let span = (x1 - x0).max(y1 - y0).max(0.5) * 1.15;
     let (cx, cy) = ((x0 + x1) / 2.0, (y0 + y1) / 2.0);
-    let (x0, x1, y0, y1) = (cx - span / 2.0, cx + span / 2.0, cy - span / 2.0, cy + span / 2.0);
+    let (x0, x1, y0, y1) = (
+        cx - span / 2.0,
+        cx + span / 2.0,
+        cy - span / 2.0,
+        cy + span / 2.0,
+    );
     let arrow = span / 25.0;
     let root = BitMapBackend::new(path, (800, 800)).into_drawing_area();
     root.fill(&WHITE).map_err(err)?;
@@ -66,7 +77,10 @@ pub fn trajectory(path: &Path, title: &str, track: &[TrackPoint], goal: (f64, f6
         .draw()
         .map_err(err)?;
     chart
-        .draw_series(LineSeries::new(track.iter().map(|p| (p.x, p.y)), BLUE.stroke_width(2)))
+        .draw_series(LineSeries::new(
+            track.iter().map(|p| (p.x, p.y)),
+            BLUE.stroke_width(2),
+        ))
         .map_err(err)?
         .label("trajectory")
         .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE));
@@ -81,21 +95,37 @@ pub fn trajectory(path: &Path, title: &str, track: &[TrackPoint], goal: (f64, f6
     for p in arrows {
         let (s, c) = p.psi.sin_cos();
         let tip = (p.x + arrow * c, p.y + arrow * s);
-        let l = (tip.0 - 0.35 * arrow * (c + 0.5 * s), tip.1 - 0.35 * arrow * (s - 0.5 * c));
-        let r = (tip.0 - 0.35 * arrow * (c - 0.5 * s), tip.1 - 0.35 * arrow * (s + 0.5 * c));
+        let l = (
+            tip.0 - 0.35 * arrow * (c + 0.5 * s),
+            tip.1 - 0.35 * arrow * (s - 0.5 * c),
+        );
+        let r = (
+            tip.0 - 0.35 * arrow * (c - 0.5 * s),
+            tip.1 - 0.35 * arrow * (s + 0.5 * c),
+        );
         chart
-            .draw_series(std::iter::once(PathElement::new(vec![(p.x, p.y), tip, l, tip, r], BLACK.stroke_width(1))))
+            .draw_series(std::iter::once(PathElement::new(
+                vec![(p.x, p.y), tip, l, tip, r],
+                BLACK.stroke_width(1),
+            )))
             .map_err(err)?;
     }
     let (gs, gc) = goal.2.sin_cos();
     chart
-        .draw_series(std::iter::once(Circle::new((goal.0, goal.1), 8, RED.stroke_width(2))))
+        .draw_series(std::iter::once(Circle::new(
+            (goal.0, goal.1),
+            8,
+            RED.stroke_width(2),
+        )))
         .map_err(err)?
         .label("goal")
         .legend(|(x, y)| Circle::new((x + 10, y), 5, RED.stroke_width(2)));
     chart
         .draw_series(std::iter::once(PathElement::new(
-            vec![(goal.0, goal.1), (goal.0 + 2.0 * arrow * gc, goal.1 + 2.0 * arrow * gs)],
+            vec![
+                (goal.0, goal.1),
+                (goal.0 + 2.0 * arrow * gc, goal.1 + 2.0 * arrow * gs),
+            ],
             RED.stroke_width(2),
         )))
         .map_err(err)?;
@@ -112,9 +142,18 @@ pub fn trajectory(path: &Path, title: &str, track: &[TrackPoint], goal: (f64, f6
 }
 
 /// Time series on one chart; `log_y` draws a logarithmic y axis (values <= 0 are dropped).
-pub fn series(path: &Path, title: &str, y_desc: &str, lines: &[(&str, Vec<(f64, f64)>)], log_y: bool) -> Result<()> {
+pub fn series(
+    path: &Path,
+    title: &str,
+    y_desc: &str,
+    lines: &[(&str, Vec<(f64, f64)>)],
+    log_y: bool,
+) -> Result<()> {
     register_font();
-    let pts = lines.iter().flat_map(|l| l.1.iter()).filter(|p| !log_y || p.1 > 0.0);
+    let pts = lines
+        .iter()
+        .flat_map(|l| l.1.iter())
+        .filter(|p| !log_y || p.1 > 0.0);
     let (mut t0, mut t1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
     for p in pts {
         t0 = t0.min(p.0);
@@ -129,7 +168,11 @@ pub fn series(path: &Path, title: &str, y_desc: &str, lines: &[(&str, Vec<(f64, 
     root.fill(&WHITE).map_err(err)?;
     let colours = [BLUE, RED, GREEN, MAGENTA, BLACK];
     let mut builder = ChartBuilder::on(&root);
-    builder.caption(title, (FAMILY, 22)).margin(15).x_label_area_size(40).y_label_area_size(70);
+    builder
+        .caption(title, (FAMILY, 22))
+        .margin(15)
+        .x_label_area_size(40)
+        .y_label_area_size(70);
     macro_rules! draw {
         ($chart:expr) => {{
             let mut chart = $chart;
@@ -162,10 +205,14 @@ pub fn series(path: &Path, title: &str, y_desc: &str, lines: &[(&str, Vec<(f64, 
     }
     if log_y {
         let (lo, hi) = (y0 * 0.5, y1 * 2.0);
-        draw!(builder.build_cartesian_2d(t0..t1, (lo..hi).log_scale()).map_err(err)?);
+        draw!(builder
+            .build_cartesian_2d(t0..t1, (lo..hi).log_scale())
+            .map_err(err)?);
     } else {
         let pad = ((y1 - y0) * 0.08).max(1e-3);
-        draw!(builder.build_cartesian_2d(t0..t1, (y0 - pad)..(y1 + pad)).map_err(err)?);
+        draw!(builder
+            .build_cartesian_2d(t0..t1, (y0 - pad)..(y1 + pad))
+            .map_err(err)?);
     }
     root.present().map_err(err)?;
     Ok(())
@@ -173,6 +220,7 @@ pub fn series(path: &Path, title: &str, y_desc: &str, lines: &[(&str, Vec<(f64, 
 
 /// Create `dir` and return the path of `name` in it.
 pub fn in_dir(dir: &Path, name: &str) -> Result<PathBuf> {
-    std::fs::create_dir_all(dir).with_context(|| format!("cannot create plot directory {}", dir.display()))?;
+    std::fs::create_dir_all(dir)
+        .with_context(|| format!("cannot create plot directory {}", dir.display()))?;
     Ok(dir.join(name))
 }

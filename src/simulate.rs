@@ -34,8 +34,10 @@ struct SimulateFile {
 
 /// Load a controller config (and scenario) from a TOML file, validated.
 pub fn load(path: &Path) -> Result<(ControllerConfig, Scenario)> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read config {}", path.display()))?;
-    let f: SimulateFile = parse_toml(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("cannot read config {}", path.display()))?;
+    let f: SimulateFile =
+        parse_toml(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
     let cfg = ControllerConfig {
         vessel: f.vessel,
         lqr: f.lqr,
@@ -59,7 +61,9 @@ fn parse_pose(s: &str) -> Result<Pose, String> {
         .collect::<Result<_, _>>()?;
     match v.as_slice() {
         [x, y, psi] if v.iter().all(|a| a.is_finite()) => Ok(Pose::new(*x, *y, *psi)),
-        _ => Err(format!("expected X,Y,PSI (three finite numbers: metres east, north, radians), got `{s}`")),
+        _ => Err(format!(
+            "expected X,Y,PSI (three finite numbers: metres east, north, radians), got `{s}`"
+        )),
     }
 }
 
@@ -100,9 +104,11 @@ pub const CSV_HEADER: &str = "t,x,y,psi,u,v,r,tau_x,tau_y,z2_inf,lyapunov_v,mcc_
 /// did not converge).
 pub fn write_csv(path: &Path, run: &[Sample]) -> Result<()> {
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).with_context(|| format!("cannot create directory {}", dir.display()))?;
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("cannot create directory {}", dir.display()))?;
     }
-    let file = std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
+    let file =
+        std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
     let mut w = std::io::BufWriter::new(file);
     writeln!(w, "{CSV_HEADER}")?;
     let opt = |v: Option<f64>| v.map(|v| format!("{v:.9}")).unwrap_or_default();
@@ -132,10 +138,21 @@ pub fn write_csv(path: &Path, run: &[Sample]) -> Result<()> {
 pub fn write_plots(dir: &Path, run: &[Sample], goal: &Pose) -> Result<Vec<PathBuf>> {
     let track: Vec<TrackPoint> = run
         .iter()
-        .map(|s| TrackPoint { t: s.t, x: s.pose.x, y: s.pose.y, psi: s.pose.psi })
+        .map(|s| TrackPoint {
+            t: s.t,
+            x: s.pose.x,
+            y: s.pose.y,
+            psi: s.pose.psi,
+        })
         .collect();
     let p1 = plots::in_dir(dir, "trajectory.png")?;
-    plots::trajectory(&p1, "Trajectory (arrows: heading every 2 s)", &track, (goal.x, goal.y, goal.psi), 2.0)?;
+    plots::trajectory(
+        &p1,
+        "Trajectory (arrows: heading every 2 s)",
+        &track,
+        (goal.x, goal.y, goal.psi),
+        2.0,
+    )?;
     let p2 = plots::in_dir(dir, "inputs.png")?;
     plots::series(
         &p2,
@@ -144,7 +161,12 @@ pub fn write_plots(dir: &Path, run: &[Sample], goal: &Pose) -> Result<Vec<PathBu
         &[
             ("tau_x", run.iter().map(|s| (s.t, s.step.tau[0])).collect()),
             ("tau_y", run.iter().map(|s| (s.t, s.step.tau[1])).collect()),
-            ("MCC on", run.iter().map(|s| (s.t, if s.step.mcc_on { 0.5 } else { 0.0 })).collect()),
+            (
+                "MCC on",
+                run.iter()
+                    .map(|s| (s.t, if s.step.mcc_on { 0.5 } else { 0.0 }))
+                    .collect(),
+            ),
         ],
         false,
     )?;
@@ -153,7 +175,12 @@ pub fn write_plots(dir: &Path, run: &[Sample], goal: &Pose) -> Result<Vec<PathBu
         &p3,
         "Lyapunov function V = z2_inf^2 / 2",
         "V [m^2]",
-        &[("V", run.iter().filter_map(|s| s.step.lyapunov_v.map(|v| (s.t, v))).collect())],
+        &[(
+            "V",
+            run.iter()
+                .filter_map(|s| s.step.lyapunov_v.map(|v| (s.t, v)))
+                .collect(),
+        )],
         true,
     )?;
     Ok(vec![p1, p2, p3])
@@ -176,7 +203,13 @@ pub fn run(args: SimulateArgs) -> Result<()> {
     let switches: Vec<String> = out
         .windows(2)
         .filter(|w| w[0].step.mcc_on != w[1].step.mcc_on)
-        .map(|w| format!("{} at {:.1} s", if w[1].step.mcc_on { "on" } else { "off" }, w[1].t))
+        .map(|w| {
+            format!(
+                "{} at {:.1} s",
+                if w[1].step.mcc_on { "on" } else { "off" },
+                w[1].t
+            )
+        })
         .collect();
     let fallbacks = out.iter().filter(|s| s.step.fallback.is_some()).count();
     println!(
@@ -207,7 +240,9 @@ pub fn lqr(args: LqrArgs) -> Result<()> {
     let (cfg, _) = load(&args.config)?;
     let dp = DpController::new(&cfg).context("LQR")?;
     let k = dp.gain().k6();
-    let rows: Vec<Vec<f64>> = (0..2).map(|i| (0..6).map(|j| k[(i, j)]).collect()).collect();
+    let rows: Vec<Vec<f64>> = (0..2)
+        .map(|i| (0..6).map(|j| k[(i, j)]).collect())
+        .collect();
     if args.json {
         println!("{}", serde_json::json!({ "k": rows }));
     } else {

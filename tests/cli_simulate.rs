@@ -26,17 +26,33 @@ fn simulate_writes_csv_and_plots() {
         .arg(dir.join("plots"))
         .output()
         .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let text = std::fs::read_to_string(&csv).unwrap();
     let mut lines = text.lines();
-    assert_eq!(lines.next().unwrap(), "t,x,y,psi,u,v,r,tau_x,tau_y,z2_inf,lyapunov_v,mcc_on");
-    let rows: Vec<Vec<f64>> = lines.map(|l| l.split(',').map(|c| c.parse().unwrap()).collect()).collect();
-    assert_eq!(rows.len(), 501, "one row per 0.1 s controller step over 50 s");
+    assert_eq!(
+        lines.next().unwrap(),
+        "t,x,y,psi,u,v,r,tau_x,tau_y,z2_inf,lyapunov_v,mcc_on"
+    );
+    let rows: Vec<Vec<f64>> = lines
+        .map(|l| l.split(',').map(|c| c.parse().unwrap()).collect())
+        .collect();
+    assert_eq!(
+        rows.len(),
+        501,
+        "one row per 0.1 s controller step over 50 s"
+    );
     assert!(rows.iter().all(|r| r.len() == 12));
     let first = &rows[0];
     assert_eq!((first[1], first[2]), (-2.0, -1.0));
     let last = rows.last().unwrap();
-    assert!((last[1] - 0.011).hypot(last[2] - 0.092) < 0.03, "final {last:?}");
+    assert!(
+        (last[1] - 0.011).hypot(last[2] - 0.092) < 0.03,
+        "final {last:?}"
+    );
     assert!(rows.iter().any(|r| r[11] == 1.0) && last[11] == 0.0);
     for name in ["trajectory.png", "inputs.png", "lyapunov.png"] {
         let bytes = std::fs::read(dir.join("plots").join(name)).unwrap();
@@ -50,19 +66,39 @@ fn simulate_accepts_scenario_flags() {
     let dir = tmp("flags");
     let csv = dir.join("run.csv");
     let out = holdfast()
-        .args(["simulate", "--start", "3,-4,-2.5", "--goal", "1,1,0.5", "--duration", "5", "--csv"])
+        .args([
+            "simulate",
+            "--start",
+            "3,-4,-2.5",
+            "--goal",
+            "1,1,0.5",
+            "--duration",
+            "5",
+            "--csv",
+        ])
         .arg(&csv)
         .output()
         .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let text = std::fs::read_to_string(&csv).unwrap();
     assert_eq!(text.lines().count(), 52);
-    assert!(text.lines().nth(1).unwrap().starts_with("0.000,3.000000,-4.000000,-2.500000"));
+    assert!(text
+        .lines()
+        .nth(1)
+        .unwrap()
+        .starts_with("0.000,3.000000,-4.000000,-2.500000"));
 }
 
 #[test]
 fn lqr_json_prints_the_2x6_gain() {
-    let out = holdfast().args(["lqr", "--config", "config/paper.toml", "--json"]).output().unwrap();
+    let out = holdfast()
+        .args(["lqr", "--config", "config/paper.toml", "--json"])
+        .output()
+        .unwrap();
     assert!(out.status.success());
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let k = v["k"].as_array().unwrap();
@@ -79,14 +115,35 @@ fn lqr_json_prints_the_2x6_gain() {
 /// Each bad config must fail with a message naming the key, never a panic.
 #[test]
 fn bad_configs_name_the_key() {
-    let good = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/config/paper.toml")).unwrap();
+    let good =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/config/paper.toml")).unwrap();
     let cases: [(&str, String, &str); 6] = [
         ("missing", good.replace("m22 = 209.0\n", ""), "m22"),
-        ("wrong type", good.replace("a11 = -0.10", "a11 = \"fast\""), "a11"),
-        ("unknown", good.replace("t_v = 5.0", "t_v = 5.0\nt_w = 1.0"), "t_w"),
-        ("nan", good.replace("a33 = -0.50", "a33 = nan"), "vessel.a33"),
-        ("zero b1", good.replace("b1 = 0.20", "b1 = 0.0"), "vessel.b1"),
-        ("bad tolerance", good.replace("z2_tol2 = 0.2", "z2_tol2 = 0.05"), "mcc.z2_tol2"),
+        (
+            "wrong type",
+            good.replace("a11 = -0.10", "a11 = \"fast\""),
+            "a11",
+        ),
+        (
+            "unknown",
+            good.replace("t_v = 5.0", "t_v = 5.0\nt_w = 1.0"),
+            "t_w",
+        ),
+        (
+            "nan",
+            good.replace("a33 = -0.50", "a33 = nan"),
+            "vessel.a33",
+        ),
+        (
+            "zero b1",
+            good.replace("b1 = 0.20", "b1 = 0.0"),
+            "vessel.b1",
+        ),
+        (
+            "bad tolerance",
+            good.replace("z2_tol2 = 0.2", "z2_tol2 = 0.05"),
+            "mcc.z2_tol2",
+        ),
     ];
     let dir = tmp("bad");
     for (name, text, key) in cases {
@@ -94,14 +151,24 @@ fn bad_configs_name_the_key() {
         let path = dir.join(format!("{}.toml", name.replace(' ', "_")));
         std::fs::write(&path, text).unwrap();
         for cmd in ["simulate", "lqr"] {
-            let out = holdfast().args([cmd, "--config"]).arg(&path).output().unwrap();
+            let out = holdfast()
+                .args([cmd, "--config"])
+                .arg(&path)
+                .output()
+                .unwrap();
             let err = String::from_utf8_lossy(&out.stderr);
             assert!(!out.status.success(), "{name}/{cmd} succeeded");
             assert_eq!(out.status.code(), Some(1), "{name}/{cmd}: {err}");
-            assert!(err.contains(key), "{name}/{cmd}: message does not name `{key}`: {err}");
+            assert!(
+                err.contains(key),
+                "{name}/{cmd}: message does not name `{key}`: {err}"
+            );
             assert!(!err.contains("panicked"), "{name}/{cmd}: {err}");
         }
     }
-    let out = holdfast().args(["simulate", "--config", "/nonexistent.toml"]).output().unwrap();
+    let out = holdfast()
+        .args(["simulate", "--config", "/nonexistent.toml"])
+        .output()
+        .unwrap();
     assert!(String::from_utf8_lossy(&out.stderr).contains("/nonexistent.toml"));
 }

@@ -38,7 +38,10 @@ pub fn finite(key: &str, value: f64) -> Result<f64, ConfigError> {
     if value.is_finite() {
         Ok(value)
     } else {
-        Err(ConfigError::invalid(key, format!("must be a finite number, got {value}")))
+        Err(ConfigError::invalid(
+            key,
+            format!("must be a finite number, got {value}"),
+        ))
     }
 }
 
@@ -48,7 +51,10 @@ pub fn positive(key: &str, value: f64) -> Result<f64, ConfigError> {
     if value > 0.0 {
         Ok(value)
     } else {
-        Err(ConfigError::invalid(key, format!("must be > 0, got {value}")))
+        Err(ConfigError::invalid(
+            key,
+            format!("must be > 0, got {value}"),
+        ))
     }
 }
 
@@ -58,7 +64,10 @@ pub fn non_negative(key: &str, value: f64) -> Result<f64, ConfigError> {
     if value >= 0.0 {
         Ok(value)
     } else {
-        Err(ConfigError::invalid(key, format!("must be >= 0, got {value}")))
+        Err(ConfigError::invalid(
+            key,
+            format!("must be >= 0, got {value}"),
+        ))
     }
 }
 

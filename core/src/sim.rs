@@ -6,8 +6,8 @@ use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
 use crate::config::{positive, ConfigError};
-use crate::control::{ControllerConfig, DpController, DpStep};
 use crate::control::dp::ControlError;
+use crate::control::{ControllerConfig, DpController, DpStep};
 use crate::model::frames::{relative_state, wrap_pi};
 use crate::model::vessel::{eta_dot, Disturbance, Tau, VesselParams};
 use crate::model::Pose;

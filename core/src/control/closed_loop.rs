@@ -38,7 +38,12 @@ pub struct ClosedLoop {
 }
 
 impl ClosedLoop {
-    pub fn new(vessel: VesselParams, gain: &Gain, limits: TauLimits, disturbance: Disturbance) -> Self {
+    pub fn new(
+        vessel: VesselParams,
+        gain: &Gain,
+        limits: TauLimits,
+        disturbance: Disturbance,
+    ) -> Self {
         ClosedLoop {
             vessel,
             k: gain.k6(),

@@ -104,7 +104,10 @@ impl PredictorParams {
         positive(&format!("{section}.horizon"), self.horizon)?;
         positive(&format!("{section}.tol"), self.tol)?;
         if self.horizon < self.dt {
-            return Err(ConfigError::invalid(format!("{section}.horizon"), "must be >= dt"));
+            return Err(ConfigError::invalid(
+                format!("{section}.horizon"),
+                "must be >= dt",
+            ));
         }
         Ok(())
     }

@@ -78,7 +78,10 @@ mod tests {
     #[test]
     fn hysteresis_follows_figure_4() {
         let mut h = Hysteresis::default();
-        assert!(!h.update(0.15, 0.1, 0.2), "starts off and stays off inside the band");
+        assert!(
+            !h.update(0.15, 0.1, 0.2),
+            "starts off and stays off inside the band"
+        );
         assert!(h.update(0.25, 0.1, 0.2));
         assert!(h.update(0.15, 0.1, 0.2), "stays on inside the band");
         assert!(!h.update(0.05, 0.1, 0.2));

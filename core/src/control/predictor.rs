@@ -144,7 +144,9 @@ impl Predictor {
         if drift.abs() >= self.params.tol {
             return Some(Err(drift.abs()));
         }
-        Some(Ok(Tail { c: e * m_inv * m_inv }))
+        Some(Ok(Tail {
+            c: e * m_inv * m_inv,
+        }))
     }
 
     fn check_start(x0: &State) -> Result<(), PredictError> {
@@ -225,7 +227,11 @@ impl Predictor {
 
     /// `z2_inf` and `d z2_inf / dx` by forward differences with step `h` (the paper's seven
     /// simulations).
-    pub fn gradient_fd(&self, x0: &State, h: f64) -> Result<(Prediction, SVector<f64, 6>), PredictError> {
+    pub fn gradient_fd(
+        &self,
+        x0: &State,
+        h: f64,
+    ) -> Result<(Prediction, SVector<f64, 6>), PredictError> {
         let (p, tail) = self.run(x0)?;
         let base = self.run_fixed(x0, p.steps, &tail);
         let mut g = SVector::<f64, 6>::zeros();
@@ -238,7 +244,10 @@ impl Predictor {
     }
 
     /// `z2_inf` and `d z2_inf / dx` by forward sensitivity in one integration.
-    pub fn predict_with_gradient(&self, x0: &State) -> Result<(Prediction, SVector<f64, 6>), PredictError> {
+    pub fn predict_with_gradient(
+        &self,
+        x0: &State,
+    ) -> Result<(Prediction, SVector<f64, 6>), PredictError> {
         let (p, g) = self.predict_with_directional(x0, &Mat6::identity())?;
         Ok((p, g.transpose()))
     }

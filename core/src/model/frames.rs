@@ -135,7 +135,11 @@ pub struct GeoPoint {
 
 impl GeoPoint {
     pub fn new(lat_deg: f64, lon_deg: f64, alt_m: f64) -> Self {
-        GeoPoint { lat_deg, lon_deg, alt_m }
+        GeoPoint {
+            lat_deg,
+            lon_deg,
+            alt_m,
+        }
     }
 
     /// From MAVLink integer degE7 and millimetres.
@@ -218,9 +222,15 @@ impl LocalFrame {
         let (sl, cl) = lat.sin_cos();
         let (so, co) = lon.sin_cos();
         let rot = nalgebra::Matrix3::new(
-            -sl * co, -sl * so, cl, //
-            -so, co, 0.0, //
-            -cl * co, -cl * so, -sl,
+            -sl * co,
+            -sl * so,
+            cl, //
+            -so,
+            co,
+            0.0, //
+            -cl * co,
+            -cl * so,
+            -sl,
         );
         LocalFrame {
             home,

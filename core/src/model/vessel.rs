@@ -106,11 +106,17 @@ impl VesselParams {
         let (u, v, r) = (nu[0], nu[1], nu[2]);
         let c = if self.coriolis { 1.0 } else { 0.0 };
         Vector3::new(
-            self.a11 * u + c * self.m22 / self.m11 * v * r + self.b1 * tau[0] + force_body[0] / self.m11,
+            self.a11 * u
+                + c * self.m22 / self.m11 * v * r
+                + self.b1 * tau[0]
+                + force_body[0] / self.m11,
             self.a22 * v + self.a23 * r - c * self.m11 / self.m22 * u * r
                 + self.b2 * tau[1]
                 + force_body[1] / self.m22,
-            c * (self.m11 - self.m22) / self.m33 * u * v + self.a32 * v + self.a33 * r + self.b3 * tau[1],
+            c * (self.m11 - self.m22) / self.m33 * u * v
+                + self.a32 * v
+                + self.a33 * r
+                + self.b3 * tau[1],
         )
     }
 
@@ -255,7 +261,12 @@ mod tests {
             xm[k] -= h;
             let col = (p.x_dot(&xp, &tau, &f0) - p.x_dot(&xm, &tau, &f0)) / (2.0 * h);
             for i in 0..6 {
-                assert!((col[i] - j[(i, k)]).abs() < 1e-8, "d f{i}/d x{k}: {} vs {}", col[i], j[(i, k)]);
+                assert!(
+                    (col[i] - j[(i, k)]).abs() < 1e-8,
+                    "d f{i}/d x{k}: {} vs {}",
+                    col[i],
+                    j[(i, k)]
+                );
             }
         }
     }
@@ -281,10 +292,20 @@ mod tests {
 
     #[test]
     fn validate_names_the_key() {
-        let p = VesselParams { b1: 0.0, ..VesselParams::paper() };
+        let p = VesselParams {
+            b1: 0.0,
+            ..VesselParams::paper()
+        };
         let e = p.validate("vessel").unwrap_err();
         assert!(e.to_string().contains("vessel.b1"), "{e}");
-        let p = VesselParams { a22: f64::NAN, ..VesselParams::paper() };
-        assert!(p.validate("vessel").unwrap_err().to_string().contains("vessel.a22"));
+        let p = VesselParams {
+            a22: f64::NAN,
+            ..VesselParams::paper()
+        };
+        assert!(p
+            .validate("vessel")
+            .unwrap_err()
+            .to_string()
+            .contains("vessel.a22"));
     }
 }

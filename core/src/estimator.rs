@@ -31,6 +31,10 @@ const MAX_REJECTS: u32 = 10;
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct EstimatorParams {
+    /// Filter the telemetry (otherwise the controller sees the raw samples).
+    pub enabled: bool,
+    /// Give the learnt force to the predictor as its known disturbance.
+    pub feed_disturbance: bool,
     /// GPS horizontal position noise per axis, m.
     pub gps_pos_m: f64,
     /// GPS velocity noise per axis, m/s.
@@ -52,6 +56,8 @@ pub struct EstimatorParams {
 impl Default for EstimatorParams {
     fn default() -> Self {
         EstimatorParams {
+            enabled: true,
+            feed_disturbance: true,
             gps_pos_m: 0.3,
             gps_vel_m_s: 0.1,
             heading_deg: 2.0,

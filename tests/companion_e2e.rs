@@ -267,3 +267,52 @@ async fn disengage_command_and_shutdown_leave_the_boat_in_hold() {
     g.wait_text("shutting down").await;
     sitl.shutdown().await;
 }
+
+/// Pilot input: a watched RC channel holdfast does not drive (here ch4) moves beyond the
+/// deadband in RC_CHANNELS. holdfast releases and leaves the boat in MANUAL for the pilot.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn stick_input_releases_and_leaves_manual() {
+    let sitl = spawn_sitl(sitl_config(SPEEDUP)).await;
+    let mut cfg = holdfast_config(&sitl);
+    cfg.rc.watch_channels = vec![1, 3, 4];
+    let holdfast = spawn(cfg).unwrap();
+    let mut g = Gcs::connect(sitl.tcp_addr().unwrap()).await;
+    arm_and_drive(&mut g, &sitl, 1500, 1700, 3.0).await;
+    assert_eq!(g.set_mode(HOLD).await, MavResult::MAV_RESULT_ACCEPTED);
+    g.wait_text("engaged").await;
+    until_sim(&sitl, sitl.truth().t + 2.0).await;
+    assert!(holdfast.status().pwm.is_some());
+    // The "pilot" (a ground station with the GCS sysid) moves the yaw stick, ch4 only.
+    g.send(&MavMessage::RC_CHANNELS_OVERRIDE(
+        RC_CHANNELS_OVERRIDE_DATA {
+            chan1_raw: u16::MAX,
+            chan2_raw: u16::MAX,
+            chan3_raw: u16::MAX,
+            chan4_raw: 1800,
+            chan5_raw: u16::MAX,
+            chan6_raw: u16::MAX,
+            chan7_raw: u16::MAX,
+            chan8_raw: u16::MAX,
+            target_system: 1,
+            target_component: 1,
+            ..Default::default()
+        },
+    ))
+    .await;
+    // RC_CHANNELS comes at 5 Hz: released within a couple of its periods.
+    wait_for(&sitl, "released on stick input", 1.0, || {
+        holdfast.status().pwm.is_none()
+    })
+    .await;
+    g.wait_text("pilot stick input").await;
+    assert_eq!(holdfast.status().phase, "idle");
+    until_sim(&sitl, sitl.truth().t + 2.0).await;
+    g.drain();
+    assert_eq!(
+        g.last_heartbeat.clone().unwrap().custom_mode,
+        MANUAL,
+        "left in MANUAL"
+    );
+    holdfast.stop().await.unwrap();
+    sitl.shutdown().await;
+}

@@ -71,3 +71,57 @@ async fn lost_link_lets_go_reconnects_and_commands_hold() {
     holdfast.stop().await.unwrap();
     sitl.shutdown().await;
 }
+
+/// A hand-made autopilot on a TCP port that speaks MAVLink 1 and sends garbage between frames:
+/// holdfast hears it, keeps reading after the garbage, and answers in MAVLink 2.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn accepts_mavlink1_and_garbage_sends_mavlink2() {
+    use mavlink::{MavHeader, MavlinkVersion};
+    use tokio::io::{AsyncReadExt, AsyncWriteExt};
+
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let addr = listener.local_addr().unwrap();
+    let mut cfg = holdfast::companion::CompanionConfig::default();
+    cfg.link.address = format!("tcpout:{addr}");
+    let holdfast = spawn(cfg).unwrap();
+    let (mut sock, _) = tokio::time::timeout(WALL_TIMEOUT, listener.accept())
+        .await
+        .unwrap()
+        .unwrap();
+    let h = MavHeader {
+        system_id: 1,
+        component_id: 1,
+        sequence: 0,
+    };
+    let hb = MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+        custom_mode: 4,
+        mavtype: MavType::MAV_TYPE_SURFACE_BOAT,
+        autopilot: MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA,
+        base_mode: MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+        system_status: MavState::MAV_STATE_STANDBY,
+        mavlink_version: 3,
+    });
+    let mut out = Vec::new();
+    out.extend_from_slice(&[0xFE, 0x09, 0x00, 0xFD, 0x13, 0x37, 0xFF, 0x00]);
+    mavlink::write_versioned_msg(&mut out, MavlinkVersion::V1, h, &hb).unwrap();
+    sock.write_all(&out).await.unwrap();
+    let mut w = holdfast.watch();
+    tokio::time::timeout(
+        WALL_TIMEOUT,
+        w.wait_for(|s| s.connected && s.mode == Some(4)),
+    )
+    .await
+    .expect("holdfast hears a MAVLink 1 HEARTBEAT after garbage")
+    .unwrap();
+    // holdfast's frames (its HEARTBEAT, the SET_MESSAGE_INTERVAL requests) are MAVLink 2.
+    let mut buf = vec![0u8; 4096];
+    let n = tokio::time::timeout(WALL_TIMEOUT, sock.read(&mut buf))
+        .await
+        .unwrap()
+        .unwrap();
+    assert!(n > 0 && buf[0] == 0xFD, "first byte {:#x}", buf[0]);
+    let mut r = mavlink::MavlinkReader::new(&buf[..n]);
+    let (hh, _) = r.read_any_message::<MavMessage>().expect("a frame");
+    assert_eq!((hh.system_id, hh.component_id), (255, 191));
+    holdfast.stop().await.unwrap();
+}

@@ -13,8 +13,23 @@ const SPEEDUP: f64 = 5.0;
 /// and brings the boat back to it, within 0.5 m and 5 deg, and stays there.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn hold_pressed_while_coasting_returns_to_the_captured_pose() {
-    let sitl = spawn_sitl(sitl_config(SPEEDUP)).await;
-    let home = sitl_config(SPEEDUP).home();
+    hold_while_coasting(sitl_config(SPEEDUP)).await;
+}
+
+/// The same with the SITL's default sensor noise (GPS 0.2 m and 0.05 m/s, compass 1 deg).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn hold_while_coasting_with_gps_and_compass_noise() {
+    let mut c = sitl_config(SPEEDUP);
+    let d = holdfast_sitl::SitlConfig::default().sensors;
+    c.sensors.gps_noise_m = d.gps_noise_m;
+    c.sensors.gps_vel_noise_m_s = d.gps_vel_noise_m_s;
+    c.sensors.compass_noise_deg = d.compass_noise_deg;
+    hold_while_coasting(c).await;
+}
+
+async fn hold_while_coasting(c: holdfast_sitl::SitlConfig) {
+    let home = c.home();
+    let sitl = spawn_sitl(c).await;
     let holdfast = spawn(holdfast_config(&sitl)).unwrap();
     let mut g = Gcs::connect(sitl.tcp_addr().unwrap()).await;
     arm_and_drive(&mut g, &sitl, 1560, 1750, 8.0).await;

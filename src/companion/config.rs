@@ -146,6 +146,29 @@ impl Default for EngageConfig {
     }
 }
 
+/// `[estimator]`: smoothing of the telemetry before the controller (see
+/// [`super::telemetry::Smoothing`]); 1 = none. The defaults (at the 10 Hz telemetry rate: time
+/// constants of about 1 s for position, 2 s for velocity, 0.5 s for yaw) keep GPS noise of
+/// 0.2 m / 0.05 m/s out of the z2_inf prediction, whose sensitivity to the sway velocity is
+/// several metres per m/s; without them the MCC switches on noise.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EstimatorConfig {
+    pub position_gain: f64,
+    pub velocity_gain: f64,
+    pub yaw_gain: f64,
+}
+
+impl Default for EstimatorConfig {
+    fn default() -> Self {
+        EstimatorConfig {
+            position_gain: 0.1,
+            velocity_gain: 0.05,
+            yaw_gain: 0.2,
+        }
+    }
+}
+
 /// `[log]`: what holdfast records and reports.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields, default)]
@@ -181,6 +204,8 @@ struct FileConfig {
     #[serde(default)]
     engage: EngageConfig,
     #[serde(default)]
+    estimator: EstimatorConfig,
+    #[serde(default)]
     log: LogConfig,
 }
 
@@ -192,6 +217,7 @@ pub struct CompanionConfig {
     pub link: LinkConfig,
     pub rc: RcConfig,
     pub engage: EngageConfig,
+    pub estimator: EstimatorConfig,
     pub log: LogConfig,
 }
 
@@ -203,6 +229,7 @@ impl Default for CompanionConfig {
             link: LinkConfig::default(),
             rc: RcConfig::default(),
             engage: EngageConfig::default(),
+            estimator: EstimatorConfig::default(),
             log: LogConfig {
                 csv: None,
                 named_value_hz: 2.0,
@@ -228,6 +255,7 @@ impl CompanionConfig {
             link: f.link,
             rc: f.rc,
             engage: f.engage,
+            estimator: f.estimator,
             log: f.log,
         };
         cfg.validate()?;
@@ -303,6 +331,19 @@ impl CompanionConfig {
         positive("engage.stale_limit_s", self.engage.stale_limit_s)?;
         rate("engage.control_rate_hz", self.engage.control_rate_hz)?;
         positive("engage.mode_timeout_s", self.engage.mode_timeout_s)?;
+        for (key, g) in [
+            ("estimator.position_gain", self.estimator.position_gain),
+            ("estimator.velocity_gain", self.estimator.velocity_gain),
+            ("estimator.yaw_gain", self.estimator.yaw_gain),
+        ] {
+            positive(key, g)?;
+            if g > 1.0 {
+                return Err(ConfigError::invalid(
+                    key,
+                    format!("must be in (0, 1], got {g}"),
+                ));
+            }
+        }
         finite("log.named_value_hz", self.log.named_value_hz)?;
         if self.log.named_value_hz < 0.0 {
             return Err(ConfigError::invalid("log.named_value_hz", "must be >= 0"));

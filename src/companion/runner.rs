@@ -28,7 +28,7 @@ use super::flightlog::{FlightLog, Row};
 use super::link::Link;
 use super::messages as msg;
 use super::params::{self, Tunables, PARAMS};
-use super::telemetry::Telemetry;
+use super::telemetry::{Smoothing, Telemetry};
 
 /// Message ids holdfast asks the autopilot to stream.
 const MSG_GLOBAL_POSITION_INT: u32 = 33;
@@ -137,7 +137,11 @@ impl Companion {
                 tunables,
                 ctl,
                 sm,
-                tel: Telemetry::new(),
+                tel: Telemetry::with_smoothing(Smoothing {
+                    position: cfg.estimator.position_gain,
+                    velocity: cfg.estimator.velocity_gain,
+                    yaw: cfg.estimator.yaw_gain,
+                }),
                 clock: ApClock::new(),
                 autopilot: None,
                 last_heartbeat: None,

@@ -7,7 +7,7 @@
 //! into staleness).
 
 use holdfast_core::model::frames::{
-    body_velocity_from_ned, relative_state, GeoPoint, LocalFrame, Pose,
+    body_velocity_from_ned, relative_state, wrap_pi, GeoPoint, LocalFrame, Pose,
 };
 use holdfast_core::model::vessel::State;
 use mavlink::dialects::ardupilotmega::{ATTITUDE_DATA, GLOBAL_POSITION_INT_DATA};
@@ -66,6 +66,29 @@ const MAX_YAW_RATE: f64 = 10.0;
 /// A jump back in `time_boot_ms` larger than this (s) is an autopilot reboot.
 const REBOOT_JUMP: f64 = 1.0;
 
+/// Gains in `(0, 1]` of the first-order smoothing of each sample with the previous estimate
+/// propagated by the measured rates (velocity for position, yaw rate for yaw): 1 takes every
+/// sample as it is.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Smoothing {
+    pub position: f64,
+    pub velocity: f64,
+    pub yaw: f64,
+}
+
+impl Default for Smoothing {
+    fn default() -> Self {
+        Smoothing {
+            position: 1.0,
+            velocity: 1.0,
+            yaw: 1.0,
+        }
+    }
+}
+
+/// Longest gap (s) across which a smoothed estimate is propagated; after it, restart.
+const MAX_GAP: f64 = 1.0;
+
 /// The latest position and attitude, and the local NED frame they are expressed in (its
 /// origin is the first fix heard).
 #[derive(Debug, Clone, Default)]
@@ -73,11 +96,19 @@ pub struct Telemetry {
     frame: Option<LocalFrame>,
     position: Option<PositionSample>,
     attitude: Option<AttitudeSample>,
+    smoothing: Smoothing,
 }
 
 impl Telemetry {
     pub fn new() -> Self {
         Telemetry::default()
+    }
+
+    pub fn with_smoothing(smoothing: Smoothing) -> Self {
+        Telemetry {
+            smoothing,
+            ..Telemetry::default()
+        }
     }
 
     pub fn frame(&self) -> Option<&LocalFrame> {
@@ -130,11 +161,25 @@ impl Telemetry {
         if !(ned[0].is_finite() && ned[1].is_finite()) {
             return Err(Reject::NotFinite("position"));
         }
+        let (mut north, mut east, mut v_north, mut v_east) = (ned[0], ned[1], v_north, v_east);
+        if let Some(prev) = self
+            .position
+            .filter(|p| t - p.t > 0.0 && t - p.t <= MAX_GAP)
+        {
+            let dt = t - prev.t;
+            let (a, b) = (self.smoothing.position, self.smoothing.velocity);
+            v_north = prev.v_north + b * (v_north - prev.v_north);
+            v_east = prev.v_east + b * (v_east - prev.v_east);
+            let pn = prev.north + v_north * dt;
+            let pe = prev.east + v_east * dt;
+            north = pn + a * (north - pn);
+            east = pe + a * (east - pe);
+        }
         self.position = Some(PositionSample {
             t,
             geo,
-            north: ned[0],
-            east: ned[1],
+            north,
+            east,
             v_north,
             v_east,
         });
@@ -158,6 +203,14 @@ impl Telemetry {
         let t = m.time_boot_ms as f64 * 1e-3;
         if Self::check_time(self.attitude.map(|a| a.t), t)? {
             self.clear();
+        }
+        let mut yaw = yaw;
+        if let Some(prev) = self
+            .attitude
+            .filter(|p| t - p.t > 0.0 && t - p.t <= MAX_GAP)
+        {
+            let pred = prev.yaw + rate * (t - prev.t);
+            yaw = wrap_pi(pred + self.smoothing.yaw * wrap_pi(yaw - pred));
         }
         self.attitude = Some(AttitudeSample {
             t,
@@ -213,7 +266,7 @@ impl Telemetry {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use holdfast_core::model::frames::{wrap_pi, LocalFrame};
+    use holdfast_core::model::frames::LocalFrame;
     use proptest::prelude::*;
     use std::f64::consts::FRAC_PI_2;
 
@@ -342,6 +395,39 @@ mod tests {
         assert!((wrap_pi(p.psi + FRAC_PI_2)).abs() < 1e-9);
         let back = t.geo_of(&p).unwrap();
         assert!((back.lat_deg - g.lat_deg).abs() < 1e-9);
+    }
+
+    #[test]
+    fn smoothing_follows_a_moving_boat_and_averages_noise() {
+        let mut t = Telemetry::with_smoothing(Smoothing {
+            position: 0.2,
+            velocity: 0.5,
+            yaw: 0.3,
+        });
+        // Moving north at 1 m/s with +-0.2 m alternating position noise.
+        for k in 0..=100u32 {
+            let noise = match k {
+                0 => 0.0,
+                k if k % 2 == 0 => 0.2,
+                _ => -0.2,
+            };
+            let n = k as f64 * 0.1 + noise;
+            t.on_global_position(&gpi(1000 + 100 * k, n, 0.0, 1.0, 0.0))
+                .unwrap();
+            let yaw = if k % 2 == 0 { 0.02 } else { -0.02 };
+            t.on_attitude(&att(1000 + 100 * k, yaw, 0.0)).unwrap();
+        }
+        let p = t.position().unwrap();
+        // No lag on a constant velocity, noise shrunk to a third or less.
+        assert!((p.north - 10.0).abs() < 0.07, "{}", p.north);
+        assert!(t.attitude().unwrap().yaw.abs() < 0.008);
+        // Default: every sample as it is.
+        let mut raw = Telemetry::new();
+        raw.on_global_position(&gpi(1000, 0.0, 0.0, 0.0, 0.0))
+            .unwrap();
+        raw.on_global_position(&gpi(1100, 0.3, 0.0, 0.0, 0.0))
+            .unwrap();
+        assert!((raw.position().unwrap().north - 0.3).abs() < 0.02);
     }
 
     proptest! {

@@ -29,6 +29,9 @@ pub fn sitl_config(speedup: f64) -> SitlConfig {
     let mut c = SitlConfig::for_tests();
     c.sim.speedup = speedup;
     c.links.udp = String::new();
+    if let Ok(seed) = std::env::var("HOLDFAST_TEST_SEED") {
+        c.sim.seed = seed.parse().expect("HOLDFAST_TEST_SEED");
+    }
     if std::env::var("HOLDFAST_TEST_NOISY").is_err() {
         c.sensors.gps_noise_m = 0.0;
         c.sensors.gps_vel_noise_m_s = 0.0;
@@ -41,11 +44,15 @@ pub async fn spawn_sitl(c: SitlConfig) -> SitlHandle {
     Sitl::spawn(c).await.expect("SITL starts")
 }
 
-/// holdfast's default configuration pointed at the SITL.
+/// The shipped `config/holdfast.toml` (or `HOLDFAST_TEST_TOML`) pointed at the SITL.
 pub fn holdfast_config(sitl: &SitlHandle) -> CompanionConfig {
     let mut c = match std::env::var("HOLDFAST_TEST_TOML") {
         Ok(p) => CompanionConfig::load(std::path::Path::new(&p)).expect("HOLDFAST_TEST_TOML"),
-        Err(_) => CompanionConfig::default(),
+        Err(_) => CompanionConfig::load(std::path::Path::new(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/config/holdfast.toml"
+        )))
+        .expect("config/holdfast.toml"),
     };
     c.link.address = format!("tcpout:{}", sitl.tcp_addr().unwrap());
     c.link.reconnect_s = 0.2;

@@ -1085,3 +1085,142 @@ pub fn spawn(cfg: CompanionConfig) -> anyhow::Result<CompanionHandle> {
         task,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use mavlink::dialects::ardupilotmega::{MavParamType, PARAM_SET_DATA};
+
+    fn companion() -> Companion {
+        Companion::new(CompanionConfig::default()).unwrap().0
+    }
+
+    fn rc(ch1: u16, ch3: u16, ch4: u16) -> RC_CHANNELS_DATA {
+        RC_CHANNELS_DATA {
+            chan1_raw: ch1,
+            chan2_raw: 1500,
+            chan3_raw: ch3,
+            chan4_raw: ch4,
+            chancount: 8,
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn own_overrides_echoed_in_rc_channels_are_not_the_pilot() {
+        let mut c = companion();
+        c.cfg.rc.watch_channels = vec![1, 3, 4];
+        c.sent_history.extend([(1700, 1600), (1750, 1650)]);
+        assert!(
+            !c.pilot_moved_sticks(&rc(1700, 1600, 1500)),
+            "our previous override"
+        );
+        assert!(
+            !c.pilot_moved_sticks(&rc(1740, 1660, 1500)),
+            "within the deadband of ours"
+        );
+        assert!(
+            !c.pilot_moved_sticks(&rc(1520, 1480, 1530)),
+            "centred sticks"
+        );
+        assert!(
+            c.pilot_moved_sticks(&rc(1500, 1500, 1800)),
+            "yaw stick moved"
+        );
+        assert!(
+            c.pilot_moved_sticks(&rc(1200, 1600, 1500)),
+            "steering far from ours"
+        );
+        assert!(
+            !c.pilot_moved_sticks(&rc(0, u16::MAX, 1500)),
+            "no receiver values"
+        );
+        let few = RC_CHANNELS_DATA {
+            chancount: 2,
+            ..rc(1500, 1500, 1900)
+        };
+        assert!(!c.pilot_moved_sticks(&few), "channel 4 not reported");
+    }
+
+    fn param_set(name: &str, v: f32) -> MavMessage {
+        MavMessage::PARAM_SET(PARAM_SET_DATA {
+            param_value: v,
+            target_system: 255,
+            target_component: 191,
+            param_id: name.into(),
+            param_type: MavParamType::MAV_PARAM_TYPE_REAL32,
+        })
+    }
+
+    fn gcs() -> MavHeader {
+        MavHeader {
+            system_id: 255,
+            component_id: 190,
+            sequence: 0,
+        }
+    }
+
+    fn param_values(out: &[MavMessage]) -> Vec<(String, f32)> {
+        out.iter()
+            .filter_map(|m| match m {
+                MavMessage::PARAM_VALUE(p) => {
+                    Some((msg::char_array_str(&p.param_id), p.param_value))
+                }
+                _ => None,
+            })
+            .collect()
+    }
+
+    #[test]
+    fn param_set_resolves_the_lqr_or_answers_the_old_value() {
+        let mut c = companion();
+        let k_before = c.ctl.gain().k5;
+        c.on_message(Instant::now(), gcs(), param_set("HF_Q_PSI", 20.0));
+        assert_eq!(
+            param_values(&c.take_outbox()),
+            vec![("HF_Q_PSI".into(), 20.0)]
+        );
+        assert_ne!(c.ctl.gain().k5, k_before, "the LQR was solved again");
+        assert_eq!(c.ctl.config().lqr.q[4], 20.0);
+        c.on_message(Instant::now(), gcs(), param_set("HF_R_X", -1.0));
+        let out = c.take_outbox();
+        assert_eq!(param_values(&out), vec![("HF_R_X".into(), 10.0)]);
+        assert!(out.iter().any(|m| matches!(m, MavMessage::STATUSTEXT(_))));
+        assert_eq!(c.ctl.config().lqr.r[0], 10.0);
+        // Not for holdfast's component: ignored.
+        let mut other = param_set("HF_T_V", 9.0);
+        if let MavMessage::PARAM_SET(p) = &mut other {
+            p.target_component = 1;
+        }
+        c.on_message(Instant::now(), gcs(), other);
+        assert!(c.take_outbox().is_empty());
+        // The whole list, indexed.
+        c.on_message(
+            Instant::now(),
+            gcs(),
+            MavMessage::PARAM_REQUEST_LIST(
+                mavlink::dialects::ardupilotmega::PARAM_REQUEST_LIST_DATA {
+                    target_system: 255,
+                    target_component: 191,
+                },
+            ),
+        );
+        assert_eq!(param_values(&c.take_outbox()).len(), PARAMS.len());
+    }
+
+    #[test]
+    fn commands_to_holdfast_before_any_autopilot_are_refused() {
+        let mut c = companion();
+        let cmd = MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+            command: MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+            param1: 1.0,
+            target_system: 255,
+            target_component: 191,
+            ..Default::default()
+        });
+        c.on_message(Instant::now(), gcs(), cmd);
+        let out = c.take_outbox();
+        assert!(out.iter().any(|m| matches!(m, MavMessage::COMMAND_ACK(a)
+            if a.result == MavResult::MAV_RESULT_DENIED && a.target_component == 190)));
+    }
+}

@@ -10,7 +10,6 @@
 pub mod actuator;
 pub mod config;
 pub mod control;
-pub mod estimator;
 pub mod model;
 pub mod sim;
 

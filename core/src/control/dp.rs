@@ -3,7 +3,7 @@
 
 use thiserror::Error;
 
-use crate::model::vessel::{Disturbance, State, Tau};
+use crate::model::vessel::{State, Tau};
 
 use super::closed_loop::{saturate, ClosedLoop};
 use super::config::ControllerConfig;
@@ -89,15 +89,6 @@ impl DpController {
     pub fn set_goal_heading(&mut self, psi_goal: f64) {
         self.goal_heading = psi_goal;
         self.predictor.cl.disturbance = self.cfg.disturbance.rotated(psi_goal);
-    }
-
-    /// Replace the known disturbance force (global frame, N), e.g. by the estimator's learnt
-    /// force; the predictor then includes it (Section 3.4). Non-finite values are ignored.
-    pub fn set_disturbance(&mut self, d: Disturbance) {
-        if d.force_east.is_finite() && d.force_north.is_finite() {
-            self.cfg.disturbance = d;
-            self.set_goal_heading(self.goal_heading);
-        }
     }
 
     /// Replace the configuration (e.g. a parameter change in flight); re-solves the LQR. On

@@ -28,7 +28,7 @@ pub struct DemoArgs {
     #[arg(long, default_value = "out/demo")]
     pub out: PathBuf,
     /// Simulated seconds to hold after HOLD is pressed.
-    #[arg(long, default_value_t = 60.0)]
+    #[arg(long, default_value_t = 90.0)]
     pub hold_seconds: f64,
     /// A steady wind/current force on the boat, N (coming from the north-east).
     #[arg(long, default_value_t = 0.0)]
@@ -43,7 +43,7 @@ impl Default for DemoArgs {
         DemoArgs {
             speedup: 10.0,
             out: "out/demo".into(),
-            hold_seconds: 60.0,
+            hold_seconds: 90.0,
             wind: 0.0,
             seed: 1,
         }
@@ -56,12 +56,17 @@ pub struct DemoReport {
     /// Simulated time HOLD was pressed, and the time from which it stayed within 0.5 m and 5 deg.
     pub t_press: f64,
     pub t_within: Option<f64>,
-    /// Worst distance (m) and heading error (deg) over the last half of the hold.
+    /// Worst distance (m) and heading error (deg) over the last [`settled_window`] of the hold.
     pub settled_max: (f64, f64),
     /// Final distance (m) and heading error (deg).
     pub last: (f64, f64),
     pub plot: PathBuf,
     pub csv: PathBuf,
+}
+
+/// The end of the hold over which the demo judges it: the last 30 s, or the last half if shorter.
+fn settled_window(args: &DemoArgs) -> f64 {
+    (args.hold_seconds / 2.0).min(30.0)
 }
 
 pub fn run(args: DemoArgs) -> Result<()> {
@@ -83,7 +88,7 @@ pub fn run(args: DemoArgs) -> Result<()> {
         "HOLD pressed at t = {:.1} s; within 0.5 m / 5 deg for good {}; over the last {:.0} s: worst {:.2} m / {:.1} deg; final {:.2} m / {:.1} deg",
         r.t_press,
         r.t_within.map(|t| format!("{:.1} s later", t - r.t_press)).unwrap_or_else(|| "never".into()),
-        args.hold_seconds / 2.0,
+        settled_window(&args),
         r.settled_max.0,
         r.settled_max.1,
         r.last.0,

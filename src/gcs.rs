@@ -63,7 +63,7 @@ impl Gcs {
             seq: 0,
             sysid: 255,
             compid: 190,
-            timeout: Duration::from_secs(60),
+            timeout: Duration::from_secs(120),
             statustexts: Vec::new(),
             named: Vec::new(),
             last_heartbeat: None,
@@ -171,12 +171,17 @@ impl Gcs {
             confirmation: 0,
         }))
         .await?;
+        self.ack_from(target, command).await
+    }
+
+    /// Wait for the COMMAND_ACK of `command` from `from`, addressed to us.
+    pub async fn ack_from(&mut self, from: (u8, u8), command: MavCmd) -> Result<MavResult> {
         let me = (self.sysid, self.compid);
         match self
             .recv_match(&format!("COMMAND_ACK of {command:?}"), |h, m| {
                 matches!(m, MavMessage::COMMAND_ACK(a) if a.command == command
                     && (a.target_system, a.target_component) == me
-                    && (h.system_id as u8, h.component_id) == target)
+                    && (h.system_id as u8, h.component_id) == from)
             })
             .await?
         {

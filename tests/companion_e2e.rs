@@ -31,14 +31,17 @@ async fn hold_while_coasting(c: holdfast_sitl::SitlConfig) {
     let home = c.home();
     let sitl = spawn_sitl(c).await;
     let holdfast = spawn(holdfast_config(&sitl)).unwrap();
-    let mut g = Gcs::connect(sitl.tcp_addr().unwrap()).await;
+    let mut g = Gcs::connect(sitl.tcp_addr().unwrap()).await.unwrap();
     arm_and_drive(&mut g, &sitl, 1560, 1750, 8.0).await;
     let speed = sitl.truth().nu[0];
     assert!(speed > 0.3, "coasting forward at {speed} m/s");
-    assert_eq!(g.set_mode(HOLD).await, MavResult::MAV_RESULT_ACCEPTED);
-    g.wait_text("pressed").await;
-    g.wait_mode(MANUAL).await;
-    g.wait_text("engaged").await;
+    assert_eq!(
+        g.set_mode(HOLD).await.unwrap(),
+        MavResult::MAV_RESULT_ACCEPTED
+    );
+    g.wait_text("pressed").await.unwrap();
+    g.wait_mode(Some(MANUAL)).await.unwrap();
+    g.wait_text("engaged").await.unwrap();
     let s = holdfast.status();
     assert_eq!(s.phase, "engaged");
     let target = s.target_geo.expect("target");
@@ -86,13 +89,17 @@ async fn reposition_10m_away_and_90_degrees_round() {
     let sitl = spawn_sitl(sitl_config(SPEEDUP)).await;
     let home = sitl_config(SPEEDUP).home();
     let holdfast = spawn(holdfast_config(&sitl)).unwrap();
-    let mut g = Gcs::connect(sitl.tcp_addr().unwrap()).await;
+    let mut g = Gcs::connect(sitl.tcp_addr().unwrap()).await.unwrap();
     g.recv_match("autopilot HEARTBEAT", |h, m| {
         matches!(m, MavMessage::HEARTBEAT(_)) && h.system_id == 1
     })
-    .await;
-    g.arm().await;
-    assert_eq!(g.set_mode(HOLD).await, MavResult::MAV_RESULT_ACCEPTED);
+    .await
+    .unwrap();
+    g.arm().await.unwrap();
+    assert_eq!(
+        g.set_mode(HOLD).await.unwrap(),
+        MavResult::MAV_RESULT_ACCEPTED
+    );
     // holdfast needs a fix; HOLD at start is not a press (no transition seen yet or seen).
     wait_for(&sitl, "holdfast connected", 30.0, || {
         holdfast.status().connected
@@ -118,11 +125,15 @@ async fn reposition_10m_away_and_90_degrees_round() {
         current: 0,
         autocontinue: 0,
     }))
-    .await;
-    let r = g.ack_from((255, 191), MavCmd::MAV_CMD_DO_REPOSITION).await;
+    .await
+    .unwrap();
+    let r = g
+        .ack_from((255, 191), MavCmd::MAV_CMD_DO_REPOSITION)
+        .await
+        .unwrap();
     assert_eq!(r, MavResult::MAV_RESULT_ACCEPTED);
     let t0 = sitl.truth().t;
-    g.wait_mode(MANUAL).await;
+    g.wait_mode(Some(MANUAL)).await.unwrap();
     let trace = track(&sitl, home, target, target_yaw, t0 + 120.0).await;
     let (settle, worst) = settled(&trace, 0.5, 5.0, t0 + 90.0);
     let settle = settle.expect("inside the tolerance at the end");
@@ -153,11 +164,14 @@ async fn engaged(
 ) {
     let sitl = spawn_sitl(sitl_config(speedup)).await;
     let holdfast = spawn(holdfast_config(&sitl)).unwrap();
-    let mut g = Gcs::connect(sitl.tcp_addr().unwrap()).await;
+    let mut g = Gcs::connect(sitl.tcp_addr().unwrap()).await.unwrap();
     arm_and_drive(&mut g, &sitl, 1500, 1700, 3.0).await;
-    assert_eq!(g.set_mode(HOLD).await, MavResult::MAV_RESULT_ACCEPTED);
-    g.wait_mode(MANUAL).await;
-    g.wait_text("engaged").await;
+    assert_eq!(
+        g.set_mode(HOLD).await.unwrap(),
+        MavResult::MAV_RESULT_ACCEPTED
+    );
+    g.wait_mode(Some(MANUAL)).await.unwrap();
+    g.wait_text("engaged").await.unwrap();
     until_sim(&sitl, sitl.truth().t + 2.0).await;
     assert!(holdfast.status().pwm.is_some(), "overriding");
     (sitl, holdfast, g)
@@ -170,7 +184,10 @@ async fn operator_mode_change_releases_overrides_within_one_step() {
     let (sitl, holdfast, mut g) = engaged(SPEEDUP).await;
     let period = 0.1;
     let t_change = sitl.truth().t;
-    assert_eq!(g.set_mode(LOITER).await, MavResult::MAV_RESULT_ACCEPTED);
+    assert_eq!(
+        g.set_mode(LOITER).await.unwrap(),
+        MavResult::MAV_RESULT_ACCEPTED
+    );
     let t_released = wait_for(&sitl, "overrides released", 2.0, || {
         holdfast.status().pwm.is_none()
     })
@@ -189,7 +206,7 @@ async fn operator_mode_change_releases_overrides_within_one_step() {
         last_step <= t_change + period + 0.05,
         "step at {last_step} after change at {t_change}"
     );
-    g.wait_text("operator chose LOITER").await;
+    g.wait_text("operator chose LOITER").await.unwrap();
     // The boat stays in LOITER: holdfast commanded nothing.
     until_sim(&sitl, sitl.truth().t + 2.0).await;
     g.drain();
@@ -212,7 +229,8 @@ async fn telemetry_stall_stops_overriding_within_the_stale_limit() {
         param_id: "SIM_TLM_STALL".into(),
         param_type: MavParamType::MAV_PARAM_TYPE_REAL32,
     }))
-    .await;
+    .await
+    .unwrap();
     let t_released = wait_for(&sitl, "overrides released", 3.0, || {
         holdfast.status().pwm.is_none()
     })
@@ -235,8 +253,8 @@ async fn telemetry_stall_stops_overriding_within_the_stale_limit() {
         "released {:.3} s after the stall",
         t_released - t_stall
     );
-    g.wait_text("telemetry stale").await;
-    g.wait_mode(HOLD).await;
+    g.wait_text("telemetry stale").await.unwrap();
+    g.wait_mode(Some(HOLD)).await.unwrap();
     // After the stall the telemetry resumes; holdfast stays out (its own HOLD is no press).
     until_sim(&sitl, t_stall + 8.0).await;
     assert_eq!(holdfast.status().phase, "idle");
@@ -256,10 +274,11 @@ async fn disengage_command_and_shutdown_leave_the_boat_in_hold() {
             MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
             [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
         )
-        .await;
+        .await
+        .unwrap();
     assert_eq!(r, MavResult::MAV_RESULT_ACCEPTED);
-    g.wait_mode(HOLD).await;
-    g.wait_text("disengaged").await;
+    g.wait_mode(Some(HOLD)).await.unwrap();
+    g.wait_text("disengaged").await.unwrap();
     assert!(holdfast.status().pwm.is_none());
     until_sim(&sitl, sitl.truth().t + 2.0).await;
     assert_eq!(
@@ -274,12 +293,13 @@ async fn disengage_command_and_shutdown_leave_the_boat_in_hold() {
             MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
             [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
         )
-        .await;
+        .await
+        .unwrap();
     assert_eq!(r, MavResult::MAV_RESULT_ACCEPTED);
-    g.wait_mode(MANUAL).await;
+    g.wait_mode(Some(MANUAL)).await.unwrap();
     holdfast.stop().await.unwrap();
-    g.wait_mode(HOLD).await;
-    g.wait_text("shutting down").await;
+    g.wait_mode(Some(HOLD)).await.unwrap();
+    g.wait_text("shutting down").await.unwrap();
     sitl.shutdown().await;
 }
 
@@ -291,10 +311,13 @@ async fn stick_input_releases_and_leaves_manual() {
     let mut cfg = holdfast_config(&sitl);
     cfg.rc.watch_channels = vec![1, 3, 4];
     let holdfast = spawn(cfg).unwrap();
-    let mut g = Gcs::connect(sitl.tcp_addr().unwrap()).await;
+    let mut g = Gcs::connect(sitl.tcp_addr().unwrap()).await.unwrap();
     arm_and_drive(&mut g, &sitl, 1500, 1700, 3.0).await;
-    assert_eq!(g.set_mode(HOLD).await, MavResult::MAV_RESULT_ACCEPTED);
-    g.wait_text("engaged").await;
+    assert_eq!(
+        g.set_mode(HOLD).await.unwrap(),
+        MavResult::MAV_RESULT_ACCEPTED
+    );
+    g.wait_text("engaged").await.unwrap();
     until_sim(&sitl, sitl.truth().t + 2.0).await;
     assert!(holdfast.status().pwm.is_some());
     // The "pilot" (a ground station with the GCS sysid) moves the yaw stick, ch4 only.
@@ -313,13 +336,14 @@ async fn stick_input_releases_and_leaves_manual() {
             ..Default::default()
         },
     ))
-    .await;
+    .await
+    .unwrap();
     // RC_CHANNELS comes at 5 Hz: released within a couple of its periods.
     wait_for(&sitl, "released on stick input", 1.0, || {
         holdfast.status().pwm.is_none()
     })
     .await;
-    g.wait_text("pilot stick input").await;
+    g.wait_text("pilot stick input").await.unwrap();
     assert_eq!(holdfast.status().phase, "idle");
     until_sim(&sitl, sitl.truth().t + 2.0).await;
     g.drain();

@@ -22,11 +22,14 @@ async fn kill_9_leaves_the_thruster_to_rc_override_time() {
         .stderr(std::fs::File::create(&log).unwrap())
         .spawn()
         .expect("holdfast starts");
-    let mut g = Gcs::connect(sitl.tcp_addr().unwrap()).await;
+    let mut g = Gcs::connect(sitl.tcp_addr().unwrap()).await.unwrap();
     arm_and_drive(&mut g, &sitl, 1500, 1800, 6.0).await;
-    assert_eq!(g.set_mode(HOLD).await, MavResult::MAV_RESULT_ACCEPTED);
-    g.wait_mode(MANUAL).await;
-    g.wait_text("engaged").await;
+    assert_eq!(
+        g.set_mode(HOLD).await.unwrap(),
+        MavResult::MAV_RESULT_ACCEPTED
+    );
+    g.wait_mode(Some(MANUAL)).await.unwrap();
+    g.wait_text("engaged").await.unwrap();
     // Kill while it commands real thrust (it is bringing the boat back).
     wait_for(&sitl, "holdfast commanding thrust", 20.0, || {
         (sitl.truth().throttle_pwm - 1500.0).abs() > 60.0

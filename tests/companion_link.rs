@@ -16,19 +16,22 @@ async fn engages_over_udpout() {
     let mut cfg = holdfast_config(&sitl);
     cfg.link.address = format!("udpout:{}", sitl.udp_addr().unwrap());
     let holdfast = spawn(cfg).unwrap();
-    let mut g = Gcs::connect(sitl.tcp_addr().unwrap()).await;
+    let mut g = Gcs::connect(sitl.tcp_addr().unwrap()).await.unwrap();
     arm_and_drive(&mut g, &sitl, 1500, 1700, 3.0).await;
     wait_for(&sitl, "holdfast hears the autopilot", 10.0, || {
         holdfast.status().connected
     })
     .await;
-    assert_eq!(g.set_mode(HOLD).await, MavResult::MAV_RESULT_ACCEPTED);
-    g.wait_mode(MANUAL).await;
-    g.wait_text("engaged").await;
+    assert_eq!(
+        g.set_mode(HOLD).await.unwrap(),
+        MavResult::MAV_RESULT_ACCEPTED
+    );
+    g.wait_mode(Some(MANUAL)).await.unwrap();
+    g.wait_text("engaged").await.unwrap();
     until_sim(&sitl, sitl.truth().t + 3.0).await;
     assert!(holdfast.status().steps > 10);
     holdfast.stop().await.unwrap();
-    g.wait_mode(HOLD).await;
+    g.wait_mode(Some(HOLD)).await.unwrap();
     sitl.shutdown().await;
 }
 
@@ -37,10 +40,13 @@ async fn lost_link_lets_go_reconnects_and_commands_hold() {
     let sitl = spawn_sitl(sitl_config(5.0)).await;
     let addr = sitl.tcp_addr().unwrap();
     let holdfast = spawn(holdfast_config(&sitl)).unwrap();
-    let mut g = Gcs::connect(addr).await;
+    let mut g = Gcs::connect(addr).await.unwrap();
     arm_and_drive(&mut g, &sitl, 1500, 1700, 3.0).await;
-    assert_eq!(g.set_mode(HOLD).await, MavResult::MAV_RESULT_ACCEPTED);
-    g.wait_text("engaged").await;
+    assert_eq!(
+        g.set_mode(HOLD).await.unwrap(),
+        MavResult::MAV_RESULT_ACCEPTED
+    );
+    g.wait_text("engaged").await.unwrap();
     drop(g);
     sitl.shutdown().await;
     let mut w = holdfast.watch();
@@ -56,7 +62,7 @@ async fn lost_link_lets_go_reconnects_and_commands_hold() {
     let mut c = sitl_config(5.0);
     c.links.tcp = addr.to_string();
     let sitl = spawn_sitl(c).await;
-    let mut g = Gcs::connect(addr).await;
+    let mut g = Gcs::connect(addr).await.unwrap();
     tokio::time::timeout(
         WALL_TIMEOUT,
         w.wait_for(|s| s.connected && s.reconnects >= 1),
@@ -65,7 +71,7 @@ async fn lost_link_lets_go_reconnects_and_commands_hold() {
     .expect("holdfast reconnects")
     .unwrap();
     // holdfast let go with the boat in MANUAL: it puts it in HOLD, and does not engage on it.
-    g.wait_mode(HOLD).await;
+    g.wait_mode(Some(HOLD)).await.unwrap();
     until_sim(&sitl, sitl.truth().t + 2.0).await;
     assert_eq!(holdfast.status().phase, "idle");
     holdfast.stop().await.unwrap();

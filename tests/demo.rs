@@ -1,0 +1,39 @@
+//! The README's main command, `holdfast demo`, as a user runs it: the real binary, SITL and
+//! companion in-process over loopback, a scripted operator pressing HOLD; it must hold and
+//! write its plot.
+
+use std::process::Command;
+
+#[test]
+fn demo_holds_and_writes_the_plot() {
+    let out_dir = std::env::temp_dir().join(format!("holdfast-demo-{}", std::process::id()));
+    let out = Command::new(env!("CARGO_BIN_EXE_holdfast"))
+        .args(["demo", "--speedup", "10", "--out"])
+        .arg(&out_dir)
+        .env("RUST_LOG", "warn")
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "demo failed:\n{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(stdout.contains("HOLD pressed at"), "{stdout}");
+    let plot = out_dir.join("trajectory.png");
+    assert!(stdout.contains(&plot.display().to_string()), "{stdout}");
+    let png = std::fs::read(&plot).unwrap();
+    assert_eq!(&png[1..4], b"PNG");
+    let csv = std::fs::read_to_string(out_dir.join("truth.csv")).unwrap();
+    assert!(csv.lines().count() > 900, "about 100 s of 10 Hz truth samples");
+}
+
+#[test]
+fn demo_refuses_bad_arguments() {
+    let out = Command::new(env!("CARGO_BIN_EXE_holdfast"))
+        .args(["demo", "--speedup", "-3"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--speedup"));
+}

@@ -296,7 +296,7 @@ async fn record(
                 y: t.eta[1],
                 psi: t.eta[2],
             });
-            next = t.t + 0.1;
+            next = (t.t / 0.1).floor() * 0.1 + 0.1;
         }
         tokio::select! {
             changed = w.changed() => if changed.is_err() { return out },

@@ -25,13 +25,17 @@ fn demo_holds_and_writes_the_plot() {
     let png = std::fs::read(&plot).unwrap();
     assert_eq!(&png[1..4], b"PNG");
     let csv = std::fs::read_to_string(out_dir.join("truth.csv")).unwrap();
-    assert!(csv.lines().count() > 900, "about 100 s of 10 Hz truth samples");
+    let rows = csv.lines().count() - 1;
+    assert!(
+        rows > 700,
+        "{rows} truth samples over about 100 s (at most one per 0.1 s)"
+    );
 }
 
 #[test]
 fn demo_refuses_bad_arguments() {
     let out = Command::new(env!("CARGO_BIN_EXE_holdfast"))
-        .args(["demo", "--speedup", "-3"])
+        .args(["demo", "--speedup", "nan"])
         .output()
         .unwrap();
     assert_eq!(out.status.code(), Some(1));

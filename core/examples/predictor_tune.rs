@@ -1,4 +1,4 @@
-//! Accuracy and step count of the predictor against a converged reference, over dt and tol.
+//! Accuracy, step count and time of the predictor against a converged reference, over dt and tol (how the defaults of `[predictor]` were chosen). Run: `cargo run --release -p holdfast-core --example predictor_tune`.
 use holdfast_core::control::closed_loop::ClosedLoop;
 use holdfast_core::control::{lqr_gain, ControllerConfig, Predictor, PredictorParams};
 use holdfast_core::model::frames::relative_state;

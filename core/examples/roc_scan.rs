@@ -1,4 +1,4 @@
-//! Scan the (v, z2) plane for convergence of the state-feedback law (cf. Figure 2).
+//! Scan the (v, z2) plane for convergence of the state-feedback law (cf. Figure 2); `#` marks "did not converge". Run: `cargo run --release -p holdfast-core --example roc_scan`.
 use holdfast_core::control::closed_loop::ClosedLoop;
 use holdfast_core::control::{lqr_gain, ControllerConfig, Predictor, PredictorParams};
 use holdfast_core::model::vessel::State;

@@ -51,6 +51,11 @@ pub struct ActuatorParams {
     pub azimuth_max_deg: f64,
     /// Azimuth slew-rate limit (deg/s). SITL only.
     pub azimuth_rate_deg_s: f64,
+    /// Hysteresis (tau units) of the choice between forward and reverse thrust in
+    /// [`ActuatorParams::tau_to_pwm_with_hysteresis`]: the branch changes only once `tau_x` is
+    /// this far past zero. Without it, a side-force command with `tau_x` near zero swings the
+    /// steering from lock to lock at every sign change. Companion only.
+    pub reverse_hysteresis: f64,
 }
 
 impl Default for ActuatorParams {
@@ -65,6 +70,7 @@ impl Default for ActuatorParams {
             thrust_time_constant: 0.3,
             azimuth_max_deg: 60.0,
             azimuth_rate_deg_s: 90.0,
+            reverse_hysteresis: 0.1,
         }
     }
 }
@@ -114,6 +120,7 @@ impl ActuatorParams {
             return Err(ConfigError::invalid(k("azimuth_max_deg"), "must be <= 90"));
         }
         positive(&k("azimuth_rate_deg_s"), self.azimuth_rate_deg_s)?;
+        non_negative(&k("reverse_hysteresis"), self.reverse_hysteresis)?;
         Ok(())
     }
 
@@ -200,6 +207,12 @@ impl ActuatorParams {
     /// projection of `tau` on the thrust direction clamped to the thrust limits (the least-
     /// squares best thrust once the azimuth is clamped). NaN in gives `(0, 0)`.
     pub fn tau_to_thrust_azimuth(&self, tau: &Tau) -> (f64, f64) {
+        self.tau_to_thrust_azimuth_on(tau, tau[0] < 0.0)
+    }
+
+    /// As [`ActuatorParams::tau_to_thrust_azimuth`] on a given branch: `reverse` points the
+    /// thruster for reverse thrust (the azimuth that best aligns `-tau`).
+    fn tau_to_thrust_azimuth_on(&self, tau: &Tau, reverse: bool) -> (f64, f64) {
         let (tx, ty) = (tau[0], tau[1]);
         if !tx.is_finite() || !ty.is_finite() {
             return (0.0, 0.0);
@@ -207,7 +220,7 @@ impl ActuatorParams {
         if tx == 0.0 && ty == 0.0 {
             return (0.0, 0.0);
         }
-        let delta = if tx >= 0.0 {
+        let delta = if !reverse {
             ty.atan2(tx)
         } else {
             (-ty).atan2(-tx)
@@ -233,7 +246,26 @@ impl ActuatorParams {
         if !tau[0].is_finite() || !tau[1].is_finite() {
             return neutral(self);
         }
-        let (thrust, delta) = self.tau_to_thrust_azimuth(tau);
+        self.thrust_azimuth_to_pwm(self.tau_to_thrust_azimuth(tau))
+    }
+
+    /// [`ActuatorParams::tau_to_pwm`] with hysteresis on the forward/reverse branch: `reverse`
+    /// is the branch of the previous command and is updated (switch to reverse below
+    /// `-reverse_hysteresis`, back to forward above `+reverse_hysteresis`).
+    pub fn tau_to_pwm_with_hysteresis(&self, tau: &Tau, reverse: &mut bool) -> (u16, u16) {
+        if !tau[0].is_finite() || !tau[1].is_finite() {
+            return neutral(self);
+        }
+        let h = self.reverse_hysteresis;
+        if *reverse && tau[0] > h {
+            *reverse = false;
+        } else if !*reverse && tau[0] < -h {
+            *reverse = true;
+        }
+        self.thrust_azimuth_to_pwm(self.tau_to_thrust_azimuth_on(tau, *reverse))
+    }
+
+    fn thrust_azimuth_to_pwm(&self, (thrust, delta): (f64, f64)) -> (u16, u16) {
         let throttle = self.thrust_to_throttle_pwm(thrust);
         // With no thrust the azimuth is irrelevant to tau: centre the steering.
         let steering = if throttle == neutral(self).1 {
@@ -403,5 +435,42 @@ mod tests {
                     "({s},{t}) -> ({s2},{t2})");
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod hysteresis_tests {
+    use super::*;
+
+    /// A side-force command whose `tau_x` dithers around zero: without hysteresis the steering
+    /// swings lock to lock; with it the branch (and the steering side) holds.
+    #[test]
+    fn reverse_hysteresis_stops_lock_to_lock_steering() {
+        let a = ActuatorParams::default();
+        let cmds: Vec<Tau> = (0..20)
+            .map(|k| Tau::new(if k % 2 == 0 { 0.03 } else { -0.03 }, 0.5))
+            .collect();
+        let plain: Vec<u16> = cmds.iter().map(|t| a.tau_to_pwm(t).0).collect();
+        assert!(
+            plain.iter().any(|&p| p > 1800) && plain.iter().any(|&p| p < 1200),
+            "{plain:?}"
+        );
+        let mut reverse = false;
+        let held: Vec<u16> = cmds
+            .iter()
+            .map(|t| a.tau_to_pwm_with_hysteresis(t, &mut reverse).0)
+            .collect();
+        assert!(
+            held.iter().all(|&p| p == held[0]) && held[0] > 1500,
+            "{held:?}"
+        );
+        // A clear reverse command still switches, and a clear forward one switches back.
+        let back = a.tau_to_pwm_with_hysteresis(&Tau::new(-0.5, 0.0), &mut reverse);
+        assert!(reverse && back.1 < 1500);
+        a.tau_to_pwm_with_hysteresis(&Tau::new(0.5, 0.0), &mut reverse);
+        assert!(!reverse);
+        // Outputs stay in range and NaN is neutral.
+        let n = a.tau_to_pwm_with_hysteresis(&Tau::new(f64::NAN, 0.0), &mut reverse);
+        assert_eq!(n, (1500, 1500));
     }
 }

@@ -94,6 +94,8 @@ pub struct Companion {
     last_step_t: f64,
     last_pwm: Option<(u16, u16)>,
     sent_history: VecDeque<(u16, u16)>,
+    /// Forward/reverse branch of the thruster for the last command (with hysteresis).
+    reverse_thrust: bool,
     fallback: bool,
     mcc_on: bool,
     last_named_t: f64,
@@ -150,6 +152,7 @@ impl Companion {
                 last_step_t: f64::NEG_INFINITY,
                 last_pwm: None,
                 sent_history: VecDeque::new(),
+                reverse_thrust: false,
                 fallback: false,
                 mcc_on: false,
                 last_named_t: f64::NEG_INFINITY,
@@ -295,6 +298,7 @@ impl Companion {
         self.outbox.push(msg::rc_override(ap, &ch));
         self.outbox.push(msg::rc_override(ap, &ch));
         self.last_pwm = None;
+        self.reverse_thrust = false;
         self.sent_history.clear();
         if let Some(log) = &mut self.log {
             let _ = log.flush();
@@ -720,7 +724,10 @@ impl Companion {
         let x = est.relative_to(&target);
         let step = self.ctl.step(&x);
         let tau = self.safe_tau(&step);
-        let pwm = self.cfg.actuator.tau_to_pwm(&tau);
+        let pwm = self
+            .cfg
+            .actuator
+            .tau_to_pwm_with_hysteresis(&tau, &mut self.reverse_thrust);
         if let Some(ap) = self.autopilot {
             self.outbox.push(msg::rc_override(
                 ap,

@@ -15,9 +15,9 @@ use crate::companion::{self, CompanionConfig};
 use crate::gcs::{Gcs, HOLD, LOITER, MANUAL};
 use crate::plots::{self, TrackPoint};
 
-/// The embedded defaults: the repository's `config/sitl.toml` and `config/holdfast.toml`.
+/// The embedded simulator defaults: the repository's `config/sitl.toml` (holdfast's own are
+/// [`companion::config::SHIPPED_TOML`]).
 pub const SITL_TOML: &str = include_str!("../config/sitl.toml");
-pub const HOLDFAST_TOML: &str = include_str!("../config/holdfast.toml");
 
 #[derive(Debug, Clone, clap::Args)]
 pub struct DemoArgs {
@@ -176,8 +176,7 @@ pub async fn run_session(s: &Session) -> Result<SessionRun> {
 
     let holdfast = match s.keeper {
         Keeper::Holdfast => {
-            let mut hf_cfg = CompanionConfig::from_toml(HOLDFAST_TOML)
-                .context("embedded config/holdfast.toml")?;
+            let mut hf_cfg = CompanionConfig::shipped().context("embedded config/holdfast.toml")?;
             hf_cfg.link.address = format!("tcpout:{addr}");
             Some(companion::spawn(hf_cfg)?)
         }

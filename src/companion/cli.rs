@@ -6,7 +6,7 @@ use super::config::CompanionConfig;
 
 #[derive(Debug, clap::Args)]
 pub struct RunArgs {
-    /// Configuration file (see config/holdfast.toml); without it, the defaults.
+    /// Configuration file; without it, the shipped config/holdfast.toml (embedded in the binary).
     #[arg(long, short)]
     pub config: Option<PathBuf>,
     /// MAVLink address: tcpout:HOST:PORT, udpin:HOST:PORT, udpout:HOST:PORT, serial:DEV:BAUD.
@@ -37,7 +37,8 @@ impl RunArgs {
     pub fn config(&self) -> anyhow::Result<CompanionConfig> {
         let mut cfg = match &self.config {
             Some(p) => CompanionConfig::load(p)?,
-            None => CompanionConfig::default(),
+            None => CompanionConfig::shipped()
+                .map_err(|e| anyhow::anyhow!("embedded config/holdfast.toml: {e}"))?,
         };
         if let Some(a) = &self.address {
             cfg.link.address = a.clone();

@@ -238,7 +238,16 @@ impl Default for CompanionConfig {
     }
 }
 
+/// `config/holdfast.toml` as shipped, embedded in the binary.
+pub const SHIPPED_TOML: &str = include_str!("../../config/holdfast.toml");
+
 impl CompanionConfig {
+    /// The shipped configuration ([`SHIPPED_TOML`]): what `holdfast run` and `holdfast demo`
+    /// use without a file.
+    pub fn shipped() -> Result<Self, ConfigError> {
+        Self::from_toml(SHIPPED_TOML)
+    }
+
     /// Parse and validate TOML text.
     pub fn from_toml(text: &str) -> Result<Self, ConfigError> {
         let f: FileConfig = parse_toml(text)?;
@@ -432,9 +441,10 @@ mod tests {
 
     #[test]
     fn shipped_config_parses() {
-        let text = include_str!("../../config/holdfast.toml");
-        let c = CompanionConfig::from_toml(text).unwrap();
+        let c = CompanionConfig::shipped().unwrap();
         assert_eq!(c.controller.vessel, VesselParams::paper());
+        // The shipped tolerances are wider than the paper's simulation (GPS noise, see docs).
+        assert!(c.controller.mcc.z2_tol1 > ControllerConfig::paper().mcc.z2_tol1);
     }
 
     #[test]

@@ -3,7 +3,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::config::{non_negative, positive, ConfigError};
+use crate::config::{positive, ConfigError};
 use crate::model::vessel::{Disturbance, VesselParams};
 
 use super::lqr::LqrWeights;
@@ -148,7 +148,6 @@ impl ControllerConfig {
         self.limits.validate("limits")?;
         self.predictor.validate("predictor")?;
         self.disturbance.validate("disturbance")?;
-        non_negative("predictor.tol", self.predictor.tol)?;
         Ok(())
     }
 }

@@ -282,3 +282,17 @@ fn mcc_makes_v_decay_at_rate_one_over_t_v() {
         "dV/dt {v_dot} vs -V/T_V {expect}"
     );
 }
+
+#[test]
+fn a_predictor_step_too_long_for_the_closed_loop_is_refused() {
+    use holdfast_core::control::DpController;
+    let mut cfg = ControllerConfig::paper();
+    assert!(DpController::new(&cfg).is_ok());
+    // Ten times stiffer yaw damping and heading weight: a fast heading mode.
+    cfg.vessel.a33 = -5.0;
+    cfg.lqr.q[4] = 1000.0;
+    let e = DpController::new(&cfg).unwrap_err().to_string();
+    assert!(e.contains("predictor.dt"), "{e}");
+    cfg.predictor.dt = 0.05;
+    assert!(DpController::new(&cfg).is_ok());
+}

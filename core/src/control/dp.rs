@@ -19,6 +19,31 @@ pub enum ControlError {
     Lqr(#[from] LqrError),
 }
 
+/// The predictor's RK4 step must resolve the fastest mode of the linearised closed loop
+/// `A5 - B5 K5` (eq 11, 14): `|lambda| dt <= 1` keeps it accurate (RK4 is stable to 2.8). A
+/// faster vessel or stiffer weights than the paper's need a smaller `predictor.dt`; without
+/// this check the predictor would diverge and the MCC silently never run.
+fn check_predictor_step(cfg: &ControllerConfig, gain: &Gain) -> Result<(), ControlError> {
+    let a_cl = cfg.vessel.a5() - cfg.vessel.b5() * gain.k5;
+    let fastest = a_cl
+        .complex_eigenvalues()
+        .iter()
+        .map(|l| l.norm())
+        .fold(0.0, f64::max);
+    let dt = cfg.predictor.dt;
+    if fastest * dt > 1.0 {
+        return Err(crate::config::ConfigError::invalid(
+            "predictor.dt",
+            format!(
+                "{dt} s is too long for this closed loop (fastest mode {fastest:.2} 1/s): use at most {:.3} s",
+                1.0 / fastest
+            ),
+        )
+        .into());
+    }
+    Ok(())
+}
+
 /// Why a step used the state-feedback law alone.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Fallback {
@@ -58,6 +83,7 @@ impl DpController {
     pub fn new(cfg: &ControllerConfig) -> Result<Self, ControlError> {
         cfg.validate()?;
         let gain = lqr_gain(&cfg.vessel, &cfg.lqr)?;
+        check_predictor_step(cfg, &gain)?;
         let mut dp = DpController {
             cfg: *cfg,
             gain,

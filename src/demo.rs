@@ -345,6 +345,7 @@ fn report(
         track,
         target,
         2.0,
+        Some((t_press, "driven in MANUAL", "held by holdfast")),
     )?;
     let csv = args.out.join("truth.csv");
     let mut text = String::from("t,x_east,y_north,psi,held\n");

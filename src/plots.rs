@@ -32,13 +32,15 @@ fn err<E: std::fmt::Debug>(e: E) -> anyhow::Error {
 }
 
 /// The trajectory (X east, Y north, equal axes) with heading arrows every `arrow_every` seconds
-/// and the goal marked with its heading.
+/// and the goal marked with its heading. With `split = Some((t, before, after))` the track is
+/// drawn in two colours, labelled `before` and `after`, on either side of time `t`.
 pub fn trajectory(
     path: &Path,
     title: &str,
     track: &[TrackPoint],
     goal: (f64, f64, f64),
     arrow_every: f64,
+    split: Option<(f64, &str, &str)>,
 ) -> Result<()> {
     register_font();
     if track.is_empty() {
@@ -76,14 +78,32 @@ pub fn trajectory(
         .label_style((FAMILY, 14))
         .draw()
         .map_err(err)?;
-    chart
-        .draw_series(LineSeries::new(
-            track.iter().map(|p| (p.x, p.y)),
-            BLUE.stroke_width(2),
-        ))
-        .map_err(err)?
-        .label("trajectory")
-        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE));
+    let (t_split, before, after) = split.unwrap_or((f64::INFINITY, "trajectory", ""));
+    let parts = [
+        (
+            before,
+            BLUE,
+            track.iter().filter(|p| p.t <= t_split).collect::<Vec<_>>(),
+        ),
+        (
+            after,
+            GREEN,
+            track.iter().filter(|p| p.t >= t_split).collect(),
+        ),
+    ];
+    for (name, colour, part) in parts {
+        if part.is_empty() {
+            continue;
+        }
+        chart
+            .draw_series(LineSeries::new(
+                part.iter().map(|p| (p.x, p.y)),
+                colour.stroke_width(2),
+            ))
+            .map_err(err)?
+            .label(name)
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour));
+    }
     let mut next = track[0].t;
     let mut arrows = Vec::new();
     for p in track {

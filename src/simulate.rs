@@ -152,6 +152,7 @@ pub fn write_plots(dir: &Path, run: &[Sample], goal: &Pose) -> Result<Vec<PathBu
         &track,
         (goal.x, goal.y, goal.psi),
         2.0,
+        None,
     )?;
     let p2 = plots::in_dir(dir, "inputs.png")?;
     plots::series(

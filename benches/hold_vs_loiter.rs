@@ -92,6 +92,7 @@ fn main() -> anyhow::Result<()> {
                 drive_s: 12.0,
                 drive_pwm: (1620, 1800),
                 hold_s: HOLD_S,
+                flight_log: None,
             };
             let run = rt.block_on(run_session(&s))?;
             let st = stats(&run);

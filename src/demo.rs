@@ -36,6 +36,9 @@ pub struct DemoArgs {
     /// Seed of the SITL's sensor noise and gusts.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Also write holdfast's own CSV flight log (state, target, tau, PWM, z2_inf per step).
+    #[arg(long)]
+    pub flight_log: Option<PathBuf>,
 }
 
 impl Default for DemoArgs {
@@ -46,6 +49,7 @@ impl Default for DemoArgs {
             hold_seconds: 90.0,
             wind: 0.0,
             seed: 1,
+            flight_log: None,
         }
     }
 }
@@ -116,7 +120,7 @@ pub enum Keeper {
 }
 
 /// A scripted session: drive away in MANUAL, press the button, keep station.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 pub struct Session {
     pub keeper: Keeper,
     pub speedup: f64,
@@ -130,6 +134,8 @@ pub struct Session {
     pub drive_pwm: (u16, u16),
     /// Simulated seconds after the press.
     pub hold_s: f64,
+    /// holdfast's CSV flight log.
+    pub flight_log: Option<PathBuf>,
 }
 
 impl Session {
@@ -144,6 +150,7 @@ impl Session {
             drive_s: 12.0,
             drive_pwm: (1620, 1800),
             hold_s: args.hold_seconds,
+            flight_log: args.flight_log.clone(),
         }
     }
 }
@@ -178,6 +185,7 @@ pub async fn run_session(s: &Session) -> Result<SessionRun> {
         Keeper::Holdfast => {
             let mut hf_cfg = CompanionConfig::shipped().context("embedded config/holdfast.toml")?;
             hf_cfg.link.address = format!("tcpout:{addr}");
+            hf_cfg.log.csv = s.flight_log.clone();
             Some(companion::spawn(hf_cfg)?)
         }
         Keeper::Loiter => None,

@@ -51,10 +51,12 @@ pub struct ActuatorParams {
     pub azimuth_max_deg: f64,
     /// Azimuth slew-rate limit (deg/s). SITL only.
     pub azimuth_rate_deg_s: f64,
-    /// Hysteresis (tau units) of the choice between forward and reverse thrust in
-    /// [`ActuatorParams::tau_to_pwm_with_hysteresis`]: the branch changes only once `tau_x` is
-    /// this far past zero. Without it, a side-force command with `tau_x` near zero swings the
-    /// steering from lock to lock at every sign change. Companion only.
+    /// Hysteresis of the choice between forward and reverse thrust in
+    /// [`ActuatorParams::tau_to_pwm_with_hysteresis`], as a fraction of `|tau|`: the branch
+    /// changes only when the other one reproduces the command better by this fraction of it. Without it, a side-force command with
+    /// `tau_x` near zero swings the steering from lock to lock at every sign change; with a
+    /// threshold on `tau_x` alone instead, small reverse commands would keep the wrong sign.
+    /// Companion only.
     pub reverse_hysteresis: f64,
 }
 
@@ -70,7 +72,7 @@ impl Default for ActuatorParams {
             thrust_time_constant: 0.3,
             azimuth_max_deg: 60.0,
             azimuth_rate_deg_s: 90.0,
-            reverse_hysteresis: 0.1,
+            reverse_hysteresis: 0.25,
         }
     }
 }
@@ -121,6 +123,12 @@ impl ActuatorParams {
         }
         positive(&k("azimuth_rate_deg_s"), self.azimuth_rate_deg_s)?;
         non_negative(&k("reverse_hysteresis"), self.reverse_hysteresis)?;
+        if self.reverse_hysteresis >= 1.0 {
+            return Err(ConfigError::invalid(
+                k("reverse_hysteresis"),
+                "must be below 1 (a fraction of |tau|)",
+            ));
+        }
         Ok(())
     }
 
@@ -250,19 +258,28 @@ impl ActuatorParams {
     }
 
     /// [`ActuatorParams::tau_to_pwm`] with hysteresis on the forward/reverse branch: `reverse`
-    /// is the branch of the previous command and is updated (switch to reverse below
-    /// `-reverse_hysteresis`, back to forward above `+reverse_hysteresis`).
+    /// is the branch of the previous command; it changes when the other branch's `tau` is
+    /// closer to the command by more than `reverse_hysteresis * |tau|`.
     pub fn tau_to_pwm_with_hysteresis(&self, tau: &Tau, reverse: &mut bool) -> (u16, u16) {
         if !tau[0].is_finite() || !tau[1].is_finite() {
             return neutral(self);
         }
-        let h = self.reverse_hysteresis;
-        if *reverse && tau[0] > h {
-            *reverse = false;
-        } else if !*reverse && tau[0] < -h {
-            *reverse = true;
+        let err = |rev: bool| {
+            let (t, d) = self.tau_to_thrust_azimuth_on(tau, rev);
+            (self.thrust_azimuth_to_tau(t, d) - tau).norm()
+        };
+        if err(!*reverse) < err(*reverse) - self.reverse_hysteresis * tau.norm() {
+            *reverse = !*reverse;
         }
-        self.thrust_azimuth_to_pwm(self.tau_to_thrust_azimuth_on(tau, *reverse))
+        let (_, delta) = self.tau_to_thrust_azimuth_on(tau, *reverse);
+        // The direction of a command near zero is noise: fade the azimuth towards centre below
+        // 2.5 % of full thrust instead of slewing lock to lock on it.
+        let small = 0.025 * self.thrust_forward_max;
+        let delta = delta * (tau.norm() / small).min(1.0);
+        let (s, c) = delta.sin_cos();
+        let thrust =
+            (tau[0] * c + tau[1] * s).clamp(-self.thrust_reverse_max, self.thrust_forward_max);
+        self.thrust_azimuth_to_pwm((thrust, delta))
     }
 
     fn thrust_azimuth_to_pwm(&self, (thrust, delta): (f64, f64)) -> (u16, u16) {
@@ -469,8 +486,33 @@ mod hysteresis_tests {
         assert!(reverse && back.1 < 1500);
         a.tau_to_pwm_with_hysteresis(&Tau::new(0.5, 0.0), &mut reverse);
         assert!(!reverse);
+        // A small reverse command with a side force, which the forward branch would render
+        // with the wrong sign of tau_x, switches too.
+        let cmd = Tau::new(-0.09, 0.37);
+        let pwm = a.tau_to_pwm_with_hysteresis(&cmd, &mut reverse);
+        assert!(reverse, "stayed forward");
+        let applied = a.pwm_to_tau(pwm.0 as f64, pwm.1 as f64);
+        assert!(applied[0] < 0.0 && applied[1] > 0.0, "{applied:?}");
+        // And a small forward command after it does not stay on the reverse branch (the
+        // margin scales with the command, so small commands are not stuck on a bad branch).
+        let pwm = a.tau_to_pwm_with_hysteresis(&Tau::new(0.055, 0.017), &mut reverse);
+        assert!(!reverse && pwm.0 > 1500 && pwm.1 > 1500, "{pwm:?}");
+        a.tau_to_pwm_with_hysteresis(&Tau::new(0.5, 0.0), &mut reverse);
+        assert!(!reverse);
         // Outputs stay in range and NaN is neutral.
         let n = a.tau_to_pwm_with_hysteresis(&Tau::new(f64::NAN, 0.0), &mut reverse);
         assert_eq!(n, (1500, 1500));
+        // Tiny commands of random direction keep the steering near centre, not at the locks.
+        for k in 0..16 {
+            let ang = k as f64 * 0.7;
+            let (st, _) = a.tau_to_pwm_with_hysteresis(
+                &Tau::new(0.004 * ang.cos(), 0.004 * ang.sin()),
+                &mut reverse,
+            );
+            assert!(
+                (1430..=1570).contains(&st),
+                "steering {st} for a 0.004 command"
+            );
+        }
     }
 }

@@ -245,11 +245,12 @@ impl EngageMachine {
         self.mode = Some(mode);
         self.armed = armed;
         match self.phase {
-            Phase::Engaging { from_mode, .. } => {
+            Phase::Engaging {
+                from_mode, target, ..
+            } => {
                 if !armed {
                     self.let_go(ctx, false, "holdfast: disarmed, released", out);
                 } else if mode == self.p.takeover_mode {
-                    let target = self.controlling().expect("engaging has a target");
                     self.phase = Phase::Engaged { target };
                     out.push(Action::Status(
                         MavSeverity::MAV_SEVERITY_INFO,

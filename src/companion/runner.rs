@@ -235,7 +235,7 @@ impl Companion {
 
     /// Apply the engage machine's actions. `command` is the COMMAND_LONG/INT being handled (its
     /// sender and id), for Accept/Refuse.
-    fn apply(&mut self, wall: Instant, actions: Vec<Action>, command: Option<((u8, u8), MavCmd)>) {
+    fn apply(&mut self, actions: Vec<Action>, command: Option<((u8, u8), MavCmd)>) {
         for a in actions {
             match a {
                 Action::Control { target } => {
@@ -277,14 +277,14 @@ impl Companion {
             }
         }
         // Control may have started: take the first step now rather than at the next sample.
-        self.maybe_step(wall);
+        self.maybe_step();
         self.publish();
     }
 
     fn event(&mut self, wall: Instant, ev: Event) {
         let ctx = self.context(wall);
         let actions = self.sm.handle(&ctx, ev);
-        self.apply(wall, actions, None);
+        self.apply(actions, None);
     }
 
     fn release(&mut self) {
@@ -350,14 +350,14 @@ impl Companion {
                 if let Err(e) = self.tel.on_global_position(p) {
                     debug!("GLOBAL_POSITION_INT refused: {e}");
                 }
-                self.maybe_step(wall);
+                self.maybe_step();
             }
             MavMessage::ATTITUDE(a) if from_ap => {
                 self.clock.observe(wall, a.time_boot_ms as f64 * 1e-3);
                 if let Err(e) = self.tel.on_attitude(a) {
                     debug!("ATTITUDE refused: {e}");
                 }
-                self.maybe_step(wall);
+                self.maybe_step();
             }
             MavMessage::SYSTEM_TIME(t) if from_ap && t.time_boot_ms > 0 => {
                 self.clock.observe(wall, t.time_boot_ms as f64 * 1e-3);
@@ -569,7 +569,7 @@ impl Companion {
             None => Event::EngageHere,
         };
         let actions = self.sm.handle(&ctx, ev);
-        self.apply(wall, actions, Some((from, cmd)));
+        self.apply(actions, Some((from, cmd)));
     }
 
     /// COMPONENT_ARM_DISARM to holdfast: 1 = hold here, 0 = let go (leaving the boat in HOLD).
@@ -588,11 +588,7 @@ impl Companion {
         };
         let ctx = self.context(wall);
         let actions = self.sm.handle(&ctx, ev);
-        self.apply(
-            wall,
-            actions,
-            Some((from, MavCmd::MAV_CMD_COMPONENT_ARM_DISARM)),
-        );
+        self.apply(actions, Some((from, MavCmd::MAV_CMD_COMPONENT_ARM_DISARM)));
     }
 
     /// A watched channel is pilot input if it is a real value further than the deadband from
@@ -698,7 +694,7 @@ impl Companion {
 
     /// Take a controller step if holdfast is controlling and fresh telemetry has advanced by a
     /// control period since the last step.
-    fn maybe_step(&mut self, wall: Instant) {
+    fn maybe_step(&mut self) {
         let Some(target) = self.sm.controlling() else {
             return;
         };
@@ -743,7 +739,6 @@ impl Companion {
             self.sent_history.pop_front();
         }
         self.report_step(t, &target, &est.pose, &x, &step, pwm);
-        let _ = wall;
     }
 
     /// The step's command, with NaN replaced by zero and clamped to the limits again.

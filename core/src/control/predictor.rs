@@ -168,30 +168,47 @@ impl Predictor {
         }
     }
 
-    /// Run the nominal simulation; returns the prediction, the stop state and its tail.
-    fn run(&self, x0: &State) -> Result<(Prediction, Tail), PredictError> {
+    /// The one integration loop: RK4 of `x` and, for `C > 0`, of the sensitivities along the
+    /// columns of `dirs`, until the stop of [`Predictor::settled`]. Returns the prediction, its
+    /// tail and `(d z2_inf / dx0) dirs`. With `C = 0` no Jacobian is formed before the stop.
+    fn integrate<const C: usize>(
+        &self,
+        x0: &State,
+        dirs: &SMatrix<f64, 6, C>,
+    ) -> Result<(Prediction, Tail, SMatrix<f64, 1, C>), PredictError> {
         Self::check_start(x0)?;
         let mut x = *x0;
+        let mut s = *dirs;
         let mut residual = f64::INFINITY;
         for step in 0..=self.max_steps() {
-            let xd = self.cl.f_cl(&x);
+            let (xd, jac) = if C == 0 {
+                (self.cl.f_cl(&x), None)
+            } else {
+                let (xd, j) = self.cl.f_cl_jac(&x);
+                (xd, Some(j))
+            };
             let stop = if self.settled(&x, &xd) {
-                Some(self.try_tail(&xd, &self.cl.f_cl_jac(&x).1))
+                let j = jac.unwrap_or_else(|| self.cl.f_cl_jac(&x).1);
+                self.try_tail(&xd, &j).map(|r| r.map(|tail| (tail, j)))
             } else {
                 None
             };
-            match stop.flatten() {
-                Some(Ok(tail)) => {
+            match stop {
+                Some(Ok((tail, j))) => {
                     let z2_inf = tail.value(&x, &xd);
-                    return Ok((
-                        Prediction {
-                            z2_inf,
-                            t_settle: step as f64 * self.params.dt,
-                            steps: step,
-                            tail: z2_inf - x[ix::Z2],
-                        },
-                        tail,
-                    ));
+                    // d z2_inf / dx(T) = e_z2 - c^T J5(x(T)).
+                    let mut w = SMatrix::<f64, 1, 6>::zeros();
+                    w[ix::Z2] = 1.0;
+                    for (a, &ia) in X5.iter().enumerate() {
+                        w -= j.row(ia) * tail.c[a];
+                    }
+                    let p = Prediction {
+                        z2_inf,
+                        t_settle: step as f64 * self.params.dt,
+                        steps: step,
+                        tail: z2_inf - x[ix::Z2],
+                    };
+                    return Ok((p, tail, w * s));
                 }
                 Some(Err(drift)) => residual = drift,
                 None => residual = x5_of(&xd).amax(),
@@ -199,7 +216,10 @@ impl Predictor {
             if step == self.max_steps() {
                 break;
             }
-            x = self.rk4(&x, xd);
+            match jac {
+                Some(j) => (x, s) = self.rk4_sens(&x, (xd, j), &s),
+                None => x = self.rk4(&x, xd),
+            }
             if let Some(e) = self.diverged(&x, step + 1) {
                 return Err(e);
             }
@@ -208,6 +228,12 @@ impl Predictor {
             horizon: self.params.horizon,
             residual,
         })
+    }
+
+    /// The nominal simulation without sensitivities: the prediction and its tail.
+    fn run(&self, x0: &State) -> Result<(Prediction, Tail), PredictError> {
+        self.integrate(x0, &SMatrix::<f64, 6, 0>::zeros())
+            .map(|(p, tail, _)| (p, tail))
     }
 
     /// `z2_inf(x0)` (Section 3.4).
@@ -260,50 +286,6 @@ impl Predictor {
         x0: &State,
         dirs: &SMatrix<f64, 6, C>,
     ) -> Result<(Prediction, SMatrix<f64, 1, C>), PredictError> {
-        Self::check_start(x0)?;
-        let mut x = *x0;
-        let mut s = *dirs;
-        let mut residual = f64::INFINITY;
-        for step in 0..=self.max_steps() {
-            let (xd, j) = self.cl.f_cl_jac(&x);
-            let stop = if self.settled(&x, &xd) {
-                self.try_tail(&xd, &j)
-            } else {
-                None
-            };
-            match stop {
-                Some(Ok(tail)) => {
-                    let z2_inf = tail.value(&x, &xd);
-                    // d z2_inf / dx(T) = e_z2 - c^T J5(x(T)).
-                    let mut w = SMatrix::<f64, 1, 6>::zeros();
-                    w[ix::Z2] = 1.0;
-                    for (a, &ia) in X5.iter().enumerate() {
-                        w -= j.row(ia) * tail.c[a];
-                    }
-                    return Ok((
-                        Prediction {
-                            z2_inf,
-                            t_settle: step as f64 * self.params.dt,
-                            steps: step,
-                            tail: z2_inf - x[ix::Z2],
-                        },
-                        w * s,
-                    ));
-                }
-                Some(Err(drift)) => residual = drift,
-                None => residual = x5_of(&xd).amax(),
-            }
-            if step == self.max_steps() {
-                break;
-            }
-            (x, s) = self.rk4_sens(&x, (xd, j), &s);
-            if let Some(e) = self.diverged(&x, step + 1) {
-                return Err(e);
-            }
-        }
-        Err(PredictError::NotConverged {
-            horizon: self.params.horizon,
-            residual,
-        })
+        self.integrate(x0, dirs).map(|(p, _, g)| (p, g))
     }
 }

@@ -69,7 +69,11 @@ async fn hold_while_coasting(c: holdfast_sitl::SitlConfig) {
         "worst error while holding: {worst:?}"
     );
     assert_eq!(holdfast.status().phase, "engaged");
-    assert!(g.saw_text("MCC") || holdfast.status().steps > 0);
+    // Coasting past the target puts z2_inf beyond z2_tol2: the MCC must have run (Figure 4),
+    // and the controller stepped at 10 Hz over the minute of holding.
+    assert!(g.saw_text("MCC on"), "no 'MCC on' STATUSTEXT");
+    let steps = holdfast.status().steps;
+    assert!(steps > 300, "only {steps} controller steps");
     g.drain();
     let names: Vec<_> = g.named.iter().map(|(n, _)| n.as_str()).collect();
     for n in ["z2_inf", "pos_err", "hdg_err"] {

@@ -1,0 +1,13 @@
+//! One MAVLink vocabulary for the companion, the SITL, the scripted ground station and the
+//! tests: ArduPilot Rover's modes ([`mode`]), (system, component) addresses ([`addr`]), the
+//! messages holdfast and its peers build ([`msg`]) and the parameter table type with ranges
+//! and units ([`param`]). The dialect is ArduPilot's (`ardupilotmega`, which includes common).
+
+pub mod addr;
+pub mod mode;
+pub mod msg;
+pub mod param;
+
+pub use addr::Address;
+pub use mavlink::dialects::ardupilotmega as dialect;
+pub use mode::RoverMode;

@@ -265,7 +265,7 @@ async fn operate(
     ));
     until_sim(sitl, t_press + s.hold_s).await?;
     g.drain();
-    if holdfast.status().phase != "engaged" {
+    if holdfast.status().phase != companion::PhaseKind::Engaged {
         bail!(
             "holdfast is no longer engaged: {:?}",
             holdfast.status().phase

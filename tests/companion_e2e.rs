@@ -43,7 +43,7 @@ async fn hold_while_coasting(c: holdfast_sitl::SitlConfig) {
     g.wait_mode(Some(MANUAL)).await.unwrap();
     g.wait_text("engaged").await.unwrap();
     let s = holdfast.status();
-    assert_eq!(s.phase, "engaged");
+    assert_eq!(s.phase, holdfast::companion::PhaseKind::Engaged);
     let target = s.target_geo.expect("target");
     let yaw = s.target.unwrap().to_ned().2;
     // It coasts on past the target, then comes back.
@@ -68,7 +68,10 @@ async fn hold_while_coasting(c: holdfast_sitl::SitlConfig) {
         worst.0 < 0.5 && worst.1 < 5.0,
         "worst error while holding: {worst:?}"
     );
-    assert_eq!(holdfast.status().phase, "engaged");
+    assert_eq!(
+        holdfast.status().phase,
+        holdfast::companion::PhaseKind::Engaged
+    );
     // Coasting past the target puts z2_inf beyond z2_tol2: the MCC must have run (Figure 4),
     // and the controller stepped at 10 Hz over the minute of holding.
     assert!(g.saw_text("MCC on"), "no 'MCC on' STATUSTEXT");
@@ -197,7 +200,7 @@ async fn operator_mode_change_releases_overrides_within_one_step() {
     })
     .await;
     let s = holdfast.status();
-    assert_eq!(s.phase, "idle");
+    assert_eq!(s.phase, holdfast::companion::PhaseKind::Idle);
     // The autopilot's HEARTBEAT (10 Hz on holdfast's link) shows the change within a step;
     // no override step is taken after it.
     assert!(
@@ -261,7 +264,10 @@ async fn telemetry_stall_stops_overriding_within_the_stale_limit() {
     g.wait_mode(Some(HOLD)).await.unwrap();
     // After the stall the telemetry resumes; holdfast stays out (its own HOLD is no press).
     until_sim(&sitl, t_stall + 8.0).await;
-    assert_eq!(holdfast.status().phase, "idle");
+    assert_eq!(
+        holdfast.status().phase,
+        holdfast::companion::PhaseKind::Idle
+    );
     assert!(holdfast.status().pwm.is_none());
     holdfast.stop().await.unwrap();
     sitl.shutdown().await;
@@ -287,7 +293,7 @@ async fn disengage_command_and_shutdown_leave_the_boat_in_hold() {
     until_sim(&sitl, sitl.truth().t + 2.0).await;
     assert_eq!(
         holdfast.status().phase,
-        "idle",
+        holdfast::companion::PhaseKind::Idle,
         "its own HOLD is not a press"
     );
     // Engage again at the current pose (COMPONENT_ARM param1 = 1), then stop the companion.
@@ -348,7 +354,10 @@ async fn stick_input_releases_and_leaves_manual() {
     })
     .await;
     g.wait_text("pilot stick input").await.unwrap();
-    assert_eq!(holdfast.status().phase, "idle");
+    assert_eq!(
+        holdfast.status().phase,
+        holdfast::companion::PhaseKind::Idle
+    );
     until_sim(&sitl, sitl.truth().t + 2.0).await;
     g.drain();
     assert_eq!(

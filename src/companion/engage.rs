@@ -15,6 +15,7 @@ use holdfast_core::model::frames::Pose;
 use mavlink::dialects::ardupilotmega::MavSeverity;
 
 use super::config::rover_mode;
+use holdfast_mav::mode;
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EngageParams {
@@ -116,7 +117,7 @@ pub struct EngageMachine {
 }
 
 fn mode_name(m: u32) -> String {
-    rover_mode::name(m)
+    mode::name_of(m)
 }
 
 impl EngageMachine {

@@ -5,6 +5,7 @@
 use std::sync::Arc;
 use std::time::Duration;
 
+use holdfast_mav::Address;
 use mavlink::dialects::ardupilotmega::MavMessage;
 use mavlink::error::MessageReadError;
 use mavlink::{AsyncConnection, AsyncMavConnection, MavHeader, MavlinkVersion};
@@ -35,8 +36,8 @@ pub struct Link {
 }
 
 impl Link {
-    /// Open `address`, sending as `sysid`/`compid`.
-    pub async fn open(address: &str, sysid: u8, compid: u8) -> Result<Link, LinkError> {
+    /// Open `address`, sending as `me`.
+    pub async fn open(address: &str, me: Address) -> Result<Link, LinkError> {
         let mut conn = mavlink::connect_async::<MavMessage>(address)
             .await
             .map_err(|source| LinkError::Open {
@@ -76,11 +77,7 @@ impl Link {
         });
         Ok(Link {
             conn,
-            header: MavHeader {
-                system_id: sysid as u32,
-                component_id: compid,
-                sequence: 0,
-            },
+            header: me.header(0),
             rx,
             reader,
         })

@@ -1,39 +1,53 @@
 //! The MAVLink companion (`holdfast run`): it holds position and heading with the paper's
 //! LQR + MCC when the autopilot is put in HOLD.
 //!
-//! - [`config`] — `holdfast.toml`.
-//! - [`link`] — the MAVLink connection.
-//! - [`clock`] — the autopilot's clock (`time_boot_ms`) as seen from here.
-//! - [`telemetry`] — the state estimate of eq (5) from GLOBAL_POSITION_INT and ATTITUDE.
-//! - [`engage`] — when holdfast takes and gives back control (pure state machine).
-//! - [`params`] — the parameter protocol for the tuning.
-//! - [`messages`] — the MAVLink messages it sends.
-//! - [`flightlog`] — the CSV flight log.
-//! - [`runner`] — the loop; [`spawn`] and [`run_until`] run it in-process.
+//! The sans-IO core, [`Companion`], and its named parts:
+//! - [`liveness`]: which node is the autopilot, link timeout.
+//! - [`streams`]: the message intervals holdfast asks for.
+//! - [`params`]: the parameter server and its table (ranges, units).
+//! - [`commands`]: the command server (DO_REPOSITION, engage / disengage).
+//! - [`sticks`]: pilot stick input.
+//! - [`control`]: the control step; [`report`]: STATUSTEXT, NAMED_VALUE_FLOAT, flight log.
+//! - [`staleness`]: when telemetry is too old to steer on.
+//! - [`engage`]: when holdfast takes and gives back control (pure state machine).
+//! - [`telemetry`]: the state estimate of eq (5) from GLOBAL_POSITION_INT and ATTITUDE.
+//! - [`time`]: the injected wall time and the autopilot's clock as seen from here.
+//!
+//! Around it: [`config`] (`holdfast.toml`), [`link`] (the MAVLink connection), [`shell`]
+//! (the async loop: [`spawn`], [`run_until`]) and [`cli`] (`holdfast run`).
 //!
 //! In-process use (tests, `holdfast demo`):
 //!
 //! ```no_run
 //! # async fn demo() -> anyhow::Result<()> {
-//! use holdfast::companion::{spawn, CompanionConfig};
-//! let mut cfg = CompanionConfig::default();
+//! use holdfast::companion::{spawn, CompanionConfig, PhaseKind};
+//! let mut cfg = CompanionConfig::shipped()?;
 //! cfg.link.address = "tcpout:127.0.0.1:5760".into();
 //! let holdfast = spawn(cfg)?;
-//! // ... holdfast.status().phase == "engaged" once HOLD was pressed ...
+//! // ... holdfast.status().phase == PhaseKind::Engaged once HOLD was pressed ...
 //! holdfast.stop().await?;
 //! # Ok(()) }
 //! ```
 
 pub mod cli;
-pub mod clock;
+pub mod commands;
+pub mod companion;
 pub mod config;
+pub mod control;
 pub mod engage;
 pub mod flightlog;
 pub mod link;
-pub mod messages;
+pub mod liveness;
 pub mod params;
-pub mod runner;
+pub mod report;
+pub mod shell;
+pub mod staleness;
+pub mod sticks;
+pub mod streams;
 pub mod telemetry;
+pub mod time;
 
+pub use companion::{Companion, CompanionStatus, PhaseKind};
 pub use config::CompanionConfig;
-pub use runner::{run_until, spawn, CompanionHandle, CompanionStatus};
+pub use shell::{run_until, spawn, CompanionHandle};
+pub use time::WallTime;

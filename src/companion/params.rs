@@ -1,9 +1,13 @@
-//! holdfast's tuning as MAVLink parameters, served by its own component (compid 191), so a
-//! ground station can read and change them in flight. A change of a controller parameter
-//! re-solves the LQR (eq 14) through `DpController::reconfigure`; a value the controller
-//! refuses is answered with a PARAM_VALUE of the old value.
+//! The parameter server: holdfast's tuning as MAVLink parameters of its own component
+//! (compid 191), so a ground station can read and change them in flight. One table
+//! ([`TABLE`]) gives each parameter's range, units and meaning; a PARAM_SET outside the range
+//! or refused by the controller's own validation is answered with the old value. A change of a
+//! controller parameter re-solves the LQR (eq 14) through `DpController::reconfigure`.
 
-use holdfast_core::control::ControllerConfig;
+use holdfast_core::control::{ControllerConfig, DpController};
+use holdfast_mav::dialect::{MavMessage, MavParamType, MavSeverity};
+use holdfast_mav::param::{ParamDef, ParamError, ParamRequest, ParamTable};
+use holdfast_mav::Address;
 
 /// What the parameters change.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -15,19 +19,17 @@ pub struct Tunables {
     pub rc_deadband_pwm: f64,
 }
 
-pub struct ParamDef {
-    /// At most 16 characters (PARAM_VALUE.param_id).
-    pub name: &'static str,
-    pub doc: &'static str,
-    pub get: fn(&Tunables) -> f64,
-    pub set: fn(&mut Tunables, f64),
-}
+const REAL: MavParamType = MavParamType::MAV_PARAM_TYPE_REAL32;
 
 macro_rules! p {
-    ($name:literal, $doc:literal, |$t:ident| $field:expr) => {
+    ($name:literal, $units:literal, $min:expr, $max:expr, $doc:literal, |$t:ident| $field:expr) => {
         ParamDef {
             name: $name,
             doc: $doc,
+            units: $units,
+            min: $min,
+            max: $max,
+            ty: REAL,
             get: |$t: &Tunables| $field,
             set: |$t: &mut Tunables, v: f64| $field = v,
         }
@@ -35,92 +37,190 @@ macro_rules! p {
 }
 
 /// Every parameter, in PARAM_VALUE index order.
-pub const PARAMS: &[ParamDef] = &[
-    p!("HF_T_V", "MCC time constant T_V (s), eq 24", |t| t
+pub static TABLE: ParamTable<Tunables> = ParamTable(&[
+    p!(
+        "HF_T_V",
+        "s",
+        0.5,
+        120.0,
+        "MCC time constant T_V, eq 24",
+        |t| t.controller.mcc.t_v
+    ),
+    p!(
+        "HF_Z2_TOL1",
+        "m",
+        0.01,
+        10.0,
+        "MCC off below |z2_inf|, Fig. 4",
+        |t| t.controller.mcc.z2_tol1
+    ),
+    p!(
+        "HF_Z2_TOL2",
+        "m",
+        0.01,
+        10.0,
+        "MCC on above |z2_inf|, Fig. 4",
+        |t| t.controller.mcc.z2_tol2
+    ),
+    p!("HF_Q_U", "", 0.0, 1e4, "LQR Q5 weight on u, eq 14", |t| t
         .controller
-        .mcc
-        .t_v),
-    p!("HF_Z2_TOL1", "MCC off below |z2_inf| (m), Fig. 4", |t| t
+        .lqr
+        .q[0]),
+    p!("HF_Q_V", "", 0.0, 1e4, "LQR Q5 weight on v, eq 14", |t| t
         .controller
-        .mcc
-        .z2_tol1),
-    p!("HF_Z2_TOL2", "MCC on above |z2_inf| (m), Fig. 4", |t| t
+        .lqr
+        .q[1]),
+    p!("HF_Q_R", "", 0.0, 1e4, "LQR Q5 weight on r, eq 14", |t| t
         .controller
-        .mcc
-        .z2_tol2),
-    p!("HF_Q_U", "LQR Q5 weight on u", |t| t.controller.lqr.q[0]),
-    p!("HF_Q_V", "LQR Q5 weight on v", |t| t.controller.lqr.q[1]),
-    p!("HF_Q_R", "LQR Q5 weight on r", |t| t.controller.lqr.q[2]),
-    p!("HF_Q_Z1", "LQR Q5 weight on z1", |t| t.controller.lqr.q[3]),
-    p!("HF_Q_PSI", "LQR Q5 weight on psi", |t| t.controller.lqr.q
-        [4]),
-    p!("HF_R_X", "LQR R weight on tau_x", |t| t.controller.lqr.r[0]),
-    p!("HF_R_Y", "LQR R weight on tau_y", |t| t.controller.lqr.r[1]),
-    p!("HF_TAUX_MAX", "tau_x upper limit", |t| t
+        .lqr
+        .q[2]),
+    p!("HF_Q_Z1", "", 0.0, 1e4, "LQR Q5 weight on z1, eq 14", |t| t
         .controller
-        .limits
-        .tau_x_max),
-    p!("HF_TAUX_MIN", "tau_x lower limit (<= 0)", |t| t
-        .controller
-        .limits
-        .tau_x_min),
-    p!("HF_TAUY_MAX", "|tau_y| limit", |t| t
-        .controller
-        .limits
-        .tau_y_max),
+        .lqr
+        .q[3]),
+    p!(
+        "HF_Q_PSI",
+        "",
+        0.0,
+        1e4,
+        "LQR Q5 weight on psi, eq 14",
+        |t| t.controller.lqr.q[4]
+    ),
+    p!(
+        "HF_R_X",
+        "",
+        1e-3,
+        1e4,
+        "LQR R weight on tau_x, eq 14",
+        |t| t.controller.lqr.r[0]
+    ),
+    p!(
+        "HF_R_Y",
+        "",
+        1e-3,
+        1e4,
+        "LQR R weight on tau_y, eq 14",
+        |t| t.controller.lqr.r[1]
+    ),
+    p!(
+        "HF_TAUX_MAX",
+        "",
+        0.01,
+        10.0,
+        "tau_x upper limit, eq 8 units",
+        |t| t.controller.limits.tau_x_max
+    ),
+    p!(
+        "HF_TAUX_MIN",
+        "",
+        -10.0,
+        0.0,
+        "tau_x lower limit, eq 8 units",
+        |t| t.controller.limits.tau_x_min
+    ),
+    p!(
+        "HF_TAUY_MAX",
+        "",
+        0.01,
+        10.0,
+        "|tau_y| limit, eq 8 units",
+        |t| t.controller.limits.tau_y_max
+    ),
     p!(
         "HF_DIST_E",
-        "known force towards east (N) in the predictor",
+        "N",
+        -200.0,
+        200.0,
+        "known force towards east in the predictor",
         |t| t.controller.disturbance.force_east
     ),
     p!(
         "HF_DIST_N",
-        "known force towards north (N) in the predictor",
+        "N",
+        -200.0,
+        200.0,
+        "known force towards north in the predictor",
         |t| t.controller.disturbance.force_north
     ),
-    p!("HF_STALE_S", "telemetry stale limit (s)", |t| t
-        .stale_limit_s),
-    p!("HF_RC_DZ", "RC stick deadband (us)", |t| t.rc_deadband_pwm),
-];
+    p!(
+        "HF_STALE_S",
+        "s",
+        0.05,
+        10.0,
+        "telemetry older than this: let go",
+        |t| t.stale_limit_s
+    ),
+    p!("HF_RC_DZ", "PWM", 1.0, 500.0, "RC stick deadband", |t| t
+        .rc_deadband_pwm),
+]);
 
-pub fn index_of(name: &str) -> Option<usize> {
-    PARAMS.iter().position(|p| p.name == name)
-}
-
-/// Why a PARAM_SET was refused.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum SetError {
-    #[error("unknown parameter {0}")]
-    Unknown(String),
-    #[error("{0}: {1}")]
-    Invalid(&'static str, String),
-}
-
-/// `tunables` with `name` set to `value`, checked (the controller's own validation, plus
-/// ranges of the companion's keys). The LQR is not solved here.
-pub fn with_value(tunables: &Tunables, name: &str, value: f64) -> Result<Tunables, SetError> {
-    let i = index_of(name).ok_or_else(|| SetError::Unknown(name.to_string()))?;
-    let def = &PARAMS[i];
-    if !value.is_finite() {
-        return Err(SetError::Invalid(def.name, "not a finite number".into()));
-    }
+/// `tunables` with `name` set to `value`: the table's range, then the controller's own
+/// validation. The LQR is not solved here.
+pub fn with_value(tunables: &Tunables, name: &str, value: f64) -> Result<Tunables, ParamError> {
     let mut next = *tunables;
-    (def.set)(&mut next, value);
+    let i = TABLE.set(&mut next, name, value)?;
     next.controller
         .validate()
-        .map_err(|e| SetError::Invalid(def.name, e.to_string()))?;
-    if !(0.05..=10.0).contains(&next.stale_limit_s) {
-        return Err(SetError::Invalid(def.name, "must be 0.05..10 s".into()));
-    }
-    if !(1.0..=500.0).contains(&next.rc_deadband_pwm) {
-        return Err(SetError::Invalid(def.name, "must be 1..500 us".into()));
-    }
+        .map_err(|e| ParamError::Invalid {
+            name: TABLE.defs()[i].name,
+            reason: e.to_string(),
+        })?;
     Ok(next)
+}
+
+/// The answer to one request: the PARAM_VALUEs and a STATUSTEXT for the operator.
+#[derive(Debug, Default)]
+pub struct Answer {
+    pub values: Vec<MavMessage>,
+    pub text: Option<(MavSeverity, String)>,
+}
+
+/// Handle `m` if it is a parameter request for `me`; `None` if it is not one. A PARAM_SET is
+/// applied to `tunables` and `ctl` only when both accept it.
+pub fn serve(
+    me: Address,
+    m: &MavMessage,
+    tunables: &mut Tunables,
+    ctl: &mut DpController,
+) -> Option<Answer> {
+    // Only its component exactly: a broadcast is the autopilot's business.
+    let req = TABLE.request(me, false, m)?;
+    let mut a = Answer::default();
+    match req {
+        ParamRequest::List => a.values = TABLE.all_msgs(tunables),
+        ParamRequest::Read(i) => a.values.extend(TABLE.value_msg(tunables, i)),
+        ParamRequest::Set { index, value } => {
+            let name = TABLE.defs()[index].name;
+            a.text = Some(match with_value(tunables, name, value) {
+                Ok(next) => match ctl.reconfigure(&next.controller) {
+                    Ok(()) => {
+                        *tunables = next;
+                        tracing::info!("{name} = {value}");
+                        (
+                            MavSeverity::MAV_SEVERITY_INFO,
+                            format!("holdfast: {name} set"),
+                        )
+                    }
+                    Err(e) => (
+                        MavSeverity::MAV_SEVERITY_WARNING,
+                        format!("holdfast: {name} refused: {e}"),
+                    ),
+                },
+                Err(e) => (
+                    MavSeverity::MAV_SEVERITY_WARNING,
+                    format!("holdfast: refused {e}"),
+                ),
+            });
+            a.values.extend(TABLE.value_msg(tunables, index));
+        }
+    }
+    Some(a)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use holdfast_mav::msg;
 
     fn t() -> Tunables {
         Tunables {
@@ -131,17 +231,12 @@ mod tests {
     }
 
     #[test]
-    fn names_fit_param_id_and_are_unique() {
-        for (i, p) in PARAMS.iter().enumerate() {
-            assert!(p.name.len() <= 16, "{}", p.name);
-            assert_eq!(index_of(p.name), Some(i));
-        }
-    }
-
-    #[test]
-    fn get_set_round_trip() {
-        for p in PARAMS {
+    fn the_table_is_well_formed_and_holds_the_defaults() {
+        TABLE.check_table().unwrap();
+        for p in TABLE.defs() {
             let v = (p.get)(&t());
+            p.check(v)
+                .unwrap_or_else(|e| panic!("default outside the range: {e}"));
             let n = with_value(&t(), p.name, v).unwrap();
             assert_eq!((p.get)(&n), v, "{}", p.name);
         }
@@ -153,17 +248,63 @@ mod tests {
     #[test]
     fn invalid_values_are_refused_naming_the_key() {
         let e = with_value(&t(), "HF_R_X", 0.0).unwrap_err().to_string();
-        assert!(e.contains("HF_R_X") && e.contains("lqr.r[0]"), "{e}");
+        assert!(e.contains("HF_R_X"), "{e}");
         let e = with_value(&t(), "HF_Z2_TOL2", 0.05)
             .unwrap_err()
             .to_string();
-        assert!(e.contains("z2_tol2"), "{e}");
+        assert!(e.contains("HF_Z2_TOL2") && e.contains("z2_tol2"), "{e}");
         assert!(with_value(&t(), "HF_T_V", f64::NAN).is_err());
         assert!(with_value(&t(), "HF_TAUX_MIN", 0.5).is_err());
         assert!(with_value(&t(), "HF_STALE_S", 0.0).is_err());
+        assert!(
+            with_value(&t(), "HF_TAUY_MAX", 1e6).is_err(),
+            "beyond the range"
+        );
+        assert!(
+            with_value(&t(), "HF_DIST_E", 1e6).is_err(),
+            "beyond the range"
+        );
         assert_eq!(
             with_value(&t(), "NOPE", 1.0),
-            Err(SetError::Unknown("NOPE".into()))
+            Err(ParamError::Unknown("NOPE".into()))
+        );
+    }
+
+    #[test]
+    fn set_re_solves_the_lqr_or_answers_the_old_value() {
+        let me = Address::new(255, 191);
+        let mut tun = t();
+        let mut ctl = DpController::new(&tun.controller).unwrap();
+        let k_before = ctl.gain().k5;
+        let a = serve(
+            me,
+            &msg::param_set(me, "HF_Q_PSI", 20.0),
+            &mut tun,
+            &mut ctl,
+        )
+        .unwrap();
+        assert_eq!(a.values.len(), 1);
+        assert_ne!(ctl.gain().k5, k_before, "the LQR was solved again");
+        assert_eq!(ctl.config().lqr.q[4], 20.0);
+        let a = serve(me, &msg::param_set(me, "HF_R_X", -1.0), &mut tun, &mut ctl).unwrap();
+        let MavMessage::PARAM_VALUE(v) = &a.values[0] else {
+            panic!()
+        };
+        assert_eq!(v.param_value, 10.0, "the old value");
+        assert!(a.text.is_some());
+        assert_eq!(ctl.config().lqr.r[0], 10.0);
+        let other = msg::param_set(Address::new(255, 1), "HF_T_V", 9.0);
+        assert!(
+            serve(me, &other, &mut tun, &mut ctl).is_none(),
+            "not our component"
+        );
+        let list = MavMessage::PARAM_REQUEST_LIST(holdfast_mav::dialect::PARAM_REQUEST_LIST_DATA {
+            target_system: 255,
+            target_component: 191,
+        });
+        assert_eq!(
+            serve(me, &list, &mut tun, &mut ctl).unwrap().values.len(),
+            TABLE.len()
         );
     }
 }

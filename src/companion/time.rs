@@ -1,12 +1,44 @@
-//! The autopilot's clock as seen from the companion.
+//! Time inside the companion. Nothing here reads a clock: the caller hands in
+//! [`WallTime`], seconds of its own monotonic clock (the async shell's `tokio::time::Instant`
+//! since start, or the simulated time of the lock-step harness), and the autopilot's time
+//! (`time_boot_ms`) comes in the messages.
 //!
-//! Controller steps, staleness, timeouts and report rates are all in the autopilot's time
-//! (`time_boot_ms`), so that holdfast behaves the same against a SITL running at any speed-up.
-//! Between samples, and when telemetry stops altogether (which is exactly when staleness must
-//! be noticed), autopilot time is extrapolated from the wall clock at the measured rate of the
-//! autopilot clock relative to the wall clock (1 on a real boat, the speed-up in a SITL).
+//! Controller steps, staleness, timeouts and report rates are all in the autopilot's time, so
+//! that holdfast behaves the same against a SITL running at any speed-up. Between samples, and
+//! when telemetry stops altogether (which is exactly when staleness must be noticed),
+//! [`ApClock`] extrapolates autopilot time from wall time at the measured rate of the autopilot
+//! clock relative to the wall clock (1 on a real boat, the speed-up in a SITL).
 
-use std::time::{Duration, Instant};
+use std::ops::{Add, Sub};
+
+/// Seconds on the caller's monotonic clock.
+#[derive(Debug, Clone, Copy, PartialEq, PartialOrd, Default)]
+pub struct WallTime(pub f64);
+
+impl WallTime {
+    pub fn secs(self) -> f64 {
+        self.0
+    }
+
+    /// Seconds from `earlier` to `self`, never negative.
+    pub fn since(self, earlier: WallTime) -> f64 {
+        (self.0 - earlier.0).max(0.0)
+    }
+}
+
+impl Add<f64> for WallTime {
+    type Output = WallTime;
+    fn add(self, dt: f64) -> WallTime {
+        WallTime(self.0 + dt)
+    }
+}
+
+impl Sub for WallTime {
+    type Output = f64;
+    fn sub(self, other: WallTime) -> f64 {
+        self.0 - other.0
+    }
+}
 
 /// Shortest wall-clock window over which a rate is measured.
 const MIN_WINDOW: f64 = 0.3;
@@ -14,13 +46,16 @@ const MIN_WINDOW: f64 = 0.3;
 const MAX_WINDOW: f64 = 3.0;
 /// Rates outside this range are measurement garbage.
 const RATE_RANGE: (f64, f64) = (0.05, 200.0);
+/// A timestamp this far (s) behind the last is an autopilot reboot.
+const REBOOT_JUMP: f64 = 1.0;
 
+/// The autopilot's clock as seen from the companion.
 #[derive(Debug, Clone)]
 pub struct ApClock {
     /// Latest (wall, autopilot s) pair.
-    last: Option<(Instant, f64)>,
+    last: Option<(WallTime, f64)>,
     /// Start of the current measurement window.
-    window: Option<(Instant, f64)>,
+    window: Option<(WallTime, f64)>,
     rate: f64,
     measured: bool,
 }
@@ -51,9 +86,9 @@ impl ApClock {
     }
 
     /// A message stamped `t` (autopilot s) arrived at `wall`.
-    pub fn observe(&mut self, wall: Instant, t: f64) {
+    pub fn observe(&mut self, wall: WallTime, t: f64) {
         if let Some((_, t_last)) = self.last {
-            if t + 1.0 < t_last {
+            if t + REBOOT_JUMP < t_last {
                 // Reboot: start over, keep the rate.
                 self.window = None;
             } else if t < t_last {
@@ -64,7 +99,7 @@ impl ApClock {
         match self.window {
             None => self.window = Some((wall, t)),
             Some((w0, t0)) => {
-                let dw = wall.saturating_duration_since(w0).as_secs_f64();
+                let dw = wall.since(w0);
                 if dw >= MIN_WINDOW {
                     let r = (t - t0) / dw;
                     if (RATE_RANGE.0..=RATE_RANGE.1).contains(&r) {
@@ -85,21 +120,21 @@ impl ApClock {
     }
 
     /// Autopilot time (s) at `wall`; `None` before the first sample.
-    pub fn now(&self, wall: Instant) -> Option<f64> {
+    pub fn now(&self, wall: WallTime) -> Option<f64> {
         let (w, t) = self.last?;
-        Some(t + wall.saturating_duration_since(w).as_secs_f64() * self.rate)
+        Some(t + wall.since(w) * self.rate)
     }
 
-    /// The wall instant at which autopilot time reaches `t` (never before the last sample).
-    pub fn wall_at(&self, t: f64) -> Option<Instant> {
+    /// The wall time at which autopilot time reaches `t` (never before the last sample).
+    pub fn wall_at(&self, t: f64) -> Option<WallTime> {
         let (w, t_last) = self.last?;
-        let dt = ((t - t_last) / self.rate).max(0.0);
-        Some(w + Duration::from_secs_f64(dt.min(1e6)))
+        let dt = ((t - t_last) / self.rate).clamp(0.0, 1e6);
+        Some(w + dt)
     }
 
-    /// Wall duration of `dt` autopilot seconds.
-    pub fn wall_duration(&self, dt: f64) -> Duration {
-        Duration::from_secs_f64((dt / self.rate).clamp(0.0, 1e6))
+    /// Wall seconds of `dt` autopilot seconds.
+    pub fn wall_duration(&self, dt: f64) -> f64 {
+        (dt / self.rate).clamp(0.0, 1e6)
     }
 }
 
@@ -109,30 +144,28 @@ mod tests {
 
     #[test]
     fn measures_a_speed_up_and_extrapolates() {
-        let w0 = Instant::now();
+        let w0 = WallTime(7.0);
         let mut c = ApClock::new();
         assert!(c.now(w0).is_none());
         for i in 0..=20 {
-            let wall = w0 + Duration::from_millis(50 * i);
-            c.observe(wall, 10.0 + 0.05 * i as f64 * 5.0);
+            c.observe(w0 + 0.05 * i as f64, 10.0 + 0.05 * i as f64 * 5.0);
         }
         assert!((c.rate() - 5.0).abs() < 1e-6, "{}", c.rate());
-        let end = w0 + Duration::from_millis(1000);
-        let later = end + Duration::from_millis(100);
-        assert!((c.now(later).unwrap() - (15.0 + 0.5)).abs() < 1e-6);
+        let end = w0 + 1.0;
+        assert!((c.now(end + 0.1).unwrap() - (15.0 + 0.5)).abs() < 1e-6);
         let at = c.wall_at(16.0).unwrap();
-        assert!((at.duration_since(end).as_secs_f64() - 0.2).abs() < 1e-6);
-        assert!((c.wall_duration(0.5).as_secs_f64() - 0.1).abs() < 1e-9);
+        assert!((at.since(end) - 0.2).abs() < 1e-6);
+        assert!((c.wall_duration(0.5) - 0.1).abs() < 1e-9);
     }
 
     #[test]
     fn out_of_order_is_ignored_and_reboot_restarts() {
-        let w0 = Instant::now();
+        let w0 = WallTime(0.0);
         let mut c = ApClock::new();
         c.observe(w0, 100.0);
-        c.observe(w0 + Duration::from_millis(10), 99.9);
+        c.observe(w0 + 0.01, 99.9);
         assert_eq!(c.now(w0), Some(100.0));
-        c.observe(w0 + Duration::from_millis(20), 0.5);
-        assert!((c.now(w0 + Duration::from_millis(20)).unwrap() - 0.5).abs() < 1e-9);
+        c.observe(w0 + 0.02, 0.5);
+        assert!((c.now(w0 + 0.02).unwrap() - 0.5).abs() < 1e-9);
     }
 }

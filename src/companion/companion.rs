@@ -1,0 +1,535 @@
+//! [`Companion`]: holdfast's sans-IO core. Messages and timer ticks go in with the caller's
+//! [`WallTime`]; what to send collects in an outbox. It dispatches to the named parts:
+//! [`Liveness`] (which node is the autopilot, link timeout), [`Streams`] (message intervals),
+//! [`params`] (parameter server), [`commands`] (command server), [`StickWatch`] (pilot input),
+//! [`ControlLoop`] (the control step), [`Reporter`] (STATUSTEXT, NAMED_VALUE_FLOAT, flight
+//! log), [`staleness`], with the engage state machine deciding when holdfast drives.
+//! Controller steps are taken when telemetry arrives, spaced by the autopilot's
+//! `time_boot_ms`, so the behaviour does not depend on how fast the autopilot's clock runs.
+
+use std::fmt;
+
+use holdfast_core::control::DpController;
+use holdfast_core::model::frames::{GeoPoint, Pose};
+use holdfast_mav::dialect::{MavCmd, MavMessage, MavModeFlag, MavResult, MavSeverity};
+use holdfast_mav::msg::{self, RcOverride};
+use holdfast_mav::{mode, Address};
+use mavlink::MavHeader;
+use tracing::{debug, info, warn};
+
+use super::commands::{self, Command};
+use super::config::CompanionConfig;
+use super::control::ControlLoop;
+use super::engage::{Action, Context, EngageMachine, EngageParams, Event, Phase};
+use super::flightlog::FlightLog;
+use super::liveness::{Heard, Liveness};
+use super::params::{self, Tunables};
+use super::report::{errors, Reporter};
+use super::staleness;
+use super::sticks::StickWatch;
+use super::streams::{Rates, Streams};
+use super::telemetry::{Smoothing, Telemetry};
+use super::time::{ApClock, WallTime};
+
+/// Where the engage machine is, without its data.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum PhaseKind {
+    #[default]
+    Idle,
+    Engaging,
+    Engaged,
+    Stopped,
+}
+
+impl PhaseKind {
+    pub fn of(p: &Phase) -> PhaseKind {
+        match p {
+            Phase::Idle => PhaseKind::Idle,
+            Phase::Engaging { .. } => PhaseKind::Engaging,
+            Phase::Engaged { .. } => PhaseKind::Engaged,
+            Phase::Stopped => PhaseKind::Stopped,
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            PhaseKind::Idle => "idle",
+            PhaseKind::Engaging => "engaging",
+            PhaseKind::Engaged => "engaged",
+            PhaseKind::Stopped => "stopped",
+        }
+    }
+}
+
+impl fmt::Display for PhaseKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// What the companion is doing, for tests, the demo and logs.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct CompanionStatus {
+    /// A link is open and the autopilot's HEARTBEAT is being heard.
+    pub connected: bool,
+    pub autopilot: Option<Address>,
+    pub phase: PhaseKind,
+    /// The autopilot's mode and arming state.
+    pub mode: Option<u32>,
+    pub armed: bool,
+    /// The target in the local frame and as WGS84.
+    pub target: Option<Pose>,
+    pub target_geo: Option<GeoPoint>,
+    /// Autopilot time (s) of the last controller step, and the step count since start.
+    pub last_step_t: Option<f64>,
+    pub steps: u64,
+    /// Distance (m) and heading error (rad) to the target at the last step.
+    pub position_error: Option<f64>,
+    pub heading_error: Option<f64>,
+    pub z2_inf: Option<f64>,
+    pub mcc_on: bool,
+    /// The last override sent (steering, throttle), `None` when not overriding.
+    pub pwm: Option<(u16, u16)>,
+    /// Reconnections after the first connection.
+    pub reconnects: u32,
+}
+
+/// The state of the companion across reconnects.
+pub struct Companion {
+    cfg: CompanionConfig,
+    me: Address,
+    tunables: Tunables,
+    control: ControlLoop,
+    sm: EngageMachine,
+    tel: Telemetry,
+    clock: ApClock,
+    live: Liveness,
+    streams: Streams,
+    sticks: StickWatch,
+    report: Reporter,
+    status: CompanionStatus,
+    outbox: Vec<MavMessage>,
+}
+
+impl Companion {
+    /// A companion for a validated configuration; creates the flight log if one is asked for.
+    pub fn new(cfg: CompanionConfig) -> anyhow::Result<Self> {
+        use anyhow::Context as _;
+        let ctl = DpController::new(&cfg.controller).context("controller configuration")?;
+        let log = match &cfg.log.csv {
+            Some(p) => Some(
+                FlightLog::create(p)
+                    .with_context(|| format!("cannot create flight log {}", p.display()))?,
+            ),
+            None => None,
+        };
+        Ok(Companion {
+            me: Address::new(cfg.link.sysid, cfg.link.compid),
+            tunables: Tunables {
+                controller: cfg.controller,
+                stale_limit_s: cfg.engage.stale_limit_s,
+                rc_deadband_pwm: cfg.rc.deadband_pwm as f64,
+            },
+            control: ControlLoop::new(ctl, cfg.control_period()),
+            sm: EngageMachine::new(EngageParams {
+                takeover_mode: cfg.engage.takeover_mode,
+                trigger_mode: cfg.engage.trigger_mode,
+                mode_timeout: cfg.engage.mode_timeout_s,
+                max_attempts: 3,
+            }),
+            tel: Telemetry::with_smoothing(Smoothing {
+                position: cfg.estimator.position_gain,
+                velocity: cfg.estimator.velocity_gain,
+                yaw: cfg.estimator.yaw_gain,
+            }),
+            clock: ApClock::new(),
+            live: Liveness::new(
+                cfg.link.target_sysid,
+                cfg.link.target_compid,
+                cfg.link.timeout_s,
+            ),
+            streams: Streams::default(),
+            sticks: StickWatch::new(
+                cfg.rc.watch_channels.clone(),
+                cfg.rc.steering_channel,
+                cfg.rc.throttle_channel,
+                cfg.actuator.pwm_trim,
+            ),
+            report: Reporter::new(cfg.log.named_value_hz, log),
+            status: CompanionStatus::default(),
+            outbox: Vec::new(),
+            cfg,
+        })
+    }
+
+    pub fn config(&self) -> &CompanionConfig {
+        &self.cfg
+    }
+
+    /// holdfast's own address on the link.
+    pub fn address(&self) -> Address {
+        self.me
+    }
+
+    pub fn status(&self) -> &CompanionStatus {
+        &self.status
+    }
+
+    pub fn controller(&self) -> &DpController {
+        self.control.controller()
+    }
+
+    /// Everything to send since the last call, in order.
+    pub fn take_outbox(&mut self) -> Vec<MavMessage> {
+        std::mem::take(&mut self.outbox)
+    }
+
+    /// Append the outbox to `out` (no allocation in a lock-step loop).
+    pub fn drain_outbox(&mut self, out: &mut Vec<MavMessage>) {
+        out.append(&mut self.outbox);
+    }
+
+    fn stale_limit(&self) -> f64 {
+        self.tunables.stale_limit_s
+    }
+
+    fn context(&self, now: WallTime) -> Context {
+        let ap_now = self.clock.now(now).unwrap_or(0.0);
+        let fix = if self.tel.fresh(ap_now, self.stale_limit()) {
+            self.tel.estimate().map(|e| e.pose)
+        } else {
+            None
+        };
+        Context { now: ap_now, fix }
+    }
+
+    fn text(&mut self, severity: MavSeverity, text: &str) {
+        self.report.text(severity, text, &mut self.outbox);
+    }
+
+    fn publish(&mut self) {
+        let s = &mut self.status;
+        s.connected = self.live.is_up();
+        s.autopilot = self.live.autopilot();
+        s.phase = PhaseKind::of(&self.sm.phase());
+        s.mode = self.sm.mode();
+        s.armed = self.sm.armed();
+        s.target = self.sm.controlling();
+        s.target_geo = s.target.and_then(|t| self.tel.geo_of(&t));
+        s.mcc_on = self.report.mcc_on();
+    }
+
+    fn event(&mut self, now: WallTime, ev: Event, command: Option<(Address, MavCmd)>) {
+        let ctx = self.context(now);
+        let actions = self.sm.handle(&ctx, ev);
+        self.apply(actions, command);
+    }
+
+    /// Carry out the engage machine's actions; `command` is the command being answered.
+    fn apply(&mut self, actions: Vec<Action>, command: Option<(Address, MavCmd)>) {
+        for a in actions {
+            match a {
+                Action::Control { target } => {
+                    self.control.start(&target);
+                    self.report.start();
+                    if let Some(g) = self.tel.geo_of(&target) {
+                        info!(
+                            "target lat {:.7} lon {:.7} yaw {:.1} deg",
+                            g.lat_deg,
+                            g.lon_deg,
+                            target.to_ned().2.to_degrees()
+                        );
+                    }
+                }
+                Action::Release => self.release(),
+                Action::SetMode(m) => {
+                    if let Some(ap) = self.live.autopilot() {
+                        info!("commanding {}", mode::name_of(m));
+                        self.outbox.push(set_mode(ap, m));
+                    }
+                }
+                Action::Status(sev, text) => self.text(sev, &text),
+                Action::Accept => self.ack(command, MavResult::MAV_RESULT_ACCEPTED),
+                Action::Refuse(why) => {
+                    self.ack(command, MavResult::MAV_RESULT_DENIED);
+                    self.text(MavSeverity::MAV_SEVERITY_WARNING, &why);
+                }
+            }
+        }
+        // Control may have started: take the first step now rather than at the next sample.
+        self.maybe_step();
+        self.publish();
+    }
+
+    fn ack(&mut self, command: Option<(Address, MavCmd)>, result: MavResult) {
+        if let Some((to, cmd)) = command {
+            self.outbox.push(msg::command_ack(to, cmd, result));
+        }
+    }
+
+    fn release(&mut self) {
+        let Some(ap) = self.live.autopilot() else {
+            return;
+        };
+        let rc = &self.cfg.rc;
+        let m = RcOverride::new(ap)
+            .release(rc.steering_channel)
+            .release(rc.throttle_channel)
+            .build();
+        // Twice: over UDP a single lost datagram would leave the last command for
+        // RC_OVERRIDE_TIME.
+        self.outbox.push(m.clone());
+        self.outbox.push(m);
+        self.status.pwm = None;
+        self.control.stop();
+        self.sticks.clear();
+        self.report.flush();
+    }
+
+    /// Handle one frame from the link.
+    pub fn on_message(&mut self, now: WallTime, h: &MavHeader, m: &MavMessage) {
+        let from = Address::of_sender(h);
+        let from_ap = self.live.is_autopilot(from);
+        match m {
+            MavMessage::HEARTBEAT(hb) => {
+                match self.live.on_heartbeat(now, from, hb) {
+                    Heard::Other => return,
+                    Heard::LinkUp => {
+                        let l = &self.cfg.link;
+                        self.streams.restart(Rates {
+                            telemetry_hz: l.telemetry_hz,
+                            rc_channels_hz: l.rc_channels_hz,
+                            heartbeat_hz: l.heartbeat_hz,
+                        });
+                        self.poll_streams(now);
+                    }
+                    Heard::Autopilot => {}
+                }
+                let armed = hb
+                    .base_mode
+                    .contains(MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED);
+                let ev = Event::Heartbeat {
+                    mode: hb.custom_mode,
+                    armed,
+                };
+                self.event(now, ev, None);
+            }
+            MavMessage::GLOBAL_POSITION_INT(p) if from_ap => {
+                self.clock.observe(now, p.time_boot_ms as f64 * 1e-3);
+                if let Err(e) = self.tel.on_global_position(p) {
+                    debug!("GLOBAL_POSITION_INT refused: {e}");
+                }
+                self.maybe_step();
+            }
+            MavMessage::ATTITUDE(a) if from_ap => {
+                self.clock.observe(now, a.time_boot_ms as f64 * 1e-3);
+                if let Err(e) = self.tel.on_attitude(a) {
+                    debug!("ATTITUDE refused: {e}");
+                }
+                self.maybe_step();
+            }
+            MavMessage::SYSTEM_TIME(t) if from_ap && t.time_boot_ms > 0 => {
+                self.clock.observe(now, t.time_boot_ms as f64 * 1e-3);
+            }
+            MavMessage::RC_CHANNELS(rc) if from_ap => {
+                self.clock.observe(now, rc.time_boot_ms as f64 * 1e-3);
+                if self.sm.controlling().is_some()
+                    && self.sticks.pilot_moved(rc, self.tunables.rc_deadband_pwm)
+                {
+                    self.event(now, Event::StickInput, None);
+                }
+            }
+            MavMessage::COMMAND_ACK(ack) if from_ap => {
+                let for_me = (ack.target_system == 0 && ack.target_component == 0)
+                    || Address::new(ack.target_system, ack.target_component) == self.me;
+                if for_me {
+                    self.on_ack(now, ack.command, ack.result);
+                }
+            }
+            _ => {
+                if let Some(req) = commands::parse(self.me, from, m) {
+                    self.on_command(now, req);
+                } else if let Some(a) = params::serve(
+                    self.me,
+                    m,
+                    &mut self.tunables,
+                    self.control.controller_mut(),
+                ) {
+                    self.outbox.extend(a.values);
+                    if let Some((sev, text)) = a.text {
+                        self.text(sev, &text);
+                    }
+                }
+            }
+        }
+    }
+
+    fn on_ack(&mut self, now: WallTime, command: MavCmd, result: MavResult) {
+        match command {
+            MavCmd::MAV_CMD_DO_SET_MODE => {
+                let accepted = result == MavResult::MAV_RESULT_ACCEPTED;
+                if !accepted {
+                    warn!("DO_SET_MODE answered {result:?}");
+                }
+                self.event(now, Event::ModeAck { accepted }, None);
+            }
+            MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL => {
+                if let Some((sev, text)) = self.streams.on_ack(result) {
+                    self.text(sev, &text);
+                }
+                self.poll_streams(now);
+            }
+            _ => {}
+        }
+    }
+
+    fn on_command(&mut self, now: WallTime, req: commands::Request) {
+        let answer = Some((req.from, req.command));
+        let ev = match req.what {
+            Command::Reposition { geo, yaw_deg } => {
+                let ctx = self.context(now);
+                let Some(cur) = ctx.fix else {
+                    // The engage machine refuses without a fix.
+                    self.event(now, Event::EngageHere, answer);
+                    return;
+                };
+                let yaw = if yaw_deg.is_finite() {
+                    yaw_deg.to_radians()
+                } else {
+                    cur.to_ned().2
+                };
+                let target = match geo {
+                    Some(g) => self.tel.pose_of(&g, yaw),
+                    None => Some(Pose::from_ned(cur.y, cur.x, yaw)),
+                };
+                match target {
+                    Some(t) => Event::Reposition(t),
+                    None => Event::EngageHere,
+                }
+            }
+            Command::BadPosition => {
+                self.ack(answer, MavResult::MAV_RESULT_DENIED);
+                self.text(MavSeverity::MAV_SEVERITY_WARNING, "holdfast: bad position");
+                return;
+            }
+            Command::EngageHere => Event::EngageHere,
+            Command::Disengage => Event::Disengage,
+            Command::BadArm => {
+                self.ack(answer, MavResult::MAV_RESULT_DENIED);
+                return;
+            }
+            Command::Unsupported => {
+                self.ack(answer, MavResult::MAV_RESULT_UNSUPPORTED);
+                return;
+            }
+        };
+        self.event(now, ev, answer);
+    }
+
+    /// Take a controller step if holdfast is controlling and fresh telemetry has advanced by
+    /// a control period since the last step.
+    fn maybe_step(&mut self) {
+        let Some(target) = self.sm.controlling() else {
+            return;
+        };
+        let Some(s) = self.control.step(
+            &self.tel,
+            &target,
+            self.tunables.stale_limit_s,
+            &self.cfg.actuator,
+        ) else {
+            return;
+        };
+        if let Some(ap) = self.live.autopilot() {
+            let rc = &self.cfg.rc;
+            self.outbox.push(
+                RcOverride::new(ap)
+                    .set(rc.steering_channel, s.pwm.0)
+                    .set(rc.throttle_channel, s.pwm.1)
+                    .build(),
+            );
+        }
+        self.sticks.sent(s.pwm);
+        let phase = PhaseKind::of(&self.sm.phase());
+        self.report
+            .step(&s, &target, self.sm.mode(), phase.name(), &mut self.outbox);
+        let (err, hdg) = errors(&s.pose, &target);
+        let st = &mut self.status;
+        st.pwm = Some(s.pwm);
+        st.last_step_t = Some(s.t);
+        st.steps += 1;
+        st.position_error = Some(err);
+        st.heading_error = Some(hdg);
+        st.z2_inf = s.step.z2_inf;
+    }
+
+    fn poll_streams(&mut self, now: WallTime) {
+        let Some(ap) = self.live.autopilot() else {
+            return;
+        };
+        if let Some((sev, text)) = self.streams.poll(now, ap, &mut self.outbox) {
+            self.text(sev, &text);
+            self.streams.poll(now, ap, &mut self.outbox);
+        }
+    }
+
+    /// Housekeeping: mode-change timeouts, staleness, link timeout, rate requests. The shell
+    /// calls it every 20 ms or so and at [`Companion::stale_deadline`].
+    pub fn on_tick(&mut self, now: WallTime) {
+        self.event(now, Event::Tick, None);
+        if self.sm.controlling().is_some() {
+            let limit = self.stale_limit();
+            let hb = self.live.last_heartbeat();
+            if let Some(age) = staleness::stale_age(&self.tel, &self.clock, now, limit, hb) {
+                info!("telemetry age {age:.2} s > {limit:.2} s");
+                self.event(now, Event::Stale, None);
+            }
+        }
+        if let Some(silent) = self.live.check_timeout(now, &self.clock) {
+            warn!("no HEARTBEAT from the autopilot for {silent:.1} s");
+            self.link_lost(now);
+        }
+        self.poll_streams(now);
+        self.publish();
+    }
+
+    /// The wall time at which the telemetry goes stale while controlling.
+    pub fn stale_deadline(&self) -> Option<WallTime> {
+        self.sm.controlling()?;
+        staleness::deadline(&self.tel, &self.clock, self.stale_limit())
+    }
+
+    /// The transport is gone (or the autopilot silent): let go, forget the samples.
+    pub fn link_lost(&mut self, now: WallTime) {
+        self.event(now, Event::LinkLost, None);
+        self.live.lost();
+        self.tel.clear();
+        self.publish();
+    }
+
+    /// A transport to the autopilot was opened again after the first.
+    pub fn reconnected(&mut self) {
+        self.status.reconnects += 1;
+    }
+
+    /// Ctrl-C, SIGTERM or the library's stop: let go and leave the boat in HOLD if driving.
+    pub fn shutdown(&mut self, now: WallTime) {
+        self.event(now, Event::Shutdown, None);
+    }
+
+    /// holdfast's HEARTBEAT (1 Hz), ACTIVE while it drives.
+    pub fn heartbeat(&mut self) {
+        let active = self.sm.controlling().is_some();
+        self.outbox.push(msg::companion_heartbeat(active));
+    }
+}
+
+/// DO_SET_MODE for a mode number (the engage machine's configured modes).
+fn set_mode(ap: Address, m: u32) -> MavMessage {
+    let custom = MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED.bits() as f32;
+    msg::command_long(
+        ap,
+        MavCmd::MAV_CMD_DO_SET_MODE,
+        [custom, m as f32, 0.0, 0.0, 0.0, 0.0, 0.0],
+    )
+}

@@ -1,0 +1,162 @@
+//! Stream negotiation: the SET_MESSAGE_INTERVAL requests holdfast makes of the autopilot when a
+//! link comes up, one in flight at a time (the COMMAND_ACK does not say which message it
+//! answers), each retried every second up to five times.
+
+use holdfast_mav::dialect::{MavResult, MavSeverity};
+use holdfast_mav::dialect::{
+    ATTITUDE_DATA, GLOBAL_POSITION_INT_DATA, HEARTBEAT_DATA, RC_CHANNELS_DATA,
+};
+use holdfast_mav::{msg, Address};
+use mavlink::dialects::ardupilotmega::MavMessage;
+use mavlink::MessageData;
+
+use super::time::WallTime;
+
+/// Wall seconds between attempts of one request.
+const RETRY_S: f64 = 1.0;
+const MAX_ATTEMPTS: u32 = 5;
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Request {
+    id: u32,
+    hz: f64,
+    sent: Option<WallTime>,
+    attempts: u32,
+    done: bool,
+}
+
+/// The rates holdfast asks for (Hz, autopilot time).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Rates {
+    pub telemetry_hz: f64,
+    pub rc_channels_hz: f64,
+    pub heartbeat_hz: f64,
+}
+
+#[derive(Debug, Clone, Default)]
+pub struct Streams {
+    requests: Vec<Request>,
+}
+
+impl Streams {
+    /// Start over with the full list (a new link).
+    pub fn restart(&mut self, r: Rates) {
+        self.requests = [
+            (GLOBAL_POSITION_INT_DATA::ID, r.telemetry_hz),
+            (ATTITUDE_DATA::ID, r.telemetry_hz),
+            (RC_CHANNELS_DATA::ID, r.rc_channels_hz),
+            (HEARTBEAT_DATA::ID, r.heartbeat_hz),
+        ]
+        .into_iter()
+        .map(|(id, hz)| Request {
+            id,
+            hz,
+            sent: None,
+            attempts: 0,
+            done: false,
+        })
+        .collect();
+    }
+
+    /// Whether every request was answered or given up.
+    pub fn settled(&self) -> bool {
+        self.requests.iter().all(|r| r.done)
+    }
+
+    /// The next request to send to `ap`, if one is due; a warning when one is given up.
+    pub fn poll(
+        &mut self,
+        now: WallTime,
+        ap: Address,
+        out: &mut Vec<MavMessage>,
+    ) -> Option<(MavSeverity, String)> {
+        let r = self.requests.iter_mut().find(|r| !r.done)?;
+        if r.sent.is_some_and(|s| now.since(s) < RETRY_S) {
+            return None;
+        }
+        if r.attempts >= MAX_ATTEMPTS {
+            r.done = true;
+            return Some((
+                MavSeverity::MAV_SEVERITY_WARNING,
+                format!("holdfast: no answer to rate request of msg {}", r.id),
+            ));
+        }
+        r.attempts += 1;
+        r.sent = Some(now);
+        out.push(msg::set_message_interval(ap, r.id, r.hz));
+        None
+    }
+
+    /// The autopilot's COMMAND_ACK of SET_MESSAGE_INTERVAL: it answers the oldest request in
+    /// flight. A refusal is worth a warning.
+    pub fn on_ack(&mut self, result: MavResult) -> Option<(MavSeverity, String)> {
+        let r = self
+            .requests
+            .iter_mut()
+            .find(|r| !r.done && r.sent.is_some())?;
+        r.done = true;
+        if result == MavResult::MAV_RESULT_ACCEPTED {
+            tracing::debug!("message {} at {} Hz accepted", r.id, r.hz);
+            None
+        } else {
+            Some((
+                MavSeverity::MAV_SEVERITY_WARNING,
+                format!("holdfast: rate of msg {} refused ({result:?})", r.id),
+            ))
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn interval_of(m: &MavMessage) -> (u32, f32) {
+        match m {
+            MavMessage::COMMAND_LONG(c) => (c.param1 as u32, c.param2),
+            _ => panic!("{m:?}"),
+        }
+    }
+
+    #[test]
+    fn one_in_flight_retried_then_given_up() {
+        let mut s = Streams::default();
+        s.restart(Rates {
+            telemetry_hz: 10.0,
+            rc_channels_hz: 5.0,
+            heartbeat_hz: 10.0,
+        });
+        let ap = Address::AUTOPILOT;
+        let mut out = Vec::new();
+        let t = WallTime(0.0);
+        assert_eq!(s.poll(t, ap, &mut out), None);
+        assert_eq!(s.poll(t + 0.5, ap, &mut out), None);
+        assert_eq!(out.len(), 1, "one in flight");
+        assert_eq!(
+            interval_of(&out[0]),
+            (GLOBAL_POSITION_INT_DATA::ID, 100_000.0)
+        );
+        assert_eq!(s.on_ack(MavResult::MAV_RESULT_ACCEPTED), None);
+        s.poll(t + 0.6, ap, &mut out);
+        assert_eq!(interval_of(&out[1]).0, ATTITUDE_DATA::ID);
+        assert!(
+            s.on_ack(MavResult::MAV_RESULT_DENIED).is_some(),
+            "refusal warned"
+        );
+        // RC_CHANNELS unanswered: 5 attempts a second apart, then a warning and the next.
+        out.clear();
+        let mut warned = None;
+        for i in 0..6 {
+            warned = s.poll(t + 1.0 + i as f64 * 1.01, ap, &mut out).or(warned);
+        }
+        assert_eq!(out.len(), 5);
+        assert!(warned
+            .unwrap()
+            .1
+            .contains(&RC_CHANNELS_DATA::ID.to_string()));
+        s.poll(t + 20.0, ap, &mut out);
+        assert_eq!(interval_of(out.last().unwrap()).0, HEARTBEAT_DATA::ID);
+        s.on_ack(MavResult::MAV_RESULT_ACCEPTED);
+        assert!(s.settled());
+    }
+}

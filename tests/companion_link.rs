@@ -52,7 +52,7 @@ async fn lost_link_lets_go_reconnects_and_commands_hold() {
     let mut w = holdfast.watch();
     tokio::time::timeout(
         WALL_TIMEOUT,
-        w.wait_for(|s| !s.connected && s.phase == "idle"),
+        w.wait_for(|s| !s.connected && s.phase == holdfast::companion::PhaseKind::Idle),
     )
     .await
     .expect("holdfast notices the lost link")
@@ -73,7 +73,7 @@ async fn lost_link_lets_go_reconnects_and_commands_hold() {
     // holdfast let go with the boat in MANUAL: it puts it in HOLD, and does not engage on it.
     g.wait_mode(Some(HOLD)).await.unwrap();
     until_sim(&sitl, sitl.truth().t + 2.0).await;
-    assert_eq!(holdfast.status().phase, "idle");
+    assert_eq!(holdfast.status().phase, holdfast::companion::PhaseKind::Idle);
     holdfast.stop().await.unwrap();
     sitl.shutdown().await;
 }

@@ -9,6 +9,7 @@
 pub mod companion;
 pub mod demo;
 pub mod gcs;
+pub mod lockstep;
 pub mod logging;
 pub mod plots;
 pub mod simulate;

@@ -1,0 +1,12 @@
+//! Lock-step, virtual-time simulation of the whole system: the SITL's vehicle, the companion
+//! and a scripted operator in one process on one simulated clock ([`harness`]), scenarios
+//! run to a truth log ([`scenario`]) and the statistics judged on it ([`metrics`]).
+//! Deterministic for a seed: the same scenario gives the same truth, bit for bit.
+
+pub mod harness;
+pub mod metrics;
+pub mod scenario;
+
+pub use harness::{Harness, LinkFaults};
+pub use metrics::{hold_metrics, HoldMetrics};
+pub use scenario::{Op, Outcome, Scenario};

@@ -73,7 +73,10 @@ async fn lost_link_lets_go_reconnects_and_commands_hold() {
     // holdfast let go with the boat in MANUAL: it puts it in HOLD, and does not engage on it.
     g.wait_mode(Some(HOLD)).await.unwrap();
     until_sim(&sitl, sitl.truth().t + 2.0).await;
-    assert_eq!(holdfast.status().phase, holdfast::companion::PhaseKind::Idle);
+    assert_eq!(
+        holdfast.status().phase,
+        holdfast::companion::PhaseKind::Idle
+    );
     holdfast.stop().await.unwrap();
     sitl.shutdown().await;
 }

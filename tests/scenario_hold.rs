@@ -12,12 +12,20 @@ fn hold_while_coasting(s: Scenario) {
     assert!(out.saw_text("pressed"), "{:?}", out.texts);
     assert!(out.saw_text("engaged"));
     let t_engaged = out.text_time("engaged").unwrap();
-    assert!(t_engaged - t_press < 1.0, "engaged {:.2} s after the press", t_engaged - t_press);
+    assert!(
+        t_engaged - t_press < 1.0,
+        "engaged {:.2} s after the press",
+        t_engaged - t_press
+    );
     assert_eq!(out.status.phase, PhaseKind::Engaged);
     assert_eq!(out.last_mode(), Some(0), "MANUAL while holdfast drives");
     // The boat was coasting at the press, and coasts on past the target first.
     let at_press = out.truth.iter().find(|t| t.t >= t_press).unwrap();
-    assert!(at_press.nu[0] > 0.3, "coasting forward at {} m/s", at_press.nu[0]);
+    assert!(
+        at_press.nu[0] > 0.3,
+        "coasting forward at {} m/s",
+        at_press.nu[0]
+    );
     let target = out.target().unwrap();
     let later = out.truth.iter().find(|t| t.t >= t_engaged + 3.0).unwrap();
     let (away, _) = holdfast::lockstep::metrics::error(later, &target);
@@ -31,9 +39,17 @@ fn hold_while_coasting(s: Scenario) {
     // and the controller stepped at 10 Hz.
     assert!(out.saw_text("MCC on"), "no 'MCC on' STATUSTEXT");
     let held = out.truth.last().unwrap().t - t_engaged;
-    assert!(out.status.steps as f64 > 9.0 * held, "{} steps in {held:.0} s", out.status.steps);
+    assert!(
+        out.status.steps as f64 > 9.0 * held,
+        "{} steps in {held:.0} s",
+        out.status.steps
+    );
     for n in ["z2_inf", "pos_err", "hdg_err"] {
-        assert!(out.named.iter().any(|(k, c)| k == n && *c > 10), "{n}: {:?}", out.named);
+        assert!(
+            out.named.iter().any(|(k, c)| k == n && *c > 10),
+            "{n}: {:?}",
+            out.named
+        );
     }
 }
 
@@ -59,18 +75,38 @@ fn reposition_10m_away_and_90_degrees_round() {
     s.sitl.autopilot.initial_mode = holdfast_mav::RoverMode::Hold.number();
     s.script = vec![
         (1.0, Op::Arm),
-        (4.0, Op::RepositionBy { north: 6.0, east: 8.0, yaw_deg: 90.0 }),
+        (
+            4.0,
+            Op::RepositionBy {
+                north: 6.0,
+                east: 8.0,
+                yaw_deg: 90.0,
+            },
+        ),
     ];
     s.duration = 4.0 + 120.0;
     let out = s.run().unwrap();
-    assert!(!out.saw_text("pressed"), "HOLD from the start is not a press");
+    assert!(
+        !out.saw_text("pressed"),
+        "HOLD from the start is not a press"
+    );
     assert!(out.saw_text("going to target"), "{:?}", out.texts);
     let (t0, target) = out.targets[0];
     assert!(t0 - 4.0 < 0.5);
     let start = out.truth.iter().find(|t| t.t >= 4.0).unwrap();
     let (d, h) = holdfast::lockstep::metrics::error(start, &target);
-    assert!((d - 10.0).abs() < 0.1 && (h - 90.0).abs() < 1.0, "{d} m {h} deg");
-    let m = holdfast::lockstep::hold_metrics(&out.truth, &target, t0 + 90.0, s.duration, t0, (0.5, 5.0));
+    assert!(
+        (d - 10.0).abs() < 0.1 && (h - 90.0).abs() < 1.0,
+        "{d} m {h} deg"
+    );
+    let m = holdfast::lockstep::hold_metrics(
+        &out.truth,
+        &target,
+        t0 + 90.0,
+        s.duration,
+        t0,
+        (0.5, 5.0),
+    );
     eprintln!("{m:?}");
     let settle = m.settled_at.expect("inside the tolerance at the end") - t0;
     assert!(settle <= 90.0, "settled only after {settle:.1} s");
@@ -80,13 +116,22 @@ fn reposition_10m_away_and_90_degrees_round() {
 /// The same scenario twice gives the same truth log, bit for bit (noise, gusts and all).
 #[test]
 fn a_scenario_is_deterministic_for_its_seed() {
-    let s = Scenario::hold_while_coasting(7).with_noise().with_wind(3.0, 45.0, 0.5).with_duration(40.0);
+    let s = Scenario::hold_while_coasting(7)
+        .with_noise()
+        .with_wind(3.0, 45.0, 0.5)
+        .with_duration(40.0);
     let a = s.run().unwrap();
     let b = s.run().unwrap();
     assert_eq!(a.truth.len(), b.truth.len());
     assert!(a.truth.len() > 390);
     assert!(a.truth == b.truth, "truth logs differ");
     assert_eq!(a.texts, b.texts);
-    let c = Scenario::hold_while_coasting(8).with_noise().with_wind(3.0, 45.0, 0.5).with_duration(40.0);
-    assert!(c.run().unwrap().truth != a.truth, "another seed, another run");
+    let c = Scenario::hold_while_coasting(8)
+        .with_noise()
+        .with_wind(3.0, 45.0, 0.5)
+        .with_duration(40.0);
+    assert!(
+        c.run().unwrap().truth != a.truth,
+        "another seed, another run"
+    );
 }

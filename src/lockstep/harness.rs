@@ -158,16 +158,22 @@ impl Harness {
 
     /// A frame arriving at the vehicle from `peer`: forwarded where the router says and
     /// handled if it is the vehicle's (as `holdfast_sitl::runtime` does for sockets).
-    fn vehicle_receive(&mut self, peer: PeerId, h: MavHeader, m: MavMessage, out: &mut Vec<Outgoing>) {
+    fn vehicle_receive(
+        &mut self,
+        peer: PeerId,
+        h: MavHeader,
+        m: MavMessage,
+        out: &mut Vec<Outgoing>,
+    ) {
         self.router.learn(peer, &h);
         let target = (
             m.target_system_id().unwrap_or(0),
             m.target_component_id().unwrap_or(0),
         );
         let ours = (self.vehicle.sysid(), self.vehicle.compid());
-        let (fwd, local) = self
-            .router
-            .route(peer, target, ours, [COMPANION_PEER, GCS_PEER].into_iter());
+        let (fwd, local) =
+            self.router
+                .route(peer, target, ours, [COMPANION_PEER, GCS_PEER].into_iter());
         let t = self.t();
         for p in fwd {
             match p {
@@ -203,14 +209,15 @@ impl Harness {
         self.out = out;
 
         let now = WallTime(self.t());
-        while self.to_companion.front().is_some_and(|(at, _)| *at <= now.secs()) {
+        while self
+            .to_companion
+            .front()
+            .is_some_and(|(at, _)| *at <= now.secs())
+        {
             let (_, (h, m)) = self.to_companion.pop_front().expect("checked");
             self.companion.on_message(now, &h, &m);
         }
-        let stale_due = self
-            .companion
-            .stale_deadline()
-            .is_some_and(|d| d <= now);
+        let stale_due = self.companion.stale_deadline().is_some_and(|d| d <= now);
         if now.secs() >= self.next_tick || stale_due {
             if now.secs() >= self.next_tick {
                 self.next_tick += TICK_S;
@@ -248,7 +255,11 @@ impl Harness {
     }
 
     /// Step until `done` holds (returns the time) or until `t_max` (returns `None`).
-    pub fn run_until_cond(&mut self, t_max: f64, mut done: impl FnMut(&mut Harness) -> bool) -> Option<f64> {
+    pub fn run_until_cond(
+        &mut self,
+        t_max: f64,
+        mut done: impl FnMut(&mut Harness) -> bool,
+    ) -> Option<f64> {
         let dt = self.vehicle.physics.dt();
         while self.t() + 0.5 * dt < t_max {
             self.step();

@@ -39,7 +39,13 @@ pub fn quantile(v: &mut [f64], q: f64) -> f64 {
 
 /// When the boat entered `(tol_m, tol_deg)` of `target` for good (searched over the whole
 /// log, from `from` on).
-pub fn settled_at(truth: &[Truth], target: &Pose, from: f64, tol_m: f64, tol_deg: f64) -> Option<f64> {
+pub fn settled_at(
+    truth: &[Truth],
+    target: &Pose,
+    from: f64,
+    tol_m: f64,
+    tol_deg: f64,
+) -> Option<f64> {
     let mut at = None;
     for s in truth.iter().filter(|s| s.t >= from) {
         let (d, h) = error(s, target);
@@ -101,13 +107,21 @@ mod tests {
     #[test]
     fn statistics_of_a_known_track() {
         // 100 samples: x = 0.00 .. 0.99 m, heading 0.
-        let truth: Vec<Truth> = (0..100).map(|i| at(i as f64, i as f64 / 100.0, 0.0)).collect();
+        let truth: Vec<Truth> = (0..100)
+            .map(|i| at(i as f64, i as f64 / 100.0, 0.0))
+            .collect();
         let m = hold_metrics(&truth, &Pose::default(), 0.0, 99.0, 0.0, (0.5, 5.0));
         assert_eq!(m.samples, 100);
-        assert!((m.p95_position_m - 0.94).abs() < 1e-12, "{}", m.p95_position_m);
+        assert!(
+            (m.p95_position_m - 0.94).abs() < 1e-12,
+            "{}",
+            m.p95_position_m
+        );
         assert!((m.max_position_m - 0.99).abs() < 1e-12);
         assert_eq!(m.settled_at, None, "outside at the end");
-        let back: Vec<Truth> = (0..100).map(|i| at(i as f64, 1.0 - i as f64 / 100.0, 0.0)).collect();
+        let back: Vec<Truth> = (0..100)
+            .map(|i| at(i as f64, 1.0 - i as f64 / 100.0, 0.0))
+            .collect();
         let m = hold_metrics(&back, &Pose::default(), 50.0, 99.0, 0.0, (0.5, 5.0));
         assert_eq!(m.settled_at, Some(50.0));
         assert_eq!(m.samples, 50);

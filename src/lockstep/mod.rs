@@ -9,4 +9,4 @@ pub mod scenario;
 
 pub use harness::{Harness, LinkFaults};
 pub use metrics::{hold_metrics, HoldMetrics};
-pub use scenario::{Op, Outcome, Scenario};
+pub use scenario::{Op, Outcome, Scenario, Session};

@@ -11,7 +11,7 @@
 //! ```
 
 use holdfast_core::model::frames::Pose;
-use holdfast_mav::dialect::{MavCmd, MavMessage};
+use holdfast_mav::dialect::{MavCmd, MavMessage, MavResult};
 use holdfast_mav::{msg, Address, RoverMode};
 use holdfast_sitl::physics::Truth;
 use holdfast_sitl::SitlConfig;
@@ -27,12 +27,19 @@ pub enum Op {
     /// DO_SET_MODE to the autopilot (HOLD is "the press").
     Mode(RoverMode),
     /// Sticks through RC_CHANNELS_OVERRIDE (steering ch1, throttle ch3), re-sent at 5 Hz.
-    Drive { steering: u16, throttle: u16 },
+    Drive {
+        steering: u16,
+        throttle: u16,
+    },
     /// Sticks released (0 on ch1 and ch3), re-sending stops.
     StopDriving,
     /// DO_REPOSITION (COMMAND_INT) to holdfast: a point `north`/`east` metres from the boat
     /// at that moment, NED yaw `yaw_deg` from the boat's.
-    RepositionBy { north: f64, east: f64, yaw_deg: f64 },
+    RepositionBy {
+        north: f64,
+        east: f64,
+        yaw_deg: f64,
+    },
     /// Any frame, as the ground station.
     Send(MavMessage),
     /// PARAM_SET of the vehicle (e.g. SIM_TLM_STALL, SIM_GPS_DISABLE).
@@ -69,6 +76,8 @@ pub struct Outcome {
     pub named: Vec<(String, usize)>,
     /// The autopilot's mode as the ground station saw it change: (time, custom_mode).
     pub modes: Vec<(f64, u32)>,
+    /// COMMAND_ACKs addressed to the ground station: (time, sender, command, result).
+    pub acks: Vec<(f64, Address, MavCmd, MavResult)>,
     /// The companion's status at the end.
     pub status: CompanionStatus,
 }
@@ -98,7 +107,13 @@ impl Scenario {
         s.script = vec![
             (1.0, Op::Arm),
             (1.2, Op::Mode(RoverMode::Manual)),
-            (1.5, Op::Drive { steering: 1560, throttle: 1750 }),
+            (
+                1.5,
+                Op::Drive {
+                    steering: 1560,
+                    throttle: 1750,
+                },
+            ),
             (9.5, Op::StopDriving),
             (10.0, Op::Mode(RoverMode::Hold)),
         ];
@@ -139,34 +154,112 @@ impl Scenario {
 
     /// Run it.
     pub fn run(&self) -> anyhow::Result<Outcome> {
-        let mut h = self.harness()?;
-        let mut r = Runner::default();
-        let truth_dt = 1.0 / self.truth_hz;
-        let mut next_truth = 0.0;
-        let mut script = self.script.iter().peekable();
-        while h.t() < self.duration {
-            while let Some((_, op)) = script.next_if(|(t, _)| *t <= h.t()) {
-                r.apply(&mut h, op);
-            }
-            r.keep_driving(&mut h);
-            h.step();
-            r.observe(&mut h);
-            if h.t() + 1e-9 >= next_truth {
-                next_truth += truth_dt;
-                r.truth.push(h.truth());
+        let mut s = self.start()?;
+        s.run_until(self.duration);
+        Ok(s.finish())
+    }
+
+    /// Start it, to be stepped by the caller (for tests that act on what they see).
+    pub fn start(&self) -> anyhow::Result<Session> {
+        let mut script = self.script.clone();
+        script.reverse();
+        Ok(Session {
+            h: self.harness()?,
+            r: Runner::default(),
+            script,
+            truth_dt: 1.0 / self.truth_hz,
+            next_truth: 0.0,
+        })
+    }
+}
+
+/// A scenario being run: the harness, the operator and what was recorded so far.
+pub struct Session {
+    pub h: Harness,
+    r: Runner,
+    /// The rest of the script, last first.
+    script: Vec<(f64, Op)>,
+    truth_dt: f64,
+    next_truth: f64,
+}
+
+impl Session {
+    pub fn t(&self) -> f64 {
+        self.h.t()
+    }
+
+    /// The operator does `op` now.
+    pub fn op(&mut self, op: Op) {
+        self.r.apply(&mut self.h, &op);
+    }
+
+    /// One step of the harness with the operator's script and the recording.
+    pub fn step(&mut self) {
+        while self.script.last().is_some_and(|(t, _)| *t <= self.h.t()) {
+            let (_, op) = self.script.pop().expect("checked");
+            self.r.apply(&mut self.h, &op);
+        }
+        self.r.keep_driving(&mut self.h);
+        self.h.step();
+        self.r.observe(&mut self.h);
+        if self.h.t() + 1e-9 >= self.next_truth {
+            self.next_truth += self.truth_dt;
+            self.r.truth.push(self.h.truth());
+        }
+    }
+
+    pub fn run_until(&mut self, t: f64) {
+        let dt = self.h.vehicle.physics.dt();
+        while self.h.t() + 0.5 * dt < t {
+            self.step();
+        }
+    }
+
+    /// Step until `done` holds (the time) or `t_max` passes (`None`).
+    pub fn run_until_cond(
+        &mut self,
+        t_max: f64,
+        mut done: impl FnMut(&Session) -> bool,
+    ) -> Option<f64> {
+        let dt = self.h.vehicle.physics.dt();
+        while self.h.t() + 0.5 * dt < t_max {
+            self.step();
+            if done(self) {
+                return Some(self.h.t());
             }
         }
-        let mut named: Vec<(String, usize)> = r.named.into_iter().collect();
+        None
+    }
+
+    /// What was recorded so far (the session can go on).
+    pub fn outcome(&self) -> Outcome {
+        let mut named: Vec<(String, usize)> = self.r.named.clone().into_iter().collect();
         named.sort();
-        Ok(Outcome {
-            truth: r.truth,
-            t_press: r.t_press,
-            targets: r.targets,
-            texts: r.texts,
+        Outcome {
+            truth: self.r.truth.clone(),
+            t_press: self.r.t_press,
+            targets: self.r.targets.clone(),
+            texts: self.r.texts.clone(),
             named,
-            modes: r.modes,
-            status: h.companion.status().clone(),
-        })
+            modes: self.r.modes.clone(),
+            acks: self.r.acks.clone(),
+            status: self.h.companion.status().clone(),
+        }
+    }
+
+    pub fn finish(self) -> Outcome {
+        let mut named: Vec<(String, usize)> = self.r.named.into_iter().collect();
+        named.sort();
+        Outcome {
+            truth: self.r.truth,
+            t_press: self.r.t_press,
+            targets: self.r.targets,
+            texts: self.r.texts,
+            named,
+            modes: self.r.modes,
+            acks: self.r.acks,
+            status: self.h.companion.status().clone(),
+        }
     }
 }
 
@@ -179,6 +272,7 @@ struct Runner {
     texts: Vec<(f64, Address, String)>,
     named: std::collections::BTreeMap<String, usize>,
     modes: Vec<(f64, u32)>,
+    acks: Vec<(f64, Address, MavCmd, MavResult)>,
     driving: Option<(u16, u16)>,
     next_drive: f64,
 }
@@ -202,7 +296,11 @@ impl Runner {
                 self.driving = None;
                 h.gcs_send(msg::RcOverride::new(ap).release(1).release(3).build());
             }
-            Op::RepositionBy { north, east, yaw_deg } => {
+            Op::RepositionBy {
+                north,
+                east,
+                yaw_deg,
+            } => {
                 let t = h.truth();
                 let geo = h.geo_at(t.north() + north, t.east() + east);
                 let (lat, lon, _) = geo.to_e7();
@@ -242,10 +340,17 @@ impl Runner {
         for (hd, m) in h.gcs_take() {
             match m {
                 MavMessage::STATUSTEXT(s) => {
-                    self.texts.push((t, Address::of_sender(&hd), msg::text(&s.text)))
+                    self.texts
+                        .push((t, Address::of_sender(&hd), msg::text(&s.text)))
                 }
                 MavMessage::NAMED_VALUE_FLOAT(n) => {
                     *self.named.entry(msg::text(&n.name)).or_default() += 1
+                }
+                MavMessage::COMMAND_ACK(a)
+                    if Address::new(a.target_system, a.target_component) == h.gcs() =>
+                {
+                    self.acks
+                        .push((t, Address::of_sender(&hd), a.command, a.result))
                 }
                 MavMessage::HEARTBEAT(hb) if Address::of_sender(&hd) == Address::AUTOPILOT => {
                     if self.modes.last().is_none_or(|(_, m)| *m != hb.custom_mode) {
@@ -280,17 +385,28 @@ impl Outcome {
 
     /// Whether holdfast's component sent a STATUSTEXT containing `needle`.
     pub fn saw_text(&self, needle: &str) -> bool {
-        self.texts
-            .iter()
-            .any(|(_, a, t)| a.component == holdfast_mav::addr::COMPID_COMPANION && t.contains(needle))
+        self.texts.iter().any(|(_, a, t)| {
+            a.component == holdfast_mav::addr::COMPID_COMPANION && t.contains(needle)
+        })
     }
 
     /// The first time holdfast said `needle`.
     pub fn text_time(&self, needle: &str) -> Option<f64> {
         self.texts
             .iter()
-            .find(|(_, a, t)| a.component == holdfast_mav::addr::COMPID_COMPANION && t.contains(needle))
+            .find(|(_, a, t)| {
+                a.component == holdfast_mav::addr::COMPID_COMPANION && t.contains(needle)
+            })
             .map(|(t, _, _)| *t)
+    }
+
+    /// The result of the last ACK of `command` from `from`.
+    pub fn ack(&self, from: Address, command: MavCmd) -> Option<MavResult> {
+        self.acks
+            .iter()
+            .rev()
+            .find(|(_, a, c, _)| *a == from && *c == command)
+            .map(|(_, _, _, r)| *r)
     }
 
     /// The mode the autopilot was last seen in.

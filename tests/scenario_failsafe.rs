@@ -1,0 +1,246 @@
+//! Giving control back, on the lock-step harness: an operator's mode change, stale telemetry,
+//! a silent link, the disengage command and shutdown, pilot stick input. Times are simulated.
+
+use holdfast::companion::PhaseKind;
+use holdfast::lockstep::{LinkFaults, Op, Scenario, Session};
+use holdfast_mav::dialect::{MavCmd, MavResult};
+use holdfast_mav::{msg, Address, RoverMode};
+
+const PERIOD: f64 = 0.1;
+const STALE: f64 = 0.5;
+
+/// Armed, driven a little, HOLD pressed at 5 s and holdfast engaged for 2 s.
+fn engaged(s: Scenario) -> Session {
+    let mut s = s;
+    s.script = vec![
+        (1.0, Op::Arm),
+        (1.2, Op::Mode(RoverMode::Manual)),
+        (
+            1.5,
+            Op::Drive {
+                steering: 1500,
+                throttle: 1700,
+            },
+        ),
+        (4.5, Op::StopDriving),
+        (5.0, Op::Mode(RoverMode::Hold)),
+    ];
+    let mut sess = s.start().unwrap();
+    sess.run_until(8.0);
+    let o = sess.outcome();
+    assert!(o.saw_text("engaged"), "{:?}", o.texts);
+    assert_eq!(o.status.phase, PhaseKind::Engaged);
+    assert!(o.status.pwm.is_some(), "overriding");
+    assert_eq!(o.last_mode(), Some(RoverMode::Manual.number()));
+    sess
+}
+
+fn overriding(s: &Session) -> bool {
+    s.h.companion.status().pwm.is_some()
+}
+
+/// An operator's mode change: holdfast releases its overrides within one control step of
+/// seeing the new mode (HEARTBEAT at 10 Hz on its link), takes no step after it and commands
+/// no mode itself.
+#[test]
+fn operator_mode_change_releases_overrides_within_one_step() {
+    let mut s = engaged(Scenario::quiet(1));
+    let t_change = s.t();
+    s.op(Op::Mode(RoverMode::Loiter));
+    let t_released = s
+        .run_until_cond(t_change + 2.0, |s| !overriding(s))
+        .expect("released");
+    assert!(
+        t_released - t_change <= PERIOD + 0.02,
+        "released {:.3} s after the change",
+        t_released - t_change
+    );
+    let st = s.h.companion.status().clone();
+    assert_eq!(st.phase, PhaseKind::Idle);
+    assert!(
+        st.last_step_t.unwrap() <= t_change + PERIOD + 0.02,
+        "a step after the change"
+    );
+    s.run_until(t_change + 3.0);
+    let o = s.outcome();
+    assert!(o.saw_text("operator chose LOITER"), "{:?}", o.texts);
+    assert_eq!(
+        o.last_mode(),
+        Some(RoverMode::Loiter.number()),
+        "holdfast commanded nothing"
+    );
+    assert!(!overriding(&s));
+}
+
+/// Telemetry stalled by the SITL's fault injection (SIM_TLM_STALL): holdfast stops overriding
+/// within the stale limit of the last sample, says so and puts the boat in HOLD, which it does
+/// not take as a new press when telemetry resumes.
+#[test]
+fn telemetry_stall_stops_overriding_within_the_stale_limit() {
+    let mut s = engaged(Scenario::quiet(1));
+    let t_stall = s.t();
+    s.op(Op::SetVehicleParam("SIM_TLM_STALL", 5.0));
+    let t_released = s
+        .run_until_cond(t_stall + 3.0, |s| !overriding(s))
+        .expect("released");
+    let last_step = s.h.companion.status().last_step_t.unwrap();
+    eprintln!(
+        "stall: last step {:.3} s, released {:.3} s after the stall was asked for",
+        last_step - t_stall,
+        t_released - t_stall
+    );
+    assert!(
+        t_released - last_step >= STALE - 0.02,
+        "released before the data was stale"
+    );
+    assert!(
+        t_released - last_step <= STALE + 0.03,
+        "released {:.3} s after the last sample",
+        t_released - last_step
+    );
+    assert!(t_released - t_stall <= STALE + PERIOD + 0.05);
+    s.run_until(t_stall + 8.0);
+    let o = s.outcome();
+    assert!(o.saw_text("telemetry stale"), "{:?}", o.texts);
+    assert_eq!(o.last_mode(), Some(RoverMode::Hold.number()));
+    assert_eq!(
+        o.status.phase,
+        PhaseKind::Idle,
+        "its own HOLD is not a press"
+    );
+    assert!(!overriding(&s));
+}
+
+/// The link between holdfast and the autopilot goes silent for 5 s (nothing passes either
+/// way): holdfast lets go at twice the stale limit (with no HEARTBEAT either, it cannot tell a
+/// dead link from its own reader not being scheduled, `staleness::stale_age`); its HOLD cannot get through, so once the link is
+/// back it sees MANUAL and commands HOLD again; the boat ends in HOLD with holdfast idle.
+#[test]
+fn a_silent_link_releases_and_ends_in_hold_once_it_is_back() {
+    let mut s = engaged(Scenario::quiet(1));
+    let t_down = s.t();
+    s.op(Op::Link(LinkFaults {
+        down_until: t_down + 5.0,
+        ..Default::default()
+    }));
+    let t_released = s
+        .run_until_cond(t_down + 3.0, |s| !overriding(s))
+        .expect("released");
+    assert!(
+        t_released - t_down <= 2.0 * STALE + PERIOD + 0.05,
+        "{:.3} s",
+        t_released - t_down
+    );
+    s.run_until(t_down + 4.0);
+    assert_eq!(
+        s.outcome().last_mode(),
+        Some(RoverMode::Manual.number()),
+        "HOLD cannot pass yet"
+    );
+    s.run_until(t_down + 10.0);
+    let o = s.outcome();
+    // Its STATUSTEXT went out on the dead link: the operator learns it from the mode.
+    assert!(!o.saw_text("released"), "{:?}", o.texts);
+    assert_eq!(o.last_mode(), Some(RoverMode::Hold.number()));
+    assert_eq!(o.status.phase, PhaseKind::Idle);
+    // The SITL's overrides lapsed after RC_OVERRIDE_TIME while the link was down.
+    assert_eq!(s.h.truth().throttle_pwm, 1500.0, "no thrust in HOLD");
+}
+
+/// The disengage command (COMPONENT_ARM_DISARM param1 = 0 to holdfast's component) lets go and
+/// leaves the boat in HOLD; param1 = 1 engages at the current pose; a shutdown lets go and
+/// leaves the boat in HOLD.
+#[test]
+fn disengage_command_and_shutdown_leave_the_boat_in_hold() {
+    let mut s = engaged(Scenario::quiet(1));
+    let me = Address::new(255, 191);
+    let t0 = s.t();
+    s.op(Op::Send(msg::command_long(
+        me,
+        MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+        [0.0; 7],
+    )));
+    s.run_until(t0 + 2.0);
+    let o = s.outcome();
+    assert_eq!(
+        o.ack(me, MavCmd::MAV_CMD_COMPONENT_ARM_DISARM),
+        Some(MavResult::MAV_RESULT_ACCEPTED)
+    );
+    assert!(o.saw_text("disengaged"));
+    assert_eq!(o.last_mode(), Some(RoverMode::Hold.number()));
+    assert_eq!(
+        o.status.phase,
+        PhaseKind::Idle,
+        "its own HOLD is not a press"
+    );
+    assert!(!overriding(&s));
+    let arm = msg::command_long(
+        me,
+        MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+        [1.0, 0., 0., 0., 0., 0., 0.],
+    );
+    s.op(Op::Send(arm));
+    s.run_until(t0 + 4.0);
+    let o = s.outcome();
+    let from_holdfast: Vec<_> = o.acks.iter().filter(|a| a.1 == me).map(|a| a.3).collect();
+    assert_eq!(
+        from_holdfast,
+        [MavResult::MAV_RESULT_ACCEPTED; 2],
+        "{:?}",
+        o.acks
+    );
+    assert_eq!(o.last_mode(), Some(RoverMode::Manual.number()));
+    assert!(overriding(&s));
+    s.h.shutdown_companion();
+    s.run_until(t0 + 6.0);
+    let o = s.outcome();
+    assert!(o.saw_text("shutting down"));
+    assert_eq!(o.last_mode(), Some(RoverMode::Hold.number()));
+    assert_eq!(o.status.phase, PhaseKind::Stopped);
+}
+
+/// Pilot input: a watched RC channel holdfast does not drive (here ch4) moves beyond the
+/// deadband in RC_CHANNELS (5 Hz). holdfast releases and leaves the boat in MANUAL.
+#[test]
+fn stick_input_releases_and_leaves_manual() {
+    let mut sc = Scenario::quiet(1);
+    sc.companion.rc.watch_channels = vec![1, 3, 4];
+    let mut s = engaged(sc);
+    let t0 = s.t();
+    s.op(Op::Send(
+        msg::RcOverride::new(Address::AUTOPILOT)
+            .set(4, 1800)
+            .build(),
+    ));
+    let t_released = s
+        .run_until_cond(t0 + 2.0, |s| !overriding(s))
+        .expect("released");
+    assert!(t_released - t0 <= 0.2 + 0.05, "{:.3} s", t_released - t0);
+    s.run_until(t0 + 2.0);
+    let o = s.outcome();
+    assert!(o.saw_text("pilot stick input"));
+    assert_eq!(o.status.phase, PhaseKind::Idle);
+    assert_eq!(
+        o.last_mode(),
+        Some(RoverMode::Manual.number()),
+        "left in MANUAL"
+    );
+}
+
+/// A lossy, slow link (10 % of frames lost each way, 100 ms latency): holdfast still holds.
+#[test]
+fn hold_through_a_lossy_slow_link() {
+    let faults = LinkFaults {
+        loss: 0.1,
+        latency_s: 0.1,
+        down_until: 0.0,
+    };
+    let s = Scenario::hold_while_coasting(3)
+        .with_noise()
+        .then(0.0, Op::Link(faults));
+    let out = s.run().unwrap();
+    let m = out.hold_metrics(90.0, (0.5, 5.0)).unwrap();
+    eprintln!("{m:?}");
+    assert_eq!(out.status.phase, PhaseKind::Engaged);
+    assert!(m.max_position_m < 0.5 && m.max_heading_deg < 5.0, "{m:?}");
+}

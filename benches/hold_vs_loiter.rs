@@ -1,14 +1,17 @@
 //! Station keeping in wind and GPS noise: holdfast (HOLD pressed) against the SITL's imitation
-//! of ArduPilot's boat LOITER, on the same seeds and the same physics. Prints, per seed and in
-//! total, the 95th percentile position error and the RMS heading error after settling, measured
-//! from the SITL's truth against the pose at the press (holdfast: its captured target).
+//! of ArduPilot's boat LOITER, on the same seeds and the same physics, on the lock-step
+//! harness. Prints, per seed and in total, the 95th percentile position error and the RMS
+//! heading error after settling, from the SITL's truth against the pose to keep (holdfast: its
+//! captured target; LOITER: the pose at the press).
 //!
 //! Run: `cargo bench --bench hold_vs_loiter` (env: HOLDFAST_SEEDS=5, HOLDFAST_WIND_N=5,
-//! HOLDFAST_WIND_FROM_DEG=45, HOLDFAST_GUST_N=1, HOLDFAST_SPEEDUP=20).
+//! HOLDFAST_WIND_FROM_DEG=45, HOLDFAST_GUST_N=1).
 
-use holdfast::demo::{run_session, Keeper, Session, SessionRun};
-use holdfast_core::model::frames::wrap_pi;
+use holdfast::lockstep::{hold_metrics, HoldMetrics, Op, Scenario};
+use holdfast_core::model::frames::Pose;
+use holdfast_mav::RoverMode;
 
+const PRESS_S: f64 = 14.0;
 const SETTLE_S: f64 = 40.0;
 const HOLD_S: f64 = 160.0;
 
@@ -19,43 +22,47 @@ fn env<T: std::str::FromStr>(name: &str, default: T) -> T {
         .unwrap_or(default)
 }
 
-struct Stats {
-    p95_m: f64,
-    rms_heading_deg: f64,
-    /// Mean position's distance from the target, and p95 distance from that mean.
-    offset_m: f64,
-    p95_spread_m: f64,
-}
-
-fn p95(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v[((v.len() as f64 * 0.95).ceil() as usize).clamp(1, v.len()) - 1]
-}
-
-fn stats(run: &SessionRun) -> Stats {
-    let (tx, ty, tpsi) = run.target;
-    let pts: Vec<_> = run
-        .track
-        .iter()
-        .filter(|p| p.t >= run.t_press + SETTLE_S && p.t <= run.t_press + HOLD_S)
-        .collect();
-    assert!(pts.len() > 100, "too few samples after settling");
-    let n = pts.len() as f64;
-    let (mx, my) = pts
-        .iter()
-        .fold((0.0, 0.0), |a, p| (a.0 + p.x / n, a.1 + p.y / n));
-    Stats {
-        p95_m: p95(pts.iter().map(|p| (p.x - tx).hypot(p.y - ty)).collect()),
-        rms_heading_deg: (pts
-            .iter()
-            .map(|p| wrap_pi(p.psi - tpsi).powi(2))
-            .sum::<f64>()
-            / n)
-            .sqrt()
-            .to_degrees(),
-        offset_m: (mx - tx).hypot(my - ty),
-        p95_spread_m: p95(pts.iter().map(|p| (p.x - mx).hypot(p.y - my)).collect()),
-    }
+/// Drive away for 12 s in MANUAL, then press `keeper` and keep the boat for HOLD_S.
+fn session(keeper: RoverMode, seed: u64, wind: (f64, f64, f64)) -> anyhow::Result<HoldMetrics> {
+    let mut s = Scenario::quiet(seed)
+        .with_noise()
+        .with_wind(wind.0, wind.1, wind.2)
+        .with_duration(PRESS_S + HOLD_S);
+    s.script = vec![
+        (1.0, Op::Arm),
+        (1.2, Op::Mode(RoverMode::Manual)),
+        (
+            1.5,
+            Op::Drive {
+                steering: 1620,
+                throttle: 1800,
+            },
+        ),
+        (PRESS_S - 0.5, Op::StopDriving),
+        (PRESS_S, Op::Mode(keeper)),
+    ];
+    let out = s.run()?;
+    let target = match keeper {
+        RoverMode::Hold => out
+            .target()
+            .ok_or_else(|| anyhow::anyhow!("holdfast did not engage"))?,
+        _ => {
+            let t = out
+                .truth
+                .iter()
+                .find(|t| t.t >= PRESS_S)
+                .expect("truth at the press");
+            Pose::new(t.eta[0], t.eta[1], t.eta[2])
+        }
+    };
+    Ok(hold_metrics(
+        &out.truth,
+        &target,
+        PRESS_S + SETTLE_S,
+        PRESS_S + HOLD_S,
+        PRESS_S,
+        (0.5, 5.0),
+    ))
 }
 
 fn main() -> anyhow::Result<()> {
@@ -63,64 +70,53 @@ fn main() -> anyhow::Result<()> {
         return Ok(());
     }
     let seeds: u64 = env("HOLDFAST_SEEDS", 5);
-    let wind_n: f64 = env("HOLDFAST_WIND_N", 5.0);
-    let wind_from: f64 = env("HOLDFAST_WIND_FROM_DEG", 45.0);
-    let gust: f64 = env("HOLDFAST_GUST_N", 1.0);
-    let speedup: f64 = env("HOLDFAST_SPEEDUP", 20.0);
-    let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()?;
-    println!(
-        "station keeping: wind {wind_n} N from {wind_from} deg, gusts {gust} N std, SITL GPS noise 0.2 m, compass 1 deg; \
-         statistics over t_press + [{SETTLE_S}, {HOLD_S}] s"
+    let wind = (
+        env("HOLDFAST_WIND_N", 5.0),
+        env("HOLDFAST_WIND_FROM_DEG", 45.0),
+        env("HOLDFAST_GUST_N", 1.0),
     );
     println!(
-        "{:>4} {:>9} {:>12} {:>16} {:>10} {:>14}",
-        "seed", "keeper", "p95 err [m]", "RMS heading [deg]", "offset [m]", "p95 spread [m]"
+        "station keeping: wind {} N from {} deg, gusts {} N std, SITL GPS noise 0.2 m, compass 1 deg; \
+         statistics over t_press + [{SETTLE_S}, {HOLD_S}] s",
+        wind.0, wind.1, wind.2
     );
-    let mut all: Vec<(Keeper, Stats)> = Vec::new();
+    println!(
+        "{:>4} {:>9} {:>12} {:>17}",
+        "seed", "keeper", "p95 err [m]", "RMS heading [deg]"
+    );
+    let keepers = [RoverMode::Hold, RoverMode::Loiter];
+    let mut all = Vec::new();
     for seed in 1..=seeds {
-        for keeper in [Keeper::Holdfast, Keeper::Loiter] {
-            let s = Session {
-                keeper,
-                speedup,
-                seed,
-                wind_n,
-                wind_from_deg: wind_from,
-                gust_std_n: gust,
-                drive_s: 12.0,
-                drive_pwm: (1620, 1800),
-                hold_s: HOLD_S,
-                flight_log: None,
+        for k in keepers {
+            let m = session(k, seed, wind)?;
+            let name = if k == RoverMode::Hold {
+                "holdfast"
+            } else {
+                "LOITER"
             };
-            let run = rt.block_on(run_session(&s))?;
-            let st = stats(&run);
             println!(
-                "{seed:>4} {:>9} {:>12.2} {:>16.1} {:>10.2} {:>14.2}",
-                format!("{keeper:?}"),
-                st.p95_m,
-                st.rms_heading_deg,
-                st.offset_m,
-                st.p95_spread_m
+                "{seed:>4} {name:>9} {:>12.2} {:>17.1}",
+                m.p95_position_m, m.rms_heading_deg
             );
-            all.push((keeper, st));
+            all.push((k, m));
         }
     }
-    for keeper in [Keeper::Holdfast, Keeper::Loiter] {
-        let v: Vec<&Stats> = all
+    for k in keepers {
+        let v: Vec<&HoldMetrics> = all
             .iter()
-            .filter(|(k, _)| *k == keeper)
-            .map(|(_, s)| s)
+            .filter(|(x, _)| *x == k)
+            .map(|(_, m)| m)
             .collect();
         let n = v.len() as f64;
+        let name = if k == RoverMode::Hold {
+            "holdfast"
+        } else {
+            "LOITER"
+        };
         println!(
-            "mean {:>9} {:>12.2} {:>16.1} {:>10.2} {:>14.2}",
-            format!("{keeper:?}"),
-            v.iter().map(|s| s.p95_m).sum::<f64>() / n,
-            v.iter().map(|s| s.rms_heading_deg).sum::<f64>() / n,
-            v.iter().map(|s| s.offset_m).sum::<f64>() / n,
-            v.iter().map(|s| s.p95_spread_m).sum::<f64>() / n
+            "mean {name:>9} {:>12.2} {:>17.1}",
+            v.iter().map(|m| m.p95_position_m).sum::<f64>() / n,
+            v.iter().map(|m| m.rms_heading_deg).sum::<f64>() / n
         );
     }
     Ok(())

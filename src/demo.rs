@@ -171,9 +171,9 @@ pub async fn run_session(s: &Session) -> Result<SessionRun> {
     sitl_cfg.sim.seed = s.seed;
     sitl_cfg.links.tcp = "127.0.0.1:0".into();
     sitl_cfg.links.udp = String::new();
-    sitl_cfg.disturbance.force_n = s.wind_n;
-    sitl_cfg.disturbance.from_deg = s.wind_from_deg;
-    sitl_cfg.disturbance.gust_std_n = s.gust_std_n;
+    sitl_cfg.environment.force_n = s.wind_n;
+    sitl_cfg.environment.from_deg = s.wind_from_deg;
+    sitl_cfg.environment.gust_std_n = s.gust_std_n;
     let home = sitl_cfg.home();
     let sitl = Sitl::spawn(sitl_cfg)
         .await

@@ -5,53 +5,34 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
-use holdfast_core::config::{parse_toml, ConfigError};
-use holdfast_core::control::{
-    ControllerConfig, DpController, LqrWeights, MccParams, PredictorParams, TauLimits,
-};
-use holdfast_core::model::{Disturbance, Pose, VesselParams};
+use holdfast_core::config::ConfigError;
+use holdfast_core::control::{parse_with_controller, ControllerConfig, DpController};
+use holdfast_core::model::Pose;
 use holdfast_core::sim::{simulate, Sample, Scenario};
 use serde::Deserialize;
 
 use crate::plots::{self, TrackPoint};
 
-/// A simulation file: the controller sections plus an optional `[scenario]`.
+/// A simulation file's own sections (after the controller's): an optional `[scenario]`.
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct SimulateFile {
-    vessel: VesselParams,
-    lqr: LqrWeights,
-    mcc: MccParams,
-    #[serde(default)]
-    limits: TauLimits,
-    #[serde(default)]
-    predictor: PredictorParams,
-    #[serde(default)]
-    disturbance: Disturbance,
     #[serde(default)]
     scenario: Scenario,
 }
 
-/// Load a controller config (and scenario) from a TOML file, validated.
+/// Load a controller config (and scenario) from a TOML file, validated. The controller
+/// sections are parsed by [`parse_with_controller`], as for `holdfast run` (`[vessel]` is
+/// required); the error names the file and keeps its source.
 pub fn load(path: &Path) -> Result<(ControllerConfig, Scenario)> {
     let text = std::fs::read_to_string(path)
         .with_context(|| format!("cannot read config {}", path.display()))?;
-    let f: SimulateFile =
-        parse_toml(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
-    let cfg = ControllerConfig {
-        vessel: f.vessel,
-        lqr: f.lqr,
-        mcc: f.mcc,
-        limits: f.limits,
-        predictor: f.predictor,
-        disturbance: f.disturbance,
+    let parse = || -> Result<(ControllerConfig, Scenario), ConfigError> {
+        let (cfg, f): (ControllerConfig, SimulateFile) = parse_with_controller(&text, &[])?;
+        f.scenario.validate("scenario")?;
+        Ok((cfg, f.scenario))
     };
-    let check = || -> Result<(), ConfigError> {
-        cfg.validate()?;
-        f.scenario.validate("scenario")
-    };
-    check().map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
-    Ok((cfg, f.scenario))
+    parse().with_context(|| format!("config {}", path.display()))
 }
 
 fn parse_pose(s: &str) -> Result<Pose, String> {

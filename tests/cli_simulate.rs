@@ -117,8 +117,18 @@ fn lqr_json_prints_the_2x6_gain() {
 fn bad_configs_name_the_key() {
     let good =
         std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/config/paper.toml")).unwrap();
-    let cases: [(&str, String, &str); 6] = [
+    let cases: [(&str, String, &str); 8] = [
         ("missing", good.replace("m22 = 209.0\n", ""), "m22"),
+        (
+            "no vessel",
+            good[good.find("[lqr]").unwrap()..].to_string(),
+            "missing section [vessel]",
+        ),
+        (
+            "unknown section",
+            format!("{good}\n[environment]\nforce_n = 2.0\n"),
+            "environment",
+        ),
         (
             "wrong type",
             good.replace("a11 = -0.10", "a11 = \"fast\""),

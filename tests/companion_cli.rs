@@ -15,12 +15,67 @@ fn run(args: &[&str]) -> (bool, String) {
     (out.status.success(), text)
 }
 
+/// The paper's `[vessel]` section, which every boat's file must give.
+const VESSEL: &str = "[vessel]\na11 = -0.10\na22 = -0.17\na23 = 0.0\na32 = 0.0\na33 = -0.50\n\
+                      b1 = 0.20\nb2 = 0.11\nb3 = -0.18\nm11 = 145.0\nm22 = 209.0\nm33 = 163.0\n";
+
+/// A config file of `[vessel]` and `text`.
 fn temp_config(name: &str, text: &str) -> std::path::PathBuf {
+    temp_file(name, &format!("{VESSEL}{text}"))
+}
+
+fn temp_file(name: &str, text: &str) -> std::path::PathBuf {
     let dir = std::env::temp_dir().join(format!("holdfast-cli-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let p = dir.join(name);
     std::fs::write(&p, text).unwrap();
     p
+}
+
+#[test]
+fn missing_vessel_is_named() {
+    let p = temp_file("novessel.toml", "[engage]\nstale_limit_s = 0.5\n");
+    let (ok, text) = run(&["--config", p.to_str().unwrap()]);
+    assert!(!ok);
+    assert!(
+        text.contains("missing section [vessel]") && text.contains("novessel.toml"),
+        "{text}"
+    );
+}
+
+#[test]
+fn unknown_section_is_named() {
+    // The SITL's [environment] (true forces) is not a companion section.
+    let p = temp_config("section.toml", "[environment]\nforce_n = 3.0\n");
+    let (ok, text) = run(&["--config", p.to_str().unwrap()]);
+    assert!(!ok);
+    assert!(text.contains("environment"), "{text}");
+}
+
+#[test]
+fn set_overrides_any_key_and_is_checked() {
+    let p = temp_config("set.toml", "[engage]\nstale_limit_s = 0.5\n");
+    for (set, key) in [
+        ("engage.stale_limit_s=-2", "engage.stale_limit_s"),
+        ("vessel.b1=0", "vessel.b1"),
+        ("engage.stale_limt_s=1", "stale_limt_s"),
+        ("link.address=tcp:1:2", "link.address"),
+        ("stale_limit_s=1", "section.key=value"),
+    ] {
+        let (ok, text) = run(&["--config", p.to_str().unwrap(), "--set", set]);
+        assert!(!ok, "{set}");
+        assert!(text.contains(key), "{set}: {text}");
+    }
+    // The specific flags go through the same path, after --set.
+    let (ok, text) = run(&[
+        "--set",
+        "engage.stale_limit_s=1",
+        "--stale-limit=-3",
+        "--address",
+        "udpin:127.0.0.1:1",
+    ]);
+    assert!(!ok);
+    assert!(text.contains("engage.stale_limit_s") && text.contains("-3"), "{text}");
 }
 
 #[test]

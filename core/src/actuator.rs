@@ -354,7 +354,8 @@ mod tests {
     #[test]
     fn unknown_key_is_refused() {
         let e = crate::config::parse_toml::<ActuatorParams>("pwm_trimm = 1500").unwrap_err();
-        assert!(e.to_string().contains("pwm_trimm"), "{e}");
+        let e = crate::config::with_sources(&e);
+        assert!(e.contains("pwm_trimm"), "{e}");
     }
 
     #[test]

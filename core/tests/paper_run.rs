@@ -1,13 +1,11 @@
 //! The paper's Section 5 run, reproduced from `config/paper.toml` with the default scenario
 //! (start (-2, -1, pi/2) at rest, goal the origin, 50 s).
 
-use holdfast_core::config::parse_toml;
 use holdfast_core::control::ControllerConfig;
 use holdfast_core::sim::{simulate, Sample, Scenario};
 
 fn paper_run() -> (ControllerConfig, Vec<Sample>) {
-    let cfg: ControllerConfig = parse_toml(include_str!("../../config/paper.toml")).unwrap();
-    cfg.validate().unwrap();
+    let cfg = ControllerConfig::from_toml(include_str!("../../config/paper.toml")).unwrap();
     let out = simulate(&cfg, &Scenario::default()).unwrap();
     (cfg, out)
 }

@@ -18,8 +18,8 @@ use mavlink::{MavHeader, MavlinkVersion};
 
 fn config() -> SitlConfig {
     let mut c = SitlConfig::for_tests();
-    c.disturbance.force_n = 5.0;
-    c.disturbance.gust_std_n = 2.0;
+    c.environment.force_n = 5.0;
+    c.environment.gust_std_n = 2.0;
     c
 }
 

@@ -14,9 +14,9 @@ fn main() {
         .filter_map(|x| x.parse().ok())
         .collect();
     let mut c = SitlConfig::for_tests();
-    c.disturbance.force_n = a.first().copied().unwrap_or(10.0);
-    c.disturbance.from_deg = a.get(1).copied().unwrap_or(90.0);
-    c.disturbance.gust_std_n = c.disturbance.force_n * 0.2;
+    c.environment.force_n = a.first().copied().unwrap_or(10.0);
+    c.environment.from_deg = a.get(1).copied().unwrap_or(90.0);
+    c.environment.gust_std_n = c.environment.force_n * 0.2;
     let seconds = a.get(2).copied().unwrap_or(300.0);
     let mut v = Vehicle::new(&c);
     let mut out = Vec::new();
@@ -43,7 +43,7 @@ fn main() {
     let (tn, te) = v.autopilot.loiter().target;
     println!(
         "force {} N from {} deg, target ({tn:.2}, {te:.2}) m",
-        c.disturbance.force_n, c.disturbance.from_deg
+        c.environment.force_n, c.environment.from_deg
     );
     println!("    t      north     east   dist   yaw_deg  thrust  azimuth_deg");
     let steps = (seconds / v.physics.dt()) as u64;

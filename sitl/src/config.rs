@@ -1,10 +1,15 @@
 //! The SITL configuration (`config/sitl.toml`): every section is a serde struct with
 //! `deny_unknown_fields` and defaults, checked by [`SitlConfig::validate`], which names the bad
-//! key. `--set section.key=value` on the command line patches the TOML before it is parsed, so
-//! every key can also be given as a flag.
+//! key. `--set section.key=value` on the command line patches the TOML before it is parsed
+//! ([`holdfast_core::config::apply_overrides`], shared with `holdfast run`), so every key can
+//! also be given as a flag.
+//!
+//! The SITL's forces are `[environment]` ([`EnvironmentConfig`]: the true wind and current and
+//! gusts), not `[disturbance]`, which in the companion's files is the controller's *known* force
+//! (`force_east`/`force_north`): one section name, one schema.
 
 use holdfast_core::actuator::ActuatorParams;
-use holdfast_core::config::{finite, non_negative, positive, ConfigError};
+use holdfast_core::config::{self, finite, non_negative, positive, ConfigError};
 use holdfast_core::model::{GeoPoint, VesselParams};
 use serde::{Deserialize, Serialize};
 
@@ -18,7 +23,7 @@ pub struct SitlConfig {
     /// Truth vessel parameters (may differ from the companion's model).
     pub vessel: VesselParams,
     pub actuator: ActuatorParams,
-    pub disturbance: DisturbanceConfig,
+    pub environment: EnvironmentConfig,
     pub sensors: SensorConfig,
     pub autopilot: AutopilotParams,
     pub links: LinkConfig,
@@ -30,7 +35,7 @@ impl Default for SitlConfig {
             sim: SimConfig::default(),
             vessel: VesselParams::paper(),
             actuator: ActuatorParams::default(),
-            disturbance: DisturbanceConfig::default(),
+            environment: EnvironmentConfig::default(),
             sensors: SensorConfig::default(),
             autopilot: AutopilotParams::default(),
             links: LinkConfig::default(),
@@ -76,10 +81,11 @@ impl Default for SimConfig {
     }
 }
 
-/// `[disturbance]`: a constant force (wind plus current, in newtons) and gusts.
+/// `[environment]`: the true constant force (wind plus current, in newtons) and gusts acting on
+/// the simulated boat.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
-pub struct DisturbanceConfig {
+pub struct EnvironmentConfig {
     /// Magnitude of the constant force (N).
     pub force_n: f64,
     /// Direction the force comes FROM (deg from north, clockwise), like ArduPilot's
@@ -91,9 +97,9 @@ pub struct DisturbanceConfig {
     pub gust_time_constant_s: f64,
 }
 
-impl Default for DisturbanceConfig {
+impl Default for EnvironmentConfig {
     fn default() -> Self {
-        DisturbanceConfig {
+        EnvironmentConfig {
             force_n: 0.0,
             from_deg: 0.0,
             gust_std_n: 0.0,
@@ -189,7 +195,7 @@ fn address(key: &str, v: &str) -> Result<(), ConfigError> {
 impl SitlConfig {
     /// Parse TOML text (missing keys take their defaults) and validate it.
     pub fn from_toml(text: &str) -> Result<Self, ConfigError> {
-        let c: SitlConfig = holdfast_core::config::parse_toml(text)?;
+        let c: SitlConfig = config::parse_toml(text)?;
         c.validate()?;
         Ok(c)
     }
@@ -237,11 +243,11 @@ impl SitlConfig {
         positive("sim.truth_log_hz", s.truth_log_hz)?;
         self.vessel.validate("vessel")?;
         self.actuator.validate("actuator")?;
-        let d = &self.disturbance;
-        non_negative("disturbance.force_n", d.force_n)?;
-        finite("disturbance.from_deg", d.from_deg)?;
-        non_negative("disturbance.gust_std_n", d.gust_std_n)?;
-        positive("disturbance.gust_time_constant_s", d.gust_time_constant_s)?;
+        let d = &self.environment;
+        non_negative("environment.force_n", d.force_n)?;
+        finite("environment.from_deg", d.from_deg)?;
+        non_negative("environment.gust_std_n", d.gust_std_n)?;
+        positive("environment.gust_time_constant_s", d.gust_time_constant_s)?;
         let n = &self.sensors;
         positive("sensors.gps_rate_hz", n.gps_rate_hz)?;
         non_negative("sensors.gps_noise_m", n.gps_noise_m)?;
@@ -260,47 +266,15 @@ impl SitlConfig {
     }
 }
 
-/// Lay TOML text over the defaults, then apply `section.key=value` overrides; returns TOML
-/// text with every key present (so a partial `[vessel]` section or a lone
-/// `--set vessel.m11=200` works). The value is parsed as a TOML value (number, boolean,
-/// quoted string); anything else is taken as a string.
+/// Lay TOML text over the defaults, then apply `section.key=value` overrides
+/// ([`holdfast_core::config::apply_overrides`]); returns TOML text with every key present (so
+/// a partial `[vessel]` section or a lone `--set vessel.m11=200` works).
 pub fn apply_overrides(text: &str, sets: &[String]) -> Result<String, ConfigError> {
     let mut root = toml::Table::try_from(SitlConfig::default())
-        .map_err(|e| ConfigError::Parse(e.to_string()))?;
-    let file: toml::Table = text
-        .parse()
-        .map_err(|e: toml::de::Error| ConfigError::Parse(e.to_string()))?;
-    for (section, value) in file {
-        match (root.get_mut(&section), value) {
-            (Some(toml::Value::Table(dst)), toml::Value::Table(src)) => dst.extend(src),
-            (_, value) => {
-                root.insert(section, value);
-            }
-        }
-    }
-    for set in sets {
-        let (key, value) = set
-            .split_once('=')
-            .ok_or_else(|| ConfigError::invalid(set.clone(), "expected section.key=value"))?;
-        let key = key.trim();
-        let (section, name) = key
-            .split_once('.')
-            .ok_or_else(|| ConfigError::invalid(key, "expected section.key=value"))?;
-        let value = value.trim();
-        let parsed: toml::Value = format!("v = {value}")
-            .parse::<toml::Table>()
-            .ok()
-            .and_then(|mut t| t.remove("v"))
-            .unwrap_or_else(|| toml::Value::String(value.to_string()));
-        let entry = root
-            .entry(section.to_string())
-            .or_insert_with(|| toml::Value::Table(toml::Table::new()));
-        let table = entry
-            .as_table_mut()
-            .ok_or_else(|| ConfigError::invalid(section, "is not a section"))?;
-        table.insert(name.to_string(), parsed);
-    }
-    toml::to_string(&root).map_err(|e| ConfigError::Parse(e.to_string()))
+        .expect("the default SITL config serializes to a TOML table");
+    config::overlay(&mut root, config::parse_table(text)?);
+    config::apply_overrides(&mut root, sets)?;
+    Ok(toml::to_string(&root).expect("a TOML table serializes"))
 }
 
 #[cfg(test)]
@@ -315,7 +289,11 @@ mod tests {
         let e = SitlConfig::from_toml("[links]\ntcp_loss = 2.0").unwrap_err();
         assert!(e.to_string().contains("links.tcp_loss"), "{e}");
         let e = SitlConfig::from_toml("[sim]\nspeeed = 1").unwrap_err();
-        assert!(e.to_string().contains("speeed"), "{e}");
+        let e = config::with_sources(&e);
+        assert!(e.contains("speeed"), "{e}");
+        // The true forces are [environment]; [disturbance] is the controller's section.
+        let e = SitlConfig::from_toml("[disturbance]\nforce_n = 1").unwrap_err();
+        assert!(config::with_sources(&e).contains("disturbance"), "{e}");
         let e = SitlConfig::from_toml("[links]\ntcp = \"localhost:x\"").unwrap_err();
         assert!(e.to_string().contains("links.tcp"), "{e}");
     }
@@ -339,7 +317,11 @@ mod tests {
         assert_eq!(c.links.tcp, "");
         let t = apply_overrides("", &["vessel.m11=abc".into()]).unwrap();
         let e = SitlConfig::from_toml(&t).unwrap_err();
-        assert!(e.to_string().contains("m11"), "{e}");
-        assert!(apply_overrides("", &["nodot=1".into()]).is_err());
+        let e = config::with_sources(&e);
+        assert!(e.contains("m11"), "{e}");
+        let e = apply_overrides("", &["nodot=1".into()]).unwrap_err();
+        assert!(e.to_string().contains("nodot=1"), "{e}");
+        let t = apply_overrides("", &["environment.force_n=20".into()]).unwrap();
+        assert_eq!(SitlConfig::from_toml(&t).unwrap().environment.force_n, 20.0);
     }
 }

@@ -10,7 +10,7 @@
 //! # async fn demo() -> Result<(), holdfast_sitl::SitlError> {
 //! let mut cfg = holdfast_sitl::SitlConfig::for_tests(); // loopback, OS-chosen ports
 //! cfg.sim.speedup = 20.0;
-//! cfg.disturbance.force_n = 10.0;
+//! cfg.environment.force_n = 10.0;
 //! let sitl = holdfast_sitl::Sitl::spawn(cfg).await?;
 //! let tcp = sitl.tcp_addr().expect("TCP enabled"); // connect the companion here
 //! let truth = sitl.truth(); // simulated time, pose, velocities, tau

@@ -32,7 +32,7 @@ struct Args {
     /// Truth log CSV path.
     #[arg(long)]
     truth_log: Option<PathBuf>,
-    /// Any config key: --set section.key=value (repeatable), e.g. --set disturbance.force_n=20.
+    /// Any config key: --set section.key=value (repeatable), e.g. --set environment.force_n=20.
     #[arg(long = "set", value_name = "SECTION.KEY=VALUE")]
     sets: Vec<String>,
     /// Print the effective configuration as TOML and exit.

@@ -8,7 +8,7 @@ use holdfast_core::model::frames::{body_velocity_to_ned, psi_to_yaw_ned, wrap_pi
 use holdfast_core::model::vessel::{eta_dot, Disturbance, Tau, VesselParams};
 use nalgebra::{Vector2, Vector3};
 
-use crate::config::{DisturbanceConfig, SensorConfig, SitlConfig};
+use crate::config::{EnvironmentConfig, SensorConfig, SitlConfig};
 use crate::rng::Rng;
 
 /// The true state, in the paper's frame and in NED.
@@ -76,7 +76,7 @@ pub struct Measurement {
 pub struct Physics {
     pub vessel: VesselParams,
     pub actuator: ActuatorParams,
-    pub disturbance: DisturbanceConfig,
+    pub disturbance: EnvironmentConfig,
     pub sensors: SensorConfig,
     dt: f64,
     steps: u64,
@@ -101,7 +101,7 @@ impl Physics {
         let mut p = Physics {
             vessel: c.vessel,
             actuator: c.actuator,
-            disturbance: c.disturbance.clone(),
+            disturbance: c.environment.clone(),
             sensors: c.sensors.clone(),
             dt: 1.0 / c.sim.rate_hz,
             steps: 0,
@@ -371,8 +371,8 @@ mod tests {
     #[test]
     fn constant_force_pushes_downwind_and_thrust_lags() {
         let mut c = quiet();
-        c.disturbance.force_n = 10.0;
-        c.disturbance.from_deg = 0.0; // from the north
+        c.environment.force_n = 10.0;
+        c.environment.from_deg = 0.0; // from the north
         let mut p = Physics::new(&c);
         p.run(1000);
         assert!(
@@ -393,7 +393,7 @@ mod tests {
     #[test]
     fn seeded_gusts_and_noise_are_reproducible() {
         let mut c = SitlConfig::default();
-        c.disturbance.gust_std_n = 5.0;
+        c.environment.gust_std_n = 5.0;
         let mut a = Physics::new(&c);
         let mut b = Physics::new(&c);
         a.run(500);

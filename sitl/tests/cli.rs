@@ -19,7 +19,7 @@ fn bad_values_and_keys_are_named() {
     let (code, err) = run(&["--set", "sim.rate_hz=-1", "--tcp", "", "--udp", ""]);
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("sim.rate_hz"), "{err}");
-    let (code, err) = run(&["--set", "disturbance.forse_n=3"]);
+    let (code, err) = run(&["--set", "environment.forse_n=3"]);
     assert_eq!(code, 2);
     assert!(err.contains("forse_n"), "{err}");
     let (code, err) = run(&["--speedup=-3"]);
@@ -46,12 +46,12 @@ fn shipped_config_prints_back() {
     let out = Command::new(env!("CARGO_BIN_EXE_holdfast-sitl"))
         .arg("--config")
         .arg(&cfg)
-        .args(["--print-config", "--set", "disturbance.force_n=12.5"])
+        .args(["--print-config", "--set", "environment.force_n=12.5"])
         .output()
         .unwrap();
     assert!(out.status.success());
     let text = String::from_utf8_lossy(&out.stdout);
     let c = holdfast_sitl::SitlConfig::from_toml(&text).unwrap();
-    assert_eq!(c.disturbance.force_n, 12.5);
+    assert_eq!(c.environment.force_n, 12.5);
     assert_eq!(c.sim.home_lat_deg, 42.3555);
 }

@@ -565,8 +565,8 @@ async fn routes_between_links_and_accepts_mavlink1() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn loiter_holds_near_the_stopping_point_against_a_current() {
     let mut c = quiet_config(50.0);
-    c.disturbance.force_n = 8.0;
-    c.disturbance.from_deg = 90.0; // pushes west
+    c.environment.force_n = 8.0;
+    c.environment.from_deg = 90.0; // pushes west
     let sitl = spawn(c).await;
     let mut g = Gcs::tcp(sitl.tcp_addr().unwrap(), 255, 190).await;
     g.heartbeat().await;

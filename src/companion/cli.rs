@@ -2,13 +2,19 @@
 
 use std::path::PathBuf;
 
-use super::config::CompanionConfig;
+use anyhow::Context;
+
+use super::config::{CompanionConfig, SHIPPED_TOML};
 
 #[derive(Debug, clap::Args)]
 pub struct RunArgs {
     /// Configuration file; without it, the shipped config/holdfast.toml (embedded in the binary).
     #[arg(long, short)]
     pub config: Option<PathBuf>,
+    /// Any config key: --set section.key=value (repeatable), e.g. --set engage.stale_limit_s=1.
+    /// Applied before the specific flags below.
+    #[arg(long = "set", value_name = "SECTION.KEY=VALUE")]
+    pub sets: Vec<String>,
     /// MAVLink address: tcpout:HOST:PORT, udpin:HOST:PORT, udpout:HOST:PORT, serial:DEV:BAUD.
     #[arg(long)]
     pub address: Option<String>,
@@ -32,37 +38,48 @@ pub struct RunArgs {
     pub csv: Option<PathBuf>,
 }
 
+/// A TOML string literal.
+fn quote(s: &str) -> String {
+    toml::Value::String(s.to_string()).to_string()
+}
+
 impl RunArgs {
-    /// The configuration: the file (or the defaults), then the flags on top, validated.
-    pub fn config(&self) -> anyhow::Result<CompanionConfig> {
-        let mut cfg = match &self.config {
-            Some(p) => CompanionConfig::load(p)?,
-            None => CompanionConfig::shipped()
-                .map_err(|e| anyhow::anyhow!("embedded config/holdfast.toml: {e}"))?,
-        };
+    /// `--set` and then the specific flags, as `section.key=value` overrides.
+    pub fn overrides(&self) -> Vec<String> {
+        let mut sets = self.sets.clone();
         if let Some(a) = &self.address {
-            cfg.link.address = a.clone();
+            sets.push(format!("link.address={}", quote(a)));
         }
         if let Some(s) = self.sysid {
-            cfg.link.sysid = s;
+            sets.push(format!("link.sysid={s}"));
         }
         if let Some(s) = self.target_sysid {
-            cfg.link.target_sysid = s;
+            sets.push(format!("link.target_sysid={s}"));
         }
         if let Some(m) = self.takeover_mode {
-            cfg.engage.takeover_mode = m;
+            sets.push(format!("engage.takeover_mode={m}"));
         }
         if let Some(s) = self.stale_limit {
-            cfg.engage.stale_limit_s = s;
+            sets.push(format!("engage.stale_limit_s={s:?}"));
         }
         if let Some(r) = self.control_rate {
-            cfg.engage.control_rate_hz = r;
+            sets.push(format!("engage.control_rate_hz={r:?}"));
         }
         if let Some(p) = &self.csv {
-            cfg.log.csv = Some(p.clone());
+            sets.push(format!("log.csv={}", quote(&p.display().to_string())));
         }
-        cfg.validate().map_err(|e| anyhow::anyhow!("{e}"))?;
-        Ok(cfg)
+        sets
+    }
+
+    /// The configuration: the file (or the shipped one) with the overrides applied, parsed
+    /// and validated once by [`CompanionConfig::from_toml_with_overrides`].
+    pub fn config(&self) -> anyhow::Result<CompanionConfig> {
+        let sets = self.overrides();
+        match &self.config {
+            Some(p) => CompanionConfig::load_with_overrides(p, &sets),
+            None => CompanionConfig::from_toml_with_overrides(SHIPPED_TOML, &sets)
+                .context("embedded config/holdfast.toml"),
+        }
     }
 }
 

@@ -2,16 +2,24 @@
 //! `[lqr]`, `[mcc]`, `[limits]`, `[predictor]`, `[disturbance]`), the `[actuator]` section
 //! shared with the SITL, and the companion's own `[link]`, `[rc]`, `[engage]` and `[log]`.
 //!
-//! Every section refuses unknown keys; [`CompanionConfig::validate`] names the offending key
-//! (`engage.stale_limit_s`, ...). Missing sections take their defaults; missing controller
-//! sections are the paper's Section 5 values.
+//! The file is parsed once, by [`holdfast_core::control::parse_with_controller`], the same
+//! function `holdfast simulate` uses: the controller sections go to [`ControllerConfig`] (with
+//! its defaults policy: `[vessel]` is required, `[lqr]` and `[mcc]` default to the paper's
+//! values), the rest to the companion's own sections. Every section refuses unknown keys, an
+//! unknown section is refused by name, and errors name the offending key
+//! (`engage.stale_limit_s`, ...). The companion's own sections take their defaults when absent.
+//!
+//! [`CompanionConfig::from_toml_with_overrides`] is the one constructor of a file's
+//! configuration (with `--set section.key=value` overrides); it validates everything once, so
+//! a config it returns needs no further [`CompanionConfig::validate`].
 
 use std::path::{Path, PathBuf};
 
+use anyhow::Context;
+
 use holdfast_core::actuator::ActuatorParams;
-use holdfast_core::config::{finite, parse_toml, positive, ConfigError};
-use holdfast_core::control::{ControllerConfig, LqrWeights, MccParams, PredictorParams, TauLimits};
-use holdfast_core::model::vessel::{Disturbance, VesselParams};
+use holdfast_core::config::{finite, positive, ConfigError};
+use holdfast_core::control::{parse_with_controller, ControllerConfig};
 use serde::{Deserialize, Serialize};
 
 /// ArduPilot Rover mode numbers (HEARTBEAT `custom_mode`).
@@ -179,22 +187,10 @@ pub struct LogConfig {
     pub named_value_hz: f64,
 }
 
-/// The file as written; optional controller sections default to the paper's values.
+/// The companion's own sections of the file (the controller's are taken out first).
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
-struct FileConfig {
-    #[serde(default = "VesselParams::paper")]
-    vessel: VesselParams,
-    #[serde(default = "LqrWeights::paper")]
-    lqr: LqrWeights,
-    #[serde(default = "MccParams::paper")]
-    mcc: MccParams,
-    #[serde(default)]
-    limits: TauLimits,
-    #[serde(default)]
-    predictor: PredictorParams,
-    #[serde(default)]
-    disturbance: Disturbance,
+struct OwnSections {
     #[serde(default)]
     actuator: ActuatorParams,
     #[serde(default)]
@@ -210,6 +206,9 @@ struct FileConfig {
 }
 
 /// Everything `holdfast run` needs.
+///
+/// [`Default`] is the paper's controller with the default sections, for in-process tests; a
+/// file always gives its own `[vessel]`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CompanionConfig {
     pub controller: ControllerConfig,
@@ -248,39 +247,54 @@ impl CompanionConfig {
         Self::from_toml(SHIPPED_TOML)
     }
 
-    /// Parse and validate TOML text.
+    /// Parse and validate TOML text: [`Self::from_toml_with_overrides`] without overrides.
     pub fn from_toml(text: &str) -> Result<Self, ConfigError> {
-        let f: FileConfig = parse_toml(text)?;
+        Self::from_toml_with_overrides(text, &[])
+    }
+
+    /// The constructor: parse TOML text, apply `section.key=value` overrides (`--set`, see
+    /// [`holdfast_core::config::apply_overrides`]), and validate every section once. Errors
+    /// name the section or key and keep the TOML error as their source.
+    pub fn from_toml_with_overrides(text: &str, sets: &[String]) -> Result<Self, ConfigError> {
+        let (controller, own): (ControllerConfig, OwnSections) =
+            parse_with_controller(text, sets)?;
         let cfg = CompanionConfig {
-            controller: ControllerConfig {
-                vessel: f.vessel,
-                lqr: f.lqr,
-                mcc: f.mcc,
-                limits: f.limits,
-                predictor: f.predictor,
-                disturbance: f.disturbance,
-            },
-            actuator: f.actuator,
-            link: f.link,
-            rc: f.rc,
-            engage: f.engage,
-            estimator: f.estimator,
-            log: f.log,
+            controller,
+            actuator: own.actuator,
+            link: own.link,
+            rc: own.rc,
+            engage: own.engage,
+            estimator: own.estimator,
+            log: own.log,
         };
-        cfg.validate()?;
+        // The controller sections were validated when they were taken out of the file.
+        cfg.validate_own()?;
         Ok(cfg)
     }
 
     /// Read, parse and validate a file; the error names the file.
     pub fn load(path: &Path) -> anyhow::Result<Self> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| anyhow::anyhow!("cannot read config {}: {e}", path.display()))?;
-        CompanionConfig::from_toml(&text)
-            .map_err(|e| anyhow::anyhow!("config {}: {e}", path.display()))
+        Self::load_with_overrides(path, &[])
     }
 
+    /// Read a file, then [`Self::from_toml_with_overrides`]; the error names the file.
+    pub fn load_with_overrides(path: &Path, sets: &[String]) -> anyhow::Result<Self> {
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("cannot read config {}", path.display()))?;
+        Self::from_toml_with_overrides(&text, sets)
+            .with_context(|| format!("config {}", path.display()))
+    }
+
+    /// Check a configuration assembled or changed in code (a file's is checked by its
+    /// constructor): the controller sections, then the companion's own.
     pub fn validate(&self) -> Result<(), ConfigError> {
         self.controller.validate()?;
+        self.validate_own()
+    }
+
+    /// The companion's own sections: `[actuator]`, `[link]`, `[rc]`, `[engage]`,
+    /// `[estimator]`, `[log]`.
+    fn validate_own(&self) -> Result<(), ConfigError> {
         self.actuator.validate("actuator")?;
         validate_address(&self.link.address)?;
         if self.link.sysid == 0 {
@@ -429,14 +443,61 @@ pub fn validate_address(address: &str) -> Result<(), ConfigError> {
 mod tests {
     use super::*;
 
+    use holdfast_core::config::with_sources;
+    use holdfast_core::model::VesselParams;
+
+    const PAPER: &str = include_str!("../../config/paper.toml");
+
+    /// `text` after the paper's controller sections.
+    fn with_paper(text: &str) -> String {
+        format!("{PAPER}\n{text}")
+    }
+
+    fn err(text: &str) -> String {
+        with_sources(&CompanionConfig::from_toml(&with_paper(text)).unwrap_err())
+    }
+
     #[test]
-    fn empty_file_is_the_default() {
-        let c = CompanionConfig::from_toml("").unwrap();
+    fn missing_sections_take_their_defaults_but_vessel_is_required() {
+        let c = CompanionConfig::from_toml(PAPER).unwrap();
         assert_eq!(c.controller, ControllerConfig::paper());
         assert_eq!(c.link.address, "tcpout:127.0.0.1:5760");
         assert_eq!((c.link.sysid, c.link.compid), (255, 191));
         assert_eq!(c.engage.takeover_mode, 0);
         assert_eq!(c.engage.stale_limit_s, 0.5);
+        for text in ["", "[link]\nsysid = 255\n"] {
+            let e = with_sources(&CompanionConfig::from_toml(text).unwrap_err());
+            assert!(e.contains("missing section [vessel]"), "{e}");
+        }
+    }
+
+    #[test]
+    fn overrides_patch_the_file_and_are_validated() {
+        let sets: Vec<String> = [
+            "link.address=udpin:0.0.0.0:14550",
+            "engage.stale_limit_s=1",
+            "vessel.m11=150",
+            "log.csv=\"flight.csv\"",
+        ]
+        .map(String::from)
+        .to_vec();
+        let c = CompanionConfig::from_toml_with_overrides(SHIPPED_TOML, &sets).unwrap();
+        assert_eq!(c.link.address, "udpin:0.0.0.0:14550");
+        assert_eq!(c.engage.stale_limit_s, 1.0);
+        assert_eq!(c.controller.vessel.m11, 150.0);
+        assert_eq!(c.log.csv.as_deref(), Some(Path::new("flight.csv")));
+        for (set, key) in [
+            ("engage.stale_limit_s=-1", "engage.stale_limit_s"),
+            ("engage.stale_limt_s=1", "stale_limt_s"),
+            ("vessel.b1=0", "vessel.b1"),
+            ("link.address=tcp:1:2", "link.address"),
+            ("nodot=1", "nodot=1"),
+        ] {
+            let e = CompanionConfig::from_toml_with_overrides(SHIPPED_TOML, &[set.into()])
+                .unwrap_err();
+            let e = with_sources(&e);
+            assert!(e.contains(key), "{set}: {e}");
+        }
     }
 
     #[test]
@@ -449,19 +510,38 @@ mod tests {
 
     #[test]
     fn unknown_and_bad_keys_are_named() {
-        let e = CompanionConfig::from_toml("[engage]\nstale_limit = 1.0\n").unwrap_err();
-        assert!(e.to_string().contains("stale_limit"), "{e}");
-        let e = CompanionConfig::from_toml("[engage]\nstale_limit_s = -1.0\n").unwrap_err();
-        assert!(e.to_string().contains("engage.stale_limit_s"), "{e}");
-        let e = CompanionConfig::from_toml("[rc]\nthrottle_channel = 1\n").unwrap_err();
-        assert!(e.to_string().contains("rc.throttle_channel"), "{e}");
-        let e = CompanionConfig::from_toml("[mcc]\nt_v = 0.0\nz2_tol1 = 0.1\nz2_tol2 = 0.2\n")
+        let e = err("[engage]\nstale_limit = 1.0\n");
+        assert!(e.contains("stale_limit"), "{e}");
+        let e = err("[engage]\nstale_limit_s = -1.0\n");
+        assert!(e.contains("engage.stale_limit_s"), "{e}");
+        let e = err("[rc]\nthrottle_channel = 1\n");
+        assert!(e.contains("rc.throttle_channel"), "{e}");
+        let e = with_sources(
+            &CompanionConfig::from_toml(&PAPER.replace("t_v = 5.0", "t_v = 0.0")).unwrap_err(),
+        );
+        assert!(e.contains("mcc.t_v"), "{e}");
+        let e = err("[actuator]\npwm_max = 1400.0\n");
+        assert!(e.contains("actuator.pwm_max"), "{e}");
+        let e = err("[bogus]\n");
+        assert!(e.contains("bogus"), "{e}");
+        // The SITL's true-force section is not the controller's known force.
+        let e = err("[environment]\nforce_n = 3.0\n");
+        assert!(e.contains("environment"), "{e}");
+    }
+
+    #[test]
+    fn errors_keep_their_source_chain() {
+        let e = CompanionConfig::from_toml(&with_paper("[engage]\nstale_limit = 1.0\n"))
             .unwrap_err();
-        assert!(e.to_string().contains("mcc.t_v"), "{e}");
-        let e = CompanionConfig::from_toml("[actuator]\npwm_max = 1400.0\n").unwrap_err();
-        assert!(e.to_string().contains("actuator.pwm_max"), "{e}");
-        let e = CompanionConfig::from_toml("[bogus]\n").unwrap_err();
-        assert!(e.to_string().contains("bogus"), "{e}");
+        assert!(std::error::Error::source(&e).is_some(), "{e:?}");
+        let dir = std::env::temp_dir().join(format!("holdfast-config-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("bad.toml");
+        std::fs::write(&p, "[link]\n").unwrap();
+        let e = CompanionConfig::load(&p).unwrap_err();
+        let text = format!("{e:#}");
+        assert!(text.contains("bad.toml") && text.contains("[vessel]"), "{text}");
+        assert!(e.downcast_ref::<ConfigError>().is_some(), "{e:?}");
     }
 
     #[test]

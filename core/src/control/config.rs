@@ -1,9 +1,10 @@
 //! Controller configuration: the `[vessel]`, `[lqr]`, `[mcc]`, `[limits]`, `[predictor]` and
 //! `[disturbance]` sections shared by `holdfast simulate`, `holdfast run` and the benchmarks.
 
+use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 
-use crate::config::{positive, ConfigError};
+use crate::config::{apply_overrides, from_table, parse_table, positive, take_section, ConfigError};
 use crate::model::vessel::{Disturbance, VesselParams};
 
 use super::lqr::LqrWeights;
@@ -113,19 +114,31 @@ impl PredictorParams {
     }
 }
 
-/// Everything the DP controller needs. Missing optional sections take their defaults.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+/// The six controller sections, in the order they are taken out of a file.
+pub const CONTROLLER_SECTIONS: [&str; 6] =
+    ["vessel", "lqr", "mcc", "limits", "predictor", "disturbance"];
+
+/// Everything the DP controller needs: the `[vessel]`, `[lqr]`, `[mcc]`, `[limits]`,
+/// `[predictor]` and `[disturbance]` sections of a file.
+///
+/// The defaults policy, the same for `holdfast run` and `holdfast simulate`:
+/// - `[vessel]` is required: a boat's file without its own vessel parameters is an error, not
+///   the paper's kayak (`config/paper.toml` spells the kayak out);
+/// - `[lqr]` and `[mcc]` default to the paper's Section 5 values ([`LqrWeights::paper`],
+///   [`MccParams::paper`]);
+/// - `[limits]`, `[predictor]` and `[disturbance]` default to [`TauLimits::default`] (the box
+///   that reproduces Figures 5-7), [`PredictorParams::default`] and no known force.
+///
+/// Files are parsed by [`parse_with_controller`] (or [`ControllerConfig::from_toml`] for a file
+/// of controller sections only), which also validates; there is no other parsing path.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct ControllerConfig {
     pub vessel: VesselParams,
     pub lqr: LqrWeights,
     pub mcc: MccParams,
-    #[serde(default)]
     pub limits: TauLimits,
-    #[serde(default)]
     pub predictor: PredictorParams,
     /// The known constant disturbance force the predictor includes (Section 3.4).
-    #[serde(default)]
     pub disturbance: Disturbance,
 }
 
@@ -141,6 +154,35 @@ impl ControllerConfig {
         }
     }
 
+    /// Take the six controller sections out of a file's table (leaving the program's own
+    /// sections), apply the defaults policy above and validate. Errors name the section or key.
+    pub fn take_from(table: &mut toml::Table) -> Result<Self, ConfigError> {
+        let vessel = take_section(table, "vessel")?.ok_or_else(|| ConfigError::MissingSection {
+            section: "vessel".into(),
+            reason: "the vessel's parameters (a_ij, b_i, m_ii) are required; \
+                     config/paper.toml has the paper's kayak"
+                .into(),
+        })?;
+        let cfg = ControllerConfig {
+            vessel,
+            lqr: take_section(table, "lqr")?.unwrap_or_else(LqrWeights::paper),
+            mcc: take_section(table, "mcc")?.unwrap_or_else(MccParams::paper),
+            limits: take_section(table, "limits")?.unwrap_or_default(),
+            predictor: take_section(table, "predictor")?.unwrap_or_default(),
+            disturbance: take_section(table, "disturbance")?.unwrap_or_default(),
+        };
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    /// A file of controller sections only (such as `config/paper.toml` without `[scenario]`).
+    pub fn from_toml(text: &str) -> Result<Self, ConfigError> {
+        #[derive(Deserialize)]
+        #[serde(deny_unknown_fields)]
+        struct Nothing {}
+        parse_with_controller::<Nothing>(text, &[]).map(|(c, _)| c)
+    }
+
     pub fn validate(&self) -> Result<(), ConfigError> {
         self.vessel.validate("vessel")?;
         self.lqr.validate("lqr")?;
@@ -150,4 +192,21 @@ impl ControllerConfig {
         self.disturbance.validate("disturbance")?;
         Ok(())
     }
+}
+
+/// Parse a program's configuration file, for `holdfast run` and `holdfast simulate` alike:
+/// the TOML text is parsed into a table, the `--set section.key=value` overrides are applied
+/// to it ([`apply_overrides`]), the six controller sections are taken out and validated
+/// ([`ControllerConfig::take_from`]), and the rest is deserialized into the program's own `T`
+/// ([`from_table`]). `T` should have `#[serde(deny_unknown_fields)]`, so that an unknown
+/// section is an error naming it; `T` validates its own sections.
+pub fn parse_with_controller<T: DeserializeOwned>(
+    text: &str,
+    sets: &[String],
+) -> Result<(ControllerConfig, T), ConfigError> {
+    let mut table = parse_table(text)?;
+    apply_overrides(&mut table, sets)?;
+    let controller = ControllerConfig::take_from(&mut table)?;
+    let rest = from_table(table)?;
+    Ok((controller, rest))
 }

@@ -8,7 +8,10 @@ pub mod lqr;
 pub mod mcc;
 pub mod predictor;
 
-pub use config::{ControllerConfig, MccParams, PredictorParams, TauLimits};
+pub use config::{
+    parse_with_controller, ControllerConfig, MccParams, PredictorParams, TauLimits,
+    CONTROLLER_SECTIONS,
+};
 pub use dp::{DpController, DpStep, Fallback};
 pub use lqr::{lqr_gain, Gain, LqrError, LqrWeights};
 pub use predictor::{PredictError, Prediction, Predictor};

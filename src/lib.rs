@@ -2,13 +2,20 @@
 //!
 //! - [`companion`]: the MAVLink companion (`holdfast run`).
 //! - [`simulate`]: offline runs of the paper's controller (`holdfast simulate`, `holdfast lqr`).
-//! - [`demo`]: SITL + companion + scripted operator (`holdfast demo`).
+//! - `demo`: SITL + companion + scripted operator (`holdfast demo`), with `plots` and the
+//!   scripted ground station `gcs`: only with the default-on feature `sim`, which a deployed
+//!   companion leaves out (`--no-default-features`: no SITL, no plotters in the binary).
 //!
 //! The control math lives in the pure crate `holdfast-core`, the simulator in `holdfast-sitl`.
 
 pub mod companion;
-pub mod demo;
-pub mod gcs;
 pub mod logging;
-pub mod plots;
 pub mod simulate;
+
+// The simulator side, behind the `sim` feature (one `cfg` per module).
+#[cfg(feature = "sim")]
+pub mod demo;
+#[cfg(feature = "sim")]
+pub mod gcs;
+#[cfg(feature = "sim")]
+pub mod plots;

@@ -22,6 +22,7 @@ enum Command {
     /// Print the LQR gain of a configuration.
     Lqr(holdfast::simulate::LqrArgs),
     /// SITL + companion + a scripted operator pressing HOLD; writes a trajectory plot.
+    #[cfg(feature = "sim")]
     Demo(holdfast::demo::DemoArgs),
 }
 
@@ -32,6 +33,7 @@ fn main() -> anyhow::Result<()> {
         Command::Run(a) => holdfast::companion::cli::run(a),
         Command::Simulate(a) => holdfast::simulate::run(a),
         Command::Lqr(a) => holdfast::simulate::lqr(a),
+        #[cfg(feature = "sim")]
         Command::Demo(a) => holdfast::demo::run(a),
     }
 }

@@ -11,6 +11,7 @@ use holdfast_core::model::Pose;
 use holdfast_core::sim::{simulate, Sample, Scenario};
 use serde::Deserialize;
 
+#[cfg(feature = "sim")]
 use crate::plots::{self, TrackPoint};
 
 /// A simulation file's own sections (after the controller's): an optional `[scenario]`.
@@ -56,7 +57,8 @@ pub struct SimulateArgs {
     /// Write one CSV row per controller step.
     #[arg(long)]
     pub csv: Option<PathBuf>,
-    /// Write trajectory.png, inputs.png and lyapunov.png into this directory.
+    /// Write trajectory.png, inputs.png and lyapunov.png into this directory (needs the `sim`
+    /// feature, on by default).
     #[arg(long)]
     pub plots: Option<PathBuf>,
     /// Start pose X,Y,PSI (paper frame: m east, m north, rad from east counter-clockwise).
@@ -116,6 +118,7 @@ pub fn write_csv(path: &Path, run: &[Sample]) -> Result<()> {
 }
 
 /// The three figures of the paper's Section 5 for a run.
+#[cfg(feature = "sim")]
 pub fn write_plots(dir: &Path, run: &[Sample], goal: &Pose) -> Result<Vec<PathBuf>> {
     let track: Vec<TrackPoint> = run
         .iter()
@@ -169,6 +172,13 @@ pub fn write_plots(dir: &Path, run: &[Sample], goal: &Pose) -> Result<Vec<PathBu
 }
 
 pub fn run(args: SimulateArgs) -> Result<()> {
+    #[cfg(not(feature = "sim"))]
+    if args.plots.is_some() {
+        anyhow::bail!(
+            "--plots: holdfast was built without the sim feature (no plotters); \
+             rebuild with the default features or drop --plots"
+        );
+    }
     let (cfg, mut scenario) = load(&args.config)?;
     if let Some(p) = args.start {
         scenario.start = p;
@@ -210,6 +220,7 @@ pub fn run(args: SimulateArgs) -> Result<()> {
         write_csv(csv, &out)?;
         println!("CSV: {}", csv.display());
     }
+    #[cfg(feature = "sim")]
     if let Some(dir) = &args.plots {
         for p in write_plots(dir, &out, &scenario.goal)? {
             println!("plot: {}", p.display());

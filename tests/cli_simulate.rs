@@ -15,6 +15,7 @@ fn tmp(name: &str) -> PathBuf {
     d
 }
 
+#[cfg(feature = "sim")]
 #[test]
 fn simulate_writes_csv_and_plots() {
     let dir = tmp("sim");
@@ -59,6 +60,22 @@ fn simulate_writes_csv_and_plots() {
         assert_eq!(&bytes[1..4], b"PNG", "{name}");
         assert!(bytes.len() > 10_000, "{name} is suspiciously small");
     }
+}
+
+/// Without the `sim` feature (a deployed build) there is no plotters: `--plots` says so.
+#[cfg(not(feature = "sim"))]
+#[test]
+fn plots_without_the_sim_feature_are_refused() {
+    let dir = tmp("noplots");
+    let out = holdfast()
+        .args(["simulate", "--plots"])
+        .arg(dir.join("plots"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(err.contains("built without the sim feature"), "{err}");
+    assert!(!dir.join("plots").exists());
 }
 
 #[test]

@@ -60,7 +60,7 @@ pub struct DemoReport {
     /// Simulated time HOLD was pressed, and the time from which it stayed within 0.5 m and 5 deg.
     pub t_press: f64,
     pub t_within: Option<f64>,
-    /// Worst distance (m) and heading error (deg) over the last [`settled_window`] of the hold.
+    /// Worst distance (m) and heading error (deg) over the last `settled_window` of the hold.
     pub settled_max: (f64, f64),
     /// Final distance (m) and heading error (deg).
     pub last: (f64, f64),

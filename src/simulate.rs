@@ -51,7 +51,7 @@ fn parse_pose(s: &str) -> Result<Pose, String> {
 
 #[derive(Debug, clap::Args)]
 pub struct SimulateArgs {
-    /// Controller config (and optional [scenario]).
+    /// Controller config (and optional `[scenario]`).
     #[arg(long, default_value = "config/paper.toml")]
     pub config: PathBuf,
     /// Write one CSV row per controller step.

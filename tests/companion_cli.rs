@@ -75,7 +75,10 @@ fn set_overrides_any_key_and_is_checked() {
         "udpin:127.0.0.1:1",
     ]);
     assert!(!ok);
-    assert!(text.contains("engage.stale_limit_s") && text.contains("-3"), "{text}");
+    assert!(
+        text.contains("engage.stale_limit_s") && text.contains("-3"),
+        "{text}"
+    );
 }
 
 #[test]

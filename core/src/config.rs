@@ -27,10 +27,7 @@ pub enum ConfigError {
     },
     /// A required section is absent.
     #[error("missing section [{section}]: {reason}")]
-    MissingSection {
-        section: String,
-        reason: String,
-    },
+    MissingSection { section: String, reason: String },
     /// A `--set section.key=value` override that cannot be applied.
     #[error("--set `{set}`: {reason}")]
     Override { set: String, reason: String },
@@ -274,8 +271,8 @@ mod tests {
 
     #[test]
     fn errors_keep_their_source() {
-        let e = parse_with_controller::<Prog>(&PAPER.replace("m22 = 209.0\n", ""), &[])
-            .unwrap_err();
+        let e =
+            parse_with_controller::<Prog>(&PAPER.replace("m22 = 209.0\n", ""), &[]).unwrap_err();
         let source = std::error::Error::source(&e).expect("the toml error is the source");
         assert!(source.to_string().contains("m22"), "{source}");
         assert!(!e.to_string().contains("m22"), "not repeated: {e}");
@@ -317,7 +314,10 @@ mod tests {
     fn overlay_keeps_the_keys_it_does_not_replace() {
         let mut base = toml::Table::try_from(VesselParams::paper()).unwrap();
         let mut root = toml::Table::new();
-        root.insert("vessel".into(), toml::Value::Table(std::mem::take(&mut base)));
+        root.insert(
+            "vessel".into(),
+            toml::Value::Table(std::mem::take(&mut base)),
+        );
         overlay(&mut root, parse_table("[vessel]\nm11 = 300.0\n").unwrap());
         let v: VesselParams = root["vessel"].clone().try_into().unwrap();
         assert_eq!(v.m11, 300.0);

@@ -256,8 +256,7 @@ impl CompanionConfig {
     /// [`holdfast_core::config::apply_overrides`]), and validate every section once. Errors
     /// name the section or key and keep the TOML error as their source.
     pub fn from_toml_with_overrides(text: &str, sets: &[String]) -> Result<Self, ConfigError> {
-        let (controller, own): (ControllerConfig, OwnSections) =
-            parse_with_controller(text, sets)?;
+        let (controller, own): (ControllerConfig, OwnSections) = parse_with_controller(text, sets)?;
         let cfg = CompanionConfig {
             controller,
             actuator: own.actuator,
@@ -493,8 +492,8 @@ mod tests {
             ("link.address=tcp:1:2", "link.address"),
             ("nodot=1", "nodot=1"),
         ] {
-            let e = CompanionConfig::from_toml_with_overrides(SHIPPED_TOML, &[set.into()])
-                .unwrap_err();
+            let e =
+                CompanionConfig::from_toml_with_overrides(SHIPPED_TOML, &[set.into()]).unwrap_err();
             let e = with_sources(&e);
             assert!(e.contains(key), "{set}: {e}");
         }
@@ -531,8 +530,8 @@ mod tests {
 
     #[test]
     fn errors_keep_their_source_chain() {
-        let e = CompanionConfig::from_toml(&with_paper("[engage]\nstale_limit = 1.0\n"))
-            .unwrap_err();
+        let e =
+            CompanionConfig::from_toml(&with_paper("[engage]\nstale_limit = 1.0\n")).unwrap_err();
         assert!(std::error::Error::source(&e).is_some(), "{e:?}");
         let dir = std::env::temp_dir().join(format!("holdfast-config-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
@@ -540,7 +539,10 @@ mod tests {
         std::fs::write(&p, "[link]\n").unwrap();
         let e = CompanionConfig::load(&p).unwrap_err();
         let text = format!("{e:#}");
-        assert!(text.contains("bad.toml") && text.contains("[vessel]"), "{text}");
+        assert!(
+            text.contains("bad.toml") && text.contains("[vessel]"),
+            "{text}"
+        );
         assert!(e.downcast_ref::<ConfigError>().is_some(), "{e:?}");
     }
 

@@ -4,7 +4,9 @@
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 
-use crate::config::{apply_overrides, from_table, parse_table, positive, take_section, ConfigError};
+use crate::config::{
+    apply_overrides, from_table, parse_table, positive, take_section, ConfigError,
+};
 use crate::model::vessel::{Disturbance, VesselParams};
 
 use super::lqr::LqrWeights;

@@ -60,7 +60,7 @@ pub struct DemoReport {
     /// Simulated time HOLD was pressed, and the time from which it stayed within 0.5 m and 5 deg.
     pub t_press: f64,
     pub t_within: Option<f64>,
-    /// Worst distance (m) and heading error (deg) over the last [`settled_window`] of the hold.
+    /// Worst distance (m) and heading error (deg) over the last `settled_window` of the hold.
     pub settled_max: (f64, f64),
     /// Final distance (m) and heading error (deg).
     pub last: (f64, f64),
@@ -171,9 +171,9 @@ pub async fn run_session(s: &Session) -> Result<SessionRun> {
     sitl_cfg.sim.seed = s.seed;
     sitl_cfg.links.tcp = "127.0.0.1:0".into();
     sitl_cfg.links.udp = String::new();
-    sitl_cfg.disturbance.force_n = s.wind_n;
-    sitl_cfg.disturbance.from_deg = s.wind_from_deg;
-    sitl_cfg.disturbance.gust_std_n = s.gust_std_n;
+    sitl_cfg.environment.force_n = s.wind_n;
+    sitl_cfg.environment.from_deg = s.wind_from_deg;
+    sitl_cfg.environment.gust_std_n = s.gust_std_n;
     let home = sitl_cfg.home();
     let sitl = Sitl::spawn(sitl_cfg)
         .await

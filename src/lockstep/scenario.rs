@@ -135,9 +135,9 @@ impl Scenario {
 
     /// A steady force of `force_n` newtons coming from `from_deg` (NED), with gusts.
     pub fn with_wind(mut self, force_n: f64, from_deg: f64, gust_std_n: f64) -> Scenario {
-        self.sitl.disturbance.force_n = force_n;
-        self.sitl.disturbance.from_deg = from_deg;
-        self.sitl.disturbance.gust_std_n = gust_std_n;
+        self.sitl.environment.force_n = force_n;
+        self.sitl.environment.from_deg = from_deg;
+        self.sitl.environment.gust_std_n = gust_std_n;
         self
     }
 

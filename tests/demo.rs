@@ -8,7 +8,7 @@ use std::process::Command;
 fn demo_holds_and_writes_the_plot() {
     let out_dir = std::env::temp_dir().join(format!("holdfast-demo-{}", std::process::id()));
     let out = Command::new(env!("CARGO_BIN_EXE_holdfast"))
-        .args(["demo", "--speedup", "10", "--hold-seconds", "40", "--out"])
+        .args(["demo", "--speedup", "10", "--hold-seconds", "80", "--out"])
         .arg(&out_dir)
         .env("RUST_LOG", "warn")
         .output()
@@ -27,8 +27,8 @@ fn demo_holds_and_writes_the_plot() {
     let csv = std::fs::read_to_string(out_dir.join("truth.csv")).unwrap();
     let rows = csv.lines().count() - 1;
     assert!(
-        rows > 450,
-        "{rows} truth samples over about 52 s (at most one per 0.1 s)"
+        rows > 640,
+        "{rows} truth samples over about 92 s (at most one per 0.1 s)"
     );
 }
 

@@ -155,7 +155,7 @@ fn disengage_command_and_shutdown_leave_the_boat_in_hold() {
     let mut s = engaged(Scenario::quiet(1));
     let me = Address::new(255, 191);
     let t0 = s.t();
-    s.op(Op::Send(msg::command_long(
+    s.op(Op::send(msg::command_long(
         me,
         MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
         [0.0; 7],
@@ -179,7 +179,7 @@ fn disengage_command_and_shutdown_leave_the_boat_in_hold() {
         MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
         [1.0, 0., 0., 0., 0., 0., 0.],
     );
-    s.op(Op::Send(arm));
+    s.op(Op::send(arm));
     s.run_until(t0 + 4.0);
     let o = s.outcome();
     let from_holdfast: Vec<_> = o.acks.iter().filter(|a| a.1 == me).map(|a| a.3).collect();
@@ -207,7 +207,7 @@ fn stick_input_releases_and_leaves_manual() {
     sc.companion.rc.watch_channels = vec![1, 3, 4];
     let mut s = engaged(sc);
     let t0 = s.t();
-    s.op(Op::Send(
+    s.op(Op::send(
         msg::RcOverride::new(Address::AUTOPILOT)
             .set(4, 1800)
             .build(),

@@ -31,9 +31,9 @@
 
 pub mod cli;
 pub mod commands;
-pub mod companion;
 pub mod config;
 pub mod control;
+pub mod dispatch;
 pub mod engage;
 pub mod flightlog;
 pub mod link;
@@ -47,7 +47,7 @@ pub mod streams;
 pub mod telemetry;
 pub mod time;
 
-pub use companion::{Companion, CompanionStatus, PhaseKind};
 pub use config::CompanionConfig;
+pub use dispatch::{Companion, CompanionStatus, PhaseKind};
 pub use shell::{run_until, spawn, CompanionHandle};
 pub use time::WallTime;

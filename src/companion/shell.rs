@@ -9,8 +9,8 @@ use tokio::sync::{oneshot, watch};
 use tokio::time::Instant;
 use tracing::{info, warn};
 
-use super::companion::{Companion, CompanionStatus};
 use super::config::CompanionConfig;
+use super::dispatch::{Companion, CompanionStatus};
 use super::link::{Link, LinkError};
 use super::time::WallTime;
 

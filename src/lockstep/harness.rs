@@ -178,11 +178,9 @@ impl Harness {
         for p in fwd {
             match p {
                 GCS_PEER => self.gcs_inbox.push((h, m.clone())),
-                COMPANION_PEER => {
-                    if self.link_passes(t) {
-                        let at = t + self.faults.latency_s;
-                        self.to_companion.push_back((at, (h, m.clone())));
-                    }
+                COMPANION_PEER if self.link_passes(t) => {
+                    let at = t + self.faults.latency_s;
+                    self.to_companion.push_back((at, (h, m.clone())));
                 }
                 _ => {}
             }

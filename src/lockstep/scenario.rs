@@ -41,11 +41,18 @@ pub enum Op {
         yaw_deg: f64,
     },
     /// Any frame, as the ground station.
-    Send(MavMessage),
+    Send(Box<MavMessage>),
     /// PARAM_SET of the vehicle (e.g. SIM_TLM_STALL, SIM_GPS_DISABLE).
     SetVehicleParam(&'static str, f32),
     /// Faults on the companion's link from now on.
     Link(LinkFaults),
+}
+
+impl Op {
+    /// [`Op::Send`] of `m`.
+    pub fn send(m: MavMessage) -> Op {
+        Op::Send(Box::new(m))
+    }
 }
 
 /// A scripted run.
@@ -315,7 +322,7 @@ impl Runner {
                     0.0,
                 ));
             }
-            Op::Send(m) => h.gcs_send(m.clone()),
+            Op::Send(m) => h.gcs_send((**m).clone()),
             Op::SetVehicleParam(name, v) => h.gcs_send(msg::param_set(ap, name, *v)),
             Op::Link(f) => h.faults = *f,
         }
@@ -352,10 +359,11 @@ impl Runner {
                     self.acks
                         .push((t, Address::of_sender(&hd), a.command, a.result))
                 }
-                MavMessage::HEARTBEAT(hb) if Address::of_sender(&hd) == Address::AUTOPILOT => {
-                    if self.modes.last().is_none_or(|(_, m)| *m != hb.custom_mode) {
-                        self.modes.push((t, hb.custom_mode));
-                    }
+                MavMessage::HEARTBEAT(hb)
+                    if Address::of_sender(&hd) == Address::AUTOPILOT
+                        && self.modes.last().is_none_or(|(_, m)| *m != hb.custom_mode) =>
+                {
+                    self.modes.push((t, hb.custom_mode));
                 }
                 _ => {}
             }

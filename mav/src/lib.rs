@@ -1,9 +1,12 @@
 //! One MAVLink vocabulary for the companion, the SITL, the scripted ground station and the
 //! tests: ArduPilot Rover's modes ([`mode`]), (system, component) addresses ([`addr`]), the
 //! messages holdfast and its peers build ([`msg`]) and the parameter table type with ranges
-//! and units ([`param`]). The dialect is ArduPilot's (`ardupilotmega`, which includes common).
+//! and units ([`param`]), the one frame read/write loop over any transport ([`frames`]) and
+//! the scripted ground station ([`gcs`]). The dialect is ArduPilot's (`ardupilotmega`, which includes common).
 
 pub mod addr;
+pub mod frames;
+pub mod gcs;
 pub mod mode;
 pub mod msg;
 pub mod param;

@@ -8,155 +8,13 @@
 //! handling, `_set_mode_common`: FAILED for a mode the vehicle refuses, DENIED without the
 //! custom-mode flag).
 
-use holdfast_core::config::{finite, non_negative, positive, ConfigError};
 use holdfast_core::model::frames::wrap_pi;
-use serde::{Deserialize, Serialize};
+use holdfast_mav::dialect::MavModeFlag;
+use holdfast_mav::RoverMode;
 
-use crate::physics::Measurement;
-
-/// Rover mode numbers (HEARTBEAT custom_mode).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Mode {
-    Manual = 0,
-    Hold = 4,
-    Loiter = 5,
-    Guided = 15,
-}
-
-impl Mode {
-    /// The modes this SITL implements; every other Rover mode number is refused.
-    pub fn from_number(n: u32) -> Option<Mode> {
-        match n {
-            0 => Some(Mode::Manual),
-            4 => Some(Mode::Hold),
-            5 => Some(Mode::Loiter),
-            15 => Some(Mode::Guided),
-            _ => None,
-        }
-    }
-
-    pub fn number(self) -> u32 {
-        self as u32
-    }
-
-    /// Modes that use pilot input (MANUAL here; ACRO and STEERING in ArduPilot).
-    pub fn uses_pilot_input(self) -> bool {
-        self == Mode::Manual
-    }
-
-    /// Modes that need a position estimate to be entered.
-    pub fn requires_position(self) -> bool {
-        matches!(self, Mode::Loiter | Mode::Guided)
-    }
-}
-
-/// `[autopilot]`: the ArduPilot parameters this SITL honours (MAVLink names in brackets).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct AutopilotParams {
-    /// [SYSID_THISMAV] our system id.
-    pub sysid: u8,
-    /// Our component id (MAV_COMP_ID_AUTOPILOT1).
-    pub compid: u8,
-    /// [SYSID_MYGCS] the only sysid whose RC_CHANNELS_OVERRIDE / MANUAL_CONTROL is obeyed.
-    pub sysid_mygcs: u8,
-    /// [RC_OVERRIDE_TIME] seconds an override lasts after the last one; 0 disables
-    /// overrides, negative never lapses.
-    pub rc_override_time: f64,
-    /// Mode at boot (Rover INITIAL_MODE, default MANUAL).
-    pub initial_mode: u32,
-    /// [LOIT_RADIUS] drift zone (m).
-    pub loit_radius: f64,
-    /// [LOIT_TYPE] 0 forward or reverse, 1 bow toward target, 2 stern toward target.
-    pub loit_type: u8,
-    /// [LOIT_SPEED_GAIN] speed per metre outside the radius (1/s).
-    pub loit_speed_gain: f64,
-    /// [WP_SPEED] speed cap (m/s).
-    pub wp_speed: f64,
-    /// [ATC_DECEL_MAX] deceleration used to project the stopping point (m/s^2).
-    pub atc_decel_max: f64,
-    /// [CRUISE_SPEED] and [CRUISE_THROTTLE] (percent): the throttle feed-forward.
-    pub cruise_speed: f64,
-    pub cruise_throttle: f64,
-    /// [ATC_SPEED_P], [ATC_SPEED_I]: speed PI (throttle fraction per m/s).
-    pub atc_speed_p: f64,
-    pub atc_speed_i: f64,
-    /// [ATC_STR_ANG_P]: desired turn rate per rad of heading error (1/s).
-    pub atc_str_ang_p: f64,
-    /// [ATC_STR_RAT_MAX] (deg/s).
-    pub atc_str_rat_max: f64,
-    /// [ATC_STR_RAT_FF], [ATC_STR_RAT_P], [ATC_STR_RAT_I]: turn-rate controller (steering
-    /// fraction per rad/s). Tuned for the paper's kayak, not ArduPilot's rover defaults.
-    pub atc_str_rat_ff: f64,
-    pub atc_str_rat_p: f64,
-    pub atc_str_rat_i: f64,
-}
-
-impl Default for AutopilotParams {
-    fn default() -> Self {
-        AutopilotParams {
-            sysid: 1,
-            compid: 1,
-            sysid_mygcs: 255,
-            rc_override_time: 3.0,
-            initial_mode: 0,
-            loit_radius: 2.0,
-            loit_type: 0,
-            loit_speed_gain: 0.5,
-            wp_speed: 2.0,
-            atc_decel_max: 1.0,
-            cruise_speed: 1.1,
-            cruise_throttle: 50.0,
-            atc_speed_p: 0.2,
-            atc_speed_i: 0.2,
-            atc_str_ang_p: 2.0,
-            atc_str_rat_max: 20.0,
-            atc_str_rat_ff: 3.0,
-            atc_str_rat_p: 1.0,
-            atc_str_rat_i: 0.3,
-        }
-    }
-}
-
-impl AutopilotParams {
-    pub fn validate(&self, section: &str) -> Result<(), ConfigError> {
-        let k = |n: &str| format!("{section}.{n}");
-        if self.sysid == 0 {
-            return Err(ConfigError::invalid(k("sysid"), "must be 1..255"));
-        }
-        if self.sysid_mygcs == 0 {
-            return Err(ConfigError::invalid(k("sysid_mygcs"), "must be 1..255"));
-        }
-        finite(&k("rc_override_time"), self.rc_override_time)?;
-        if Mode::from_number(self.initial_mode).is_none() {
-            return Err(ConfigError::invalid(
-                k("initial_mode"),
-                "must be 0, 4, 5 or 15",
-            ));
-        }
-        non_negative(&k("loit_radius"), self.loit_radius)?;
-        if self.loit_type > 2 {
-            return Err(ConfigError::invalid(k("loit_type"), "must be 0, 1 or 2"));
-        }
-        positive(&k("loit_speed_gain"), self.loit_speed_gain)?;
-        positive(&k("wp_speed"), self.wp_speed)?;
-        positive(&k("atc_decel_max"), self.atc_decel_max)?;
-        positive(&k("cruise_speed"), self.cruise_speed)?;
-        non_negative(&k("cruise_throttle"), self.cruise_throttle)?;
-        for (n, v) in [
-            ("atc_speed_p", self.atc_speed_p),
-            ("atc_speed_i", self.atc_speed_i),
-            ("atc_str_ang_p", self.atc_str_ang_p),
-            ("atc_str_rat_ff", self.atc_str_rat_ff),
-            ("atc_str_rat_p", self.atc_str_rat_p),
-            ("atc_str_rat_i", self.atc_str_rat_i),
-        ] {
-            non_negative(&k(n), v)?;
-        }
-        positive(&k("atc_str_rat_max"), self.atc_str_rat_max)?;
-        Ok(())
-    }
-}
+use crate::autopilot_params::AutopilotParams;
+pub use crate::autopilot_params::{implemented, implemented_mode};
+use crate::sensors::Measurement;
 
 /// Why a mode change was refused, mapped to a MAV_RESULT by the MAVLink face.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -241,7 +99,7 @@ pub struct Outputs {
 #[derive(Debug, Clone)]
 pub struct Autopilot {
     pub params: AutopilotParams,
-    mode: Mode,
+    mode: RoverMode,
     armed: bool,
     overrides: [Option<Override>; 8],
     loiter: LoiterState,
@@ -254,7 +112,7 @@ const NO_RECEIVER_PWM: u16 = 1500;
 
 impl Autopilot {
     pub fn new(params: AutopilotParams) -> Self {
-        let mode = Mode::from_number(params.initial_mode).unwrap_or(Mode::Manual);
+        let mode = implemented_mode(params.initial_mode).unwrap_or(RoverMode::Manual);
         Autopilot {
             params,
             mode,
@@ -269,7 +127,7 @@ impl Autopilot {
         }
     }
 
-    pub fn mode(&self) -> Mode {
+    pub fn mode(&self) -> RoverMode {
         self.mode
     }
     pub fn armed(&self) -> bool {
@@ -289,22 +147,25 @@ impl Autopilot {
         custom_mode: u32,
         nav: &Nav,
     ) -> Result<(), ModeRefusal> {
-        if base_mode & 1 == 0 {
+        if base_mode & MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED.bits() as u32 == 0 {
             return Err(ModeRefusal::NotCustom);
         }
-        let mode = Mode::from_number(custom_mode).ok_or(ModeRefusal::Failed)?;
+        let mode = implemented_mode(custom_mode).ok_or(ModeRefusal::Failed)?;
         self.enter(mode, nav)
     }
 
     /// Enter a mode (as from a mode switch), refusing position modes without a position.
-    pub fn enter(&mut self, mode: Mode, nav: &Nav) -> Result<(), ModeRefusal> {
+    pub fn enter(&mut self, mode: RoverMode, nav: &Nav) -> Result<(), ModeRefusal> {
+        if !implemented(mode) {
+            return Err(ModeRefusal::Failed);
+        }
         if mode.requires_position() && !nav.position_ok {
             return Err(ModeRefusal::Failed);
         }
         if mode == self.mode {
             return Ok(());
         }
-        if matches!(mode, Mode::Loiter | Mode::Guided) {
+        if matches!(mode, RoverMode::Loiter | RoverMode::Guided) {
             self.loiter = LoiterState {
                 target: stopping_point(nav, self.params.atc_decel_max),
                 desired_yaw: nav.yaw,
@@ -313,7 +174,7 @@ impl Autopilot {
                 rate_i: 0.0,
             };
         }
-        tracing::info!(?mode, "mode change");
+        tracing::info!(%mode, "mode change");
         self.mode = mode;
         Ok(())
     }
@@ -384,15 +245,11 @@ impl Autopilot {
     pub fn update(&mut self, t: f64, dt: f64, nav: &Nav) -> Outputs {
         let trim = self.trim;
         let out = match self.mode {
-            Mode::Manual => Outputs {
+            RoverMode::Manual => Outputs {
                 steering: self.rc_input(0, t).clamp(1100, 1900),
                 throttle: self.rc_input(2, t).clamp(1100, 1900),
             },
-            Mode::Hold => Outputs {
-                steering: trim,
-                throttle: trim,
-            },
-            Mode::Loiter | Mode::Guided => {
+            RoverMode::Loiter | RoverMode::Guided => {
                 if nav.position_ok {
                     let (s, th) = self.loiter_update(dt, nav);
                     Outputs {
@@ -406,6 +263,12 @@ impl Autopilot {
                     }
                 }
             }
+            // HOLD (and, unreachably, any mode not implemented): zero throttle, centred
+            // steering (Rover/mode_hold.cpp).
+            _ => Outputs {
+                steering: trim,
+                throttle: trim,
+            },
         };
         self.outputs = if self.armed {
             out
@@ -413,7 +276,7 @@ impl Autopilot {
             // Disarmed: throttle at trim (MOT_SAFE_DISARM 0); steering still follows the pilot
             // in MANUAL like AP_MotorsUGV::output_regular, centred otherwise.
             Outputs {
-                steering: if self.mode == Mode::Manual {
+                steering: if self.mode == RoverMode::Manual {
                     out.steering
                 } else {
                     trim
@@ -517,7 +380,7 @@ mod tests {
     fn mode_numbers_and_refusals() {
         let mut a = Autopilot::new(AutopilotParams::default());
         let n = nav_at(0.0, 0.0, 0.0);
-        assert_eq!(a.mode(), Mode::Manual);
+        assert_eq!(a.mode(), RoverMode::Manual);
         assert_eq!(
             a.set_mode(1, 10, &n),
             Err(ModeRefusal::Failed),
@@ -525,7 +388,7 @@ mod tests {
         );
         assert_eq!(a.set_mode(0, 4, &n), Err(ModeRefusal::NotCustom));
         assert_eq!(a.set_mode(1, 4, &n), Ok(()));
-        assert_eq!(a.mode(), Mode::Hold);
+        assert_eq!(a.mode(), RoverMode::Hold);
         let lost = Nav {
             position_ok: false,
             ..n

@@ -8,7 +8,7 @@ use holdfast_core::config::{finite, non_negative, positive, ConfigError};
 use holdfast_core::model::{GeoPoint, VesselParams};
 use serde::{Deserialize, Serialize};
 
-use crate::autopilot::AutopilotParams;
+use crate::autopilot_params::AutopilotParams;
 
 /// The whole SITL configuration.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -1,7 +1,9 @@
 //! holdfast-sitl: the paper's vessel behind the MAVLink face of ArduPilot Rover (boat frame).
 //!
 //! - [`physics`]: the truth model (pure, steppable without clock or socket).
-//! - [`autopilot`]: modes, arming, pilot input, boat LOITER (pure state machine).
+//! - [`autopilot`]: modes, arming, pilot input, boat LOITER (pure state machine), with its
+//!   settings in [`autopilot_params`] and its inputs in [`sensors`].
+//! - [`params`]: the parameter table (ArduPilot names, ranges and units) over [`params::Settings`].
 //! - [`vehicle`]: the MAVLink behaviour (commands, parameters, telemetry streams), pure.
 //! - [`links`] and [`runtime`]: TCP/UDP servers, routing, fault injection and the clock;
 //!   [`Sitl::spawn`] runs it all on the caller's tokio runtime.
@@ -24,12 +26,14 @@
 #![allow(deprecated)]
 
 pub mod autopilot;
+pub mod autopilot_params;
 pub mod config;
 pub mod links;
 pub mod params;
 pub mod physics;
 pub mod rng;
 pub mod runtime;
+pub mod sensors;
 pub mod telemetry;
 pub mod vehicle;
 

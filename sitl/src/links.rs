@@ -4,51 +4,32 @@
 //! is on; broadcast messages go to every other link, addressed ones only where the target
 //! has been seen).
 //!
-//! Link tasks only move bytes: every received frame goes to the runtime as an [`Event`], and
-//! every peer has a writer task fed with [`Packet`]s (delivered at their due time, so latency
-//! can be injected).
+//! Link tasks only move bytes, over the one frame loop of [`holdfast_mav::frames`] (with its
+//! one triage of errors): every received frame goes to the runtime as an [`Event`], and every
+//! peer has a writer task fed with [`Packet`]s (delivered at their due time, so latency can
+//! be injected).
 
 use std::collections::{BTreeMap, BTreeSet, HashMap};
 use std::net::SocketAddr;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 
-use mavlink::dialects::ardupilotmega::MavMessage;
-use mavlink::error::MessageReadError;
-use mavlink::{AsyncMavlinkReader, MAVLinkMessageRaw, MavHeader, MavlinkReader, Message};
-use tokio::io::AsyncWriteExt;
+use holdfast_mav::frames::{self, Datagrams, StreamSink, UdpSink};
+pub use holdfast_mav::frames::{Frame, Packet};
+use holdfast_mav::Address;
+use mavlink::{AsyncMavlinkReader, MavHeader};
 use tokio::net::{TcpListener, UdpSocket};
 use tokio::sync::mpsc;
 use tokio::task::JoinSet;
-use tokio::time::Instant;
 
-use crate::vehicle::PeerId;
+/// Identifies one remote endpoint (a TCP client or a UDP peer address).
+pub type PeerId = u64;
 
 /// The transport of a peer (fault settings are per transport).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum LinkKind {
     Tcp,
     Udp,
-}
-
-/// Bytes to write to a peer at (or after) `at`.
-#[derive(Debug, Clone)]
-pub struct Packet {
-    pub bytes: Arc<Vec<u8>>,
-    pub at: Instant,
-}
-
-/// A decoded frame: the raw bytes (for forwarding) and the parsed message, if the dialect
-/// could parse it (a CRC-valid frame with, say, an unknown enum value is still forwarded).
-#[derive(Debug)]
-pub struct Frame {
-    pub raw: Arc<Vec<u8>>,
-    pub header: MavHeader,
-    pub msg: Option<MavMessage>,
-    pub target: (u8, u8),
-    /// A COMMAND_LONG / COMMAND_INT whose command id the dialect does not know: its id, so
-    /// it can still be answered UNSUPPORTED as ArduPilot does.
-    pub unknown_command: Option<u16>,
 }
 
 /// What link tasks tell the runtime.
@@ -71,53 +52,8 @@ pub enum Event {
 
 const PEER_QUEUE: usize = 4096;
 
-fn decode(raw: &MAVLinkMessageRaw) -> Frame {
-    let header = MavHeader {
-        system_id: raw.system_id(),
-        component_id: raw.component_id(),
-        sequence: raw.sequence(),
-    };
-    let msg = MavMessage::parse(raw.version(), raw.message_id(), raw.payload()).ok();
-    let mut target = msg
-        .as_ref()
-        .map(|m| {
-            (
-                m.target_system_id().unwrap_or(0),
-                m.target_component_id().unwrap_or(0),
-            )
-        })
-        .unwrap_or((0, 0));
-    let mut unknown_command = None;
-    if msg.is_none() && matches!(raw.message_id(), 75 | 76) {
-        // COMMAND_INT and COMMAND_LONG both carry command (u16) at 28 and the targets at 30,
-        // 31; MAVLink 2 trims trailing zeros, so read past the end as zero.
-        let p = raw.payload();
-        let b = |i: usize| p.get(i).copied().unwrap_or(0);
-        unknown_command = Some(u16::from_le_bytes([b(28), b(29)]));
-        target = (b(30), b(31));
-    }
-    Frame {
-        raw: Arc::new(match raw {
-            MAVLinkMessageRaw::V1(m) => m.raw_bytes().to_vec(),
-            MAVLinkMessageRaw::V2(m) => m.raw_bytes().to_vec(),
-        }),
-        header,
-        msg,
-        target,
-        unknown_command,
-    }
-}
-
-async fn writer<W: tokio::io::AsyncWrite + Unpin>(mut w: W, mut rx: mpsc::Receiver<Packet>) {
-    while let Some(p) = rx.recv().await {
-        tokio::time::sleep_until(p.at).await;
-        if w.write_all(&p.bytes).await.is_err() {
-            break;
-        }
-    }
-}
-
-/// Accept TCP clients forever; each gets a reader task and a writer task.
+/// Accept TCP clients forever; each gets a reader task and a writer task (the frame loops of
+/// [`holdfast_mav::frames`]).
 pub async fn tcp_server(listener: TcpListener, events: mpsc::Sender<Event>, ids: Arc<AtomicU64>) {
     let mut tasks = JoinSet::new();
     loop {
@@ -146,23 +82,19 @@ pub async fn tcp_server(listener: TcpListener, events: mpsc::Sender<Event>, ids:
         {
             return;
         }
-        tasks.spawn(writer(wr, rx));
+        tasks.spawn(async move {
+            if let Err(e) = frames::write_loop(StreamSink(wr), rx).await {
+                tracing::debug!(%e, id, "tcp write failed");
+            }
+        });
         let ev = events.clone();
         tasks.spawn(async move {
-            let mut reader = AsyncMavlinkReader::new(rd);
-            loop {
-                match reader.read_any_raw_message::<MavMessage>().await {
-                    Ok(raw) => {
-                        let frame = Box::new(decode(&raw));
-                        if ev.send(Event::Frame { id, frame }).await.is_err() {
-                            return;
-                        }
-                    }
-                    Err(MessageReadError::Io(_)) => break,
-                    Err(_) => continue,
-                }
-            }
-            tracing::info!(id, "tcp client gone");
+            let end = frames::read_loop(AsyncMavlinkReader::new(rd), &ev, |f| Event::Frame {
+                id,
+                frame: Box::new(f),
+            })
+            .await;
+            tracing::info!(id, %end, "tcp client gone");
             let _ = ev.send(Event::Down { id }).await;
         });
         // Reap finished tasks so the set does not grow with reconnects.
@@ -173,26 +105,30 @@ pub async fn tcp_server(listener: TcpListener, events: mpsc::Sender<Event>, ids:
 /// Serve UDP: every new source address becomes a peer that gets replies and telemetry.
 pub async fn udp_server(socket: UdpSocket, events: mpsc::Sender<Event>, ids: Arc<AtomicU64>) {
     let socket = Arc::new(socket);
+    let (ftx, mut frx) = mpsc::channel::<(SocketAddr, Frame)>(PEER_QUEUE);
+    let reader = tokio::spawn({
+        let src = Datagrams::new(socket.clone());
+        async move {
+            let end = frames::read_loop(src, &ftx, |x| x).await;
+            tracing::warn!(%end, "udp server stopped reading");
+        }
+    });
     let mut peers: HashMap<SocketAddr, PeerId> = HashMap::new();
     let mut tasks = JoinSet::new();
-    let mut buf = vec![0u8; 65_536];
-    loop {
-        let (n, addr) = match socket.recv_from(&mut buf).await {
-            Ok(x) => x,
-            // ICMP port unreachable and the like: keep serving.
-            Err(_) => continue,
-        };
+    while let Some((addr, frame)) = frx.recv().await {
         let id = match peers.get(&addr) {
             Some(id) => *id,
             None => {
                 let id = ids.fetch_add(1, Ordering::Relaxed);
                 tracing::info!(%addr, id, "udp peer");
-                let (tx, mut rx) = mpsc::channel::<Packet>(PEER_QUEUE);
-                let s = socket.clone();
+                let (tx, rx) = mpsc::channel::<Packet>(PEER_QUEUE);
+                let sink = UdpSink {
+                    socket: socket.clone(),
+                    to: Some(addr),
+                };
                 tasks.spawn(async move {
-                    while let Some(p) = rx.recv().await {
-                        tokio::time::sleep_until(p.at).await;
-                        let _ = s.send_to(&p.bytes, addr).await;
+                    if let Err(e) = frames::write_loop(sink, rx).await {
+                        tracing::debug!(%e, id, "udp send failed");
                     }
                 });
                 if events
@@ -205,39 +141,31 @@ pub async fn udp_server(socket: UdpSocket, events: mpsc::Sender<Event>, ids: Arc
                     .await
                     .is_err()
                 {
-                    return;
+                    break;
                 }
                 peers.insert(addr, id);
                 id
             }
         };
-        let mut reader = MavlinkReader::new(&buf[..n]);
-        loop {
-            match reader.read_any_raw_message::<MavMessage>() {
-                Ok(raw) => {
-                    let frame = Box::new(decode(&raw));
-                    if events.send(Event::Frame { id, frame }).await.is_err() {
-                        return;
-                    }
-                }
-                Err(MessageReadError::Io(_)) => break,
-                Err(_) => continue,
-            }
+        let frame = Box::new(frame);
+        if events.send(Event::Frame { id, frame }).await.is_err() {
+            break;
         }
     }
+    reader.abort();
 }
 
 /// ArduPilot-style routing table: which peers each (sysid, compid) has been heard on.
 #[derive(Debug, Default)]
 pub struct Router {
-    routes: BTreeMap<(u32, u8), BTreeSet<PeerId>>,
+    routes: BTreeMap<Address, BTreeSet<PeerId>>,
 }
 
 impl Router {
     /// Learn the sender's route.
     pub fn learn(&mut self, from: PeerId, h: &MavHeader) {
         self.routes
-            .entry((h.system_id, h.component_id))
+            .entry(Address::of_sender(h))
             .or_default()
             .insert(from);
     }
@@ -253,19 +181,22 @@ impl Router {
     pub fn route(
         &self,
         from: PeerId,
-        target: (u8, u8),
-        ours: (u8, u8),
+        target: Address,
+        ours: Address,
         all: impl Iterator<Item = PeerId>,
     ) -> (Vec<PeerId>, bool) {
-        let (ts, tc) = target;
-        if ts == 0 {
+        if target.system == 0 {
             // Broadcast: every other link, and us.
             return (all.filter(|p| *p != from).collect(), true);
         }
-        let local = ts == ours.0 && (tc == 0 || tc == ours.1);
+        let local = ours.accepts(target.system, target.component);
         let mut out = BTreeSet::new();
-        for ((s, c), peers) in &self.routes {
-            if *s == ts as u32 && (tc == 0 || *c == tc) && !(ts == ours.0 && *c == ours.1) {
+        for (a, peers) in &self.routes {
+            // Routes to `target` (all its components for 0), never to ourselves.
+            if a.system == target.system
+                && (target.component == 0 || a.component == target.component)
+                && *a != ours
+            {
                 out.extend(peers.iter().copied().filter(|p| *p != from));
             }
         }
@@ -291,17 +222,30 @@ mod tests {
         r.learn(1, &h(255, 190)); // GCS on peer 1
         r.learn(2, &h(1, 191)); // companion on peer 2
         let all = || [1u64, 2, 3].into_iter();
+        let ours = Address::AUTOPILOT;
         // Broadcast (heartbeat): everyone else, and us.
-        assert_eq!(r.route(2, (0, 0), (1, 1), all()), (vec![1, 3], true));
+        assert_eq!(
+            r.route(2, Address::new(0, 0), ours, all()),
+            (vec![1, 3], true)
+        );
         // Addressed to us: not forwarded.
-        assert_eq!(r.route(1, (1, 1), (1, 1), all()), (vec![], true));
+        assert_eq!(r.route(1, Address::new(1, 1), ours, all()), (vec![], true));
         // Addressed to the companion (our sysid, its compid): forwarded, not ours.
-        assert_eq!(r.route(1, (1, 191), (1, 1), all()), (vec![2], false));
+        assert_eq!(
+            r.route(1, Address::new(1, 191), ours, all()),
+            (vec![2], false)
+        );
         // Addressed to all components of our system: us and the companion.
-        assert_eq!(r.route(1, (1, 0), (1, 1), all()), (vec![2], true));
+        assert_eq!(r.route(1, Address::new(1, 0), ours, all()), (vec![2], true));
         // Addressed to the GCS from the companion.
-        assert_eq!(r.route(2, (255, 0), (1, 1), all()), (vec![1], false));
+        assert_eq!(
+            r.route(2, Address::new(255, 0), ours, all()),
+            (vec![1], false)
+        );
         // Unknown system: nowhere.
-        assert_eq!(r.route(2, (42, 0), (1, 1), all()), (vec![], false));
+        assert_eq!(
+            r.route(2, Address::new(42, 0), ours, all()),
+            (vec![], false)
+        );
     }
 }

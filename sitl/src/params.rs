@@ -1,173 +1,507 @@
-//! The parameter table served over the MAVLink parameter protocol: ArduPilot names for the
-//! autopilot settings this SITL honours, and `SIM_` parameters for the simulated world and
-//! fault injection (set at run time, e.g. from MAVProxy or a test).
+//! The parameter table served over the MAVLink parameter protocol: ArduPilot names, types,
+//! ranges and units for the autopilot settings this SITL honours, and `SIM_` parameters for
+//! the simulated world and fault injection (set at run time, e.g. from MAVProxy or a test).
+//!
+//! Ranges and units are ArduPilot's `@Range`/`@Units` (or `@Values`), from:
+//! - Rover/Parameters.cpp: SYSID_THISMAV, SYSID_MYGCS (1 255), INITIAL_MODE (values),
+//!   CRUISE_SPEED (0 100 m/s), CRUISE_THROTTLE (0 100 %), FRAME_CLASS (0:Undefined .. 3),
+//!   LOIT_TYPE (0, 1, 2), LOIT_RADIUS (0 20 m), LOIT_SPEED_GAIN (0 5);
+//! - libraries/RC_Channel/RC_Channels_VarInfo.h: RC_OVERRIDE_TIME (0 120 s; the description
+//!   adds -1 = never time out);
+//! - libraries/APM_Control/AR_AttitudeControl.cpp: ATC_SPEED_P (0.01 2), ATC_SPEED_I (0 2),
+//!   ATC_STR_ANG_P (1 10), ATC_STR_RAT_MAX (0 1000 deg/s), ATC_STR_RAT_FF (0 3),
+//!   ATC_STR_RAT_P (0 2), ATC_STR_RAT_I (0 2), ATC_DECEL_MAX (0 10 m/s/s);
+//! - libraries/AR_WPNav/AR_WPNav.cpp: WP_SPEED (0 100 m/s).
+//!
+//! Where ArduPilot gives 0 a special meaning this SITL does not model (ATC_DECEL_MAX 0 = use
+//! ATC_ACCEL_MAX, ATC_STR_RAT_MAX 0 = no limit) or divides by the value (CRUISE_SPEED,
+//! WP_SPEED), the lower bound is raised above 0. `SIM_` ranges are physical bounds for the
+//! paper's kayak. FRAME_CLASS and SYSID_THISMAV are read-only here.
 
-use mavlink::dialects::ardupilotmega::MavParamType;
+use holdfast_mav::dialect::MavParamType::{
+    self, MAV_PARAM_TYPE_INT16 as INT16, MAV_PARAM_TYPE_INT8 as INT8,
+    MAV_PARAM_TYPE_REAL32 as REAL32,
+};
+use holdfast_mav::param::{ParamDef, ParamError, ParamTable};
 
-use crate::vehicle::Vehicle;
+use crate::autopilot_params::{implemented_mode, AutopilotParams};
+use crate::config::{DisturbanceConfig, LinkConfig, SensorConfig};
 
-/// Parameter names with their MAVLink types, in PARAM_VALUE index order.
-pub const PARAMS: &[(&str, MavParamType)] = &[
-    ("FRAME_CLASS", MavParamType::MAV_PARAM_TYPE_INT8),
-    ("SYSID_THISMAV", MavParamType::MAV_PARAM_TYPE_INT16),
-    ("SYSID_MYGCS", MavParamType::MAV_PARAM_TYPE_INT16),
-    ("RC_OVERRIDE_TIME", MavParamType::MAV_PARAM_TYPE_REAL32),
-    ("INITIAL_MODE", MavParamType::MAV_PARAM_TYPE_INT8),
-    ("LOIT_RADIUS", MavParamType::MAV_PARAM_TYPE_REAL32),
-    ("LOIT_TYPE", MavParamType::MAV_PARAM_TYPE_INT8),
-    ("LOIT_SPEED_GAIN", MavParamType::MAV_PARAM_TYPE_REAL32),
-    ("WP_SPEED", MavParamType::MAV_PARAM_TYPE_REAL32),
-    ("ATC_DECEL_MAX", MavParamType::MAV_PARAM_TYPE_REAL32),
-    ("CRUISE_SPEED", MavParamType::MAV_PARAM_TYPE_REAL32),
-    ("CRUISE_THROTTLE", MavParamType::MAV_PARAM_TYPE_REAL32),
-    ("ATC_SPEED_P", MavParamType::MAV_PARAM_TYPE_REAL32),
-    ("ATC_SPEED_I", MavParamType::MAV_PARAM_TYPE_REAL32),
-    ("ATC_STR_ANG_P", MavParamType::MAV_PARAM_TYPE_REAL32),
-    ("ATC_STR_RAT_MAX", MavParamType::MAV_PARAM_TYPE_REAL32),
-    ("ATC_STR_RAT_FF", MavParamType::MAV_PARAM_TYPE_REAL32),
-    ("ATC_STR_RAT_P", MavParamType::MAV_PARAM_TYPE_REAL32),
-    ("ATC_STR_RAT_I", MavParamType::MAV_PARAM_TYPE_REAL32),
-    ("SIM_DIST_FORCE", MavParamType::MAV_PARAM_TYPE_REAL32),
-    ("SIM_DIST_DIR", MavParamType::MAV_PARAM_TYPE_REAL32),
-    ("SIM_GUST_STD", MavParamType::MAV_PARAM_TYPE_REAL32),
-    ("SIM_GUST_TC", MavParamType::MAV_PARAM_TYPE_REAL32),
-    ("SIM_GPS_RATE", MavParamType::MAV_PARAM_TYPE_REAL32),
-    ("SIM_GPS_NOISE", MavParamType::MAV_PARAM_TYPE_REAL32),
-    ("SIM_GPS_VNOISE", MavParamType::MAV_PARAM_TYPE_REAL32),
-    ("SIM_GPS_DISABLE", MavParamType::MAV_PARAM_TYPE_INT8),
-    ("SIM_MAG_NOISE", MavParamType::MAV_PARAM_TYPE_REAL32),
-    ("SIM_TLM_STALL", MavParamType::MAV_PARAM_TYPE_REAL32),
-    ("SIM_TCP_LOSS", MavParamType::MAV_PARAM_TYPE_REAL32),
-    ("SIM_TCP_LAT_MS", MavParamType::MAV_PARAM_TYPE_REAL32),
-    ("SIM_UDP_LOSS", MavParamType::MAV_PARAM_TYPE_REAL32),
-    ("SIM_UDP_LAT_MS", MavParamType::MAV_PARAM_TYPE_REAL32),
-];
-
-/// Index of a parameter name.
-pub fn index_of(name: &str) -> Option<usize> {
-    PARAMS.iter().position(|(n, _)| *n == name)
+/// Link fault settings, runtime-settable through `SIM_` parameters.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Faults {
+    pub tcp_loss: f64,
+    pub tcp_latency_ms: f64,
+    pub udp_loss: f64,
+    pub udp_latency_ms: f64,
 }
 
-/// Current value of a parameter.
-pub fn get(v: &Vehicle, name: &str) -> Option<f64> {
-    let a = &v.autopilot.params;
-    let p = &v.physics;
-    Some(match name {
-        "FRAME_CLASS" => 2.0,
-        "SYSID_THISMAV" => a.sysid as f64,
-        "SYSID_MYGCS" => a.sysid_mygcs as f64,
-        "RC_OVERRIDE_TIME" => a.rc_override_time,
-        "INITIAL_MODE" => a.initial_mode as f64,
-        "LOIT_RADIUS" => a.loit_radius,
-        "LOIT_TYPE" => a.loit_type as f64,
-        "LOIT_SPEED_GAIN" => a.loit_speed_gain,
-        "WP_SPEED" => a.wp_speed,
-        "ATC_DECEL_MAX" => a.atc_decel_max,
-        "CRUISE_SPEED" => a.cruise_speed,
-        "CRUISE_THROTTLE" => a.cruise_throttle,
-        "ATC_SPEED_P" => a.atc_speed_p,
-        "ATC_SPEED_I" => a.atc_speed_i,
-        "ATC_STR_ANG_P" => a.atc_str_ang_p,
-        "ATC_STR_RAT_MAX" => a.atc_str_rat_max,
-        "ATC_STR_RAT_FF" => a.atc_str_rat_ff,
-        "ATC_STR_RAT_P" => a.atc_str_rat_p,
-        "ATC_STR_RAT_I" => a.atc_str_rat_i,
-        "SIM_DIST_FORCE" => p.disturbance.force_n,
-        "SIM_DIST_DIR" => p.disturbance.from_deg,
-        "SIM_GUST_STD" => p.disturbance.gust_std_n,
-        "SIM_GUST_TC" => p.disturbance.gust_time_constant_s,
-        "SIM_GPS_RATE" => p.sensors.gps_rate_hz,
-        "SIM_GPS_NOISE" => p.sensors.gps_noise_m,
-        "SIM_GPS_VNOISE" => p.sensors.gps_vel_noise_m_s,
-        "SIM_GPS_DISABLE" => p.sensors.gps_dropout as u8 as f64,
-        "SIM_MAG_NOISE" => p.sensors.compass_noise_deg,
-        "SIM_TLM_STALL" => v.stall_remaining(),
-        "SIM_TCP_LOSS" => v.faults.tcp_loss,
-        "SIM_TCP_LAT_MS" => v.faults.tcp_latency_ms,
-        "SIM_UDP_LOSS" => v.faults.udp_loss,
-        "SIM_UDP_LAT_MS" => v.faults.udp_latency_ms,
-        _ => return None,
-    })
-}
-
-/// Why a PARAM_SET was not applied.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum SetError {
-    Unknown,
-    /// Non-finite, out of range, or read-only.
-    Rejected,
-}
-
-/// Set a parameter; the value must be finite and in range, else nothing changes.
-pub fn set(v: &mut Vehicle, name: &str, x: f64) -> Result<(), SetError> {
-    index_of(name).ok_or(SetError::Unknown)?;
-    if !x.is_finite() {
-        return Err(SetError::Rejected);
+impl From<&LinkConfig> for Faults {
+    fn from(l: &LinkConfig) -> Self {
+        Faults {
+            tcp_loss: l.tcp_loss,
+            tcp_latency_ms: l.tcp_latency_ms,
+            udp_loss: l.udp_loss,
+            udp_latency_ms: l.udp_latency_ms,
+        }
     }
-    let rej = SetError::Rejected;
-    let nonneg = |x: f64| if x >= 0.0 { Ok(x) } else { Err(rej) };
-    let pos = |x: f64| if x > 0.0 { Ok(x) } else { Err(rej) };
-    let prob = |x: f64| {
-        if (0.0..=1.0).contains(&x) {
-            Ok(x)
-        } else {
-            Err(rej)
+}
+
+/// Everything the parameter table reads and writes, gathered from the vehicle (see
+/// `Vehicle::settings` and `Vehicle::apply_settings`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Settings {
+    pub autopilot: AutopilotParams,
+    pub disturbance: DisturbanceConfig,
+    pub sensors: SensorConfig,
+    pub faults: Faults,
+    /// Seconds of telemetry stall left (SIM_TLM_STALL).
+    pub tlm_stall_s: f64,
+}
+
+/// Parameters a PARAM_SET may not change here.
+pub const READ_ONLY: &[&str] = &["FRAME_CLASS", "SYSID_THISMAV"];
+
+/// FRAME_CLASS Boat (Rover/Parameters.cpp @Values 2:Boat).
+const FRAME_CLASS_BOAT: f64 = 2.0;
+
+macro_rules! p {
+    ($name:literal, $ty:expr, $min:expr, $max:expr, $units:literal, $doc:literal,
+     |$s:ident| $get:expr, |$t:ident, $v:ident| $set:expr) => {
+        ParamDef {
+            name: $name,
+            doc: $doc,
+            units: $units,
+            min: $min,
+            max: $max,
+            ty: $ty,
+            get: |$s: &Settings| $get,
+            set: |$t: &mut Settings, $v: f64| $set,
         }
     };
-    let int = |x: f64, lo: f64, hi: f64| {
-        if x.fract() == 0.0 && x >= lo && x <= hi {
-            Ok(x)
-        } else {
-            Err(rej)
-        }
-    };
-    let t = v.physics.time();
-    let a = &mut v.autopilot.params;
-    let p = &mut v.physics;
-    match name {
-        "FRAME_CLASS" | "SYSID_THISMAV" => return Err(rej),
-        "SYSID_MYGCS" => a.sysid_mygcs = int(x, 1.0, 255.0)? as u8,
-        "RC_OVERRIDE_TIME" => a.rc_override_time = x,
-        "INITIAL_MODE" => {
-            let m = int(x, 0.0, 255.0)? as u32;
-            crate::autopilot::Mode::from_number(m).ok_or(rej)?;
-            a.initial_mode = m;
-        }
-        "LOIT_RADIUS" => a.loit_radius = nonneg(x)?,
-        "LOIT_TYPE" => a.loit_type = int(x, 0.0, 2.0)? as u8,
-        "LOIT_SPEED_GAIN" => a.loit_speed_gain = pos(x)?,
-        "WP_SPEED" => a.wp_speed = pos(x)?,
-        "ATC_DECEL_MAX" => a.atc_decel_max = pos(x)?,
-        "CRUISE_SPEED" => a.cruise_speed = pos(x)?,
-        "CRUISE_THROTTLE" => a.cruise_throttle = int(x.round(), 0.0, 100.0).and(Ok(x))?,
-        "ATC_SPEED_P" => a.atc_speed_p = nonneg(x)?,
-        "ATC_SPEED_I" => a.atc_speed_i = nonneg(x)?,
-        "ATC_STR_ANG_P" => a.atc_str_ang_p = nonneg(x)?,
-        "ATC_STR_RAT_MAX" => a.atc_str_rat_max = pos(x)?,
-        "ATC_STR_RAT_FF" => a.atc_str_rat_ff = nonneg(x)?,
-        "ATC_STR_RAT_P" => a.atc_str_rat_p = nonneg(x)?,
-        "ATC_STR_RAT_I" => a.atc_str_rat_i = nonneg(x)?,
-        "SIM_DIST_FORCE" => p.disturbance.force_n = nonneg(x)?,
-        "SIM_DIST_DIR" => p.disturbance.from_deg = x,
-        "SIM_GUST_STD" => p.disturbance.gust_std_n = nonneg(x)?,
-        "SIM_GUST_TC" => p.disturbance.gust_time_constant_s = pos(x)?,
-        "SIM_GPS_RATE" => {
-            p.sensors.gps_rate_hz = if (0.1..=100.0).contains(&x) {
-                x
-            } else {
-                return Err(rej);
-            }
-        }
-        "SIM_GPS_NOISE" => p.sensors.gps_noise_m = nonneg(x)?,
-        "SIM_GPS_VNOISE" => p.sensors.gps_vel_noise_m_s = nonneg(x)?,
-        "SIM_GPS_DISABLE" => p.sensors.gps_dropout = int(x, 0.0, 1.0)? == 1.0,
-        "SIM_MAG_NOISE" => p.sensors.compass_noise_deg = nonneg(x)?,
-        "SIM_TLM_STALL" => v.stall_until = t + nonneg(x)?,
-        "SIM_TCP_LOSS" => v.faults.tcp_loss = prob(x)?,
-        "SIM_TCP_LAT_MS" => v.faults.tcp_latency_ms = nonneg(x)?,
-        "SIM_UDP_LOSS" => v.faults.udp_loss = prob(x)?,
-        "SIM_UDP_LAT_MS" => v.faults.udp_latency_ms = nonneg(x)?,
-        _ => return Err(SetError::Unknown),
+}
+
+/// The table, in PARAM_VALUE index order (names and types as MAVProxy fetches them).
+pub static TABLE: ParamTable<Settings> = ParamTable(&[
+    p!(
+        "FRAME_CLASS",
+        INT8,
+        0.0,
+        3.0,
+        "",
+        "frame class (2 = boat; read-only)",
+        |_s| FRAME_CLASS_BOAT,
+        |_s, _v| {}
+    ),
+    p!(
+        "SYSID_THISMAV",
+        INT16,
+        1.0,
+        255.0,
+        "",
+        "our system id (read-only)",
+        |s| s.autopilot.sysid as f64,
+        |_s, _v| {}
+    ),
+    p!(
+        "SYSID_MYGCS",
+        INT16,
+        1.0,
+        255.0,
+        "",
+        "the only sysid whose RC overrides are obeyed",
+        |s| s.autopilot.sysid_mygcs as f64,
+        |s, v| s.autopilot.sysid_mygcs = v as u8
+    ),
+    p!(
+        "RC_OVERRIDE_TIME",
+        REAL32,
+        -1.0,
+        120.0,
+        "s",
+        "override lapse after the last one; 0 disables overrides, -1 never lapses",
+        |s| s.autopilot.rc_override_time,
+        |s, v| s.autopilot.rc_override_time = v
+    ),
+    p!(
+        "INITIAL_MODE",
+        INT8,
+        0.0,
+        15.0,
+        "",
+        "mode at boot (0, 4, 5 or 15 here)",
+        |s| s.autopilot.initial_mode as f64,
+        |s, v| s.autopilot.initial_mode = v as u32
+    ),
+    p!(
+        "LOIT_RADIUS",
+        REAL32,
+        0.0,
+        20.0,
+        "m",
+        "LOITER drift zone",
+        |s| s.autopilot.loit_radius,
+        |s, v| s.autopilot.loit_radius = v
+    ),
+    p!(
+        "LOIT_TYPE",
+        INT8,
+        0.0,
+        2.0,
+        "",
+        "0 forward or reverse, 1 bow to target, 2 stern to target",
+        |s| s.autopilot.loit_type as f64,
+        |s, v| s.autopilot.loit_type = v as u8
+    ),
+    p!(
+        "LOIT_SPEED_GAIN",
+        REAL32,
+        0.0,
+        5.0,
+        "",
+        "LOITER speed per metre outside the radius",
+        |s| s.autopilot.loit_speed_gain,
+        |s, v| s.autopilot.loit_speed_gain = v
+    ),
+    p!(
+        "WP_SPEED",
+        REAL32,
+        0.1,
+        100.0,
+        "m/s",
+        "LOITER speed cap",
+        |s| s.autopilot.wp_speed,
+        |s, v| s.autopilot.wp_speed = v
+    ),
+    p!(
+        "ATC_DECEL_MAX",
+        REAL32,
+        0.1,
+        10.0,
+        "m/s/s",
+        "deceleration for the stopping point",
+        |s| s.autopilot.atc_decel_max,
+        |s, v| s.autopilot.atc_decel_max = v
+    ),
+    p!(
+        "CRUISE_SPEED",
+        REAL32,
+        0.1,
+        100.0,
+        "m/s",
+        "speed at CRUISE_THROTTLE",
+        |s| s.autopilot.cruise_speed,
+        |s, v| s.autopilot.cruise_speed = v
+    ),
+    p!(
+        "CRUISE_THROTTLE",
+        REAL32,
+        0.0,
+        100.0,
+        "%",
+        "throttle feed-forward at CRUISE_SPEED",
+        |s| s.autopilot.cruise_throttle,
+        |s, v| s.autopilot.cruise_throttle = v
+    ),
+    p!(
+        "ATC_SPEED_P",
+        REAL32,
+        0.01,
+        2.0,
+        "",
+        "speed P (throttle per m/s)",
+        |s| s.autopilot.atc_speed_p,
+        |s, v| s.autopilot.atc_speed_p = v
+    ),
+    p!(
+        "ATC_SPEED_I",
+        REAL32,
+        0.0,
+        2.0,
+        "",
+        "speed I",
+        |s| s.autopilot.atc_speed_i,
+        |s, v| s.autopilot.atc_speed_i = v
+    ),
+    p!(
+        "ATC_STR_ANG_P",
+        REAL32,
+        1.0,
+        10.0,
+        "",
+        "turn rate per rad of heading error",
+        |s| s.autopilot.atc_str_ang_p,
+        |s, v| s.autopilot.atc_str_ang_p = v
+    ),
+    p!(
+        "ATC_STR_RAT_MAX",
+        REAL32,
+        1.0,
+        1000.0,
+        "deg/s",
+        "turn rate limit",
+        |s| s.autopilot.atc_str_rat_max,
+        |s, v| s.autopilot.atc_str_rat_max = v
+    ),
+    p!(
+        "ATC_STR_RAT_FF",
+        REAL32,
+        0.0,
+        3.0,
+        "",
+        "turn rate feed-forward (steering per rad/s)",
+        |s| s.autopilot.atc_str_rat_ff,
+        |s, v| s.autopilot.atc_str_rat_ff = v
+    ),
+    p!(
+        "ATC_STR_RAT_P",
+        REAL32,
+        0.0,
+        2.0,
+        "",
+        "turn rate P",
+        |s| s.autopilot.atc_str_rat_p,
+        |s, v| s.autopilot.atc_str_rat_p = v
+    ),
+    p!(
+        "ATC_STR_RAT_I",
+        REAL32,
+        0.0,
+        2.0,
+        "",
+        "turn rate I",
+        |s| s.autopilot.atc_str_rat_i,
+        |s, v| s.autopilot.atc_str_rat_i = v
+    ),
+    p!(
+        "SIM_DIST_FORCE",
+        REAL32,
+        0.0,
+        1000.0,
+        "N",
+        "constant wind + current force",
+        |s| s.disturbance.force_n,
+        |s, v| s.disturbance.force_n = v
+    ),
+    p!(
+        "SIM_DIST_DIR",
+        REAL32,
+        -360.0,
+        360.0,
+        "deg",
+        "direction the force comes from",
+        |s| s.disturbance.from_deg,
+        |s, v| s.disturbance.from_deg = v
+    ),
+    p!(
+        "SIM_GUST_STD",
+        REAL32,
+        0.0,
+        500.0,
+        "N",
+        "gust force std per axis",
+        |s| s.disturbance.gust_std_n,
+        |s, v| s.disturbance.gust_std_n = v
+    ),
+    p!(
+        "SIM_GUST_TC",
+        REAL32,
+        0.01,
+        3600.0,
+        "s",
+        "gust correlation time",
+        |s| s.disturbance.gust_time_constant_s,
+        |s, v| s.disturbance.gust_time_constant_s = v
+    ),
+    p!(
+        "SIM_GPS_RATE",
+        REAL32,
+        0.1,
+        100.0,
+        "Hz",
+        "GPS fix rate",
+        |s| s.sensors.gps_rate_hz,
+        |s, v| s.sensors.gps_rate_hz = v
+    ),
+    p!(
+        "SIM_GPS_NOISE",
+        REAL32,
+        0.0,
+        100.0,
+        "m",
+        "GPS position noise std per axis",
+        |s| s.sensors.gps_noise_m,
+        |s, v| s.sensors.gps_noise_m = v
+    ),
+    p!(
+        "SIM_GPS_VNOISE",
+        REAL32,
+        0.0,
+        10.0,
+        "m/s",
+        "GPS velocity noise std per axis",
+        |s| s.sensors.gps_vel_noise_m_s,
+        |s, v| s.sensors.gps_vel_noise_m_s = v
+    ),
+    p!(
+        "SIM_GPS_DISABLE",
+        INT8,
+        0.0,
+        1.0,
+        "",
+        "1 = no GPS fix",
+        |s| s.sensors.gps_dropout as u8 as f64,
+        |s, v| s.sensors.gps_dropout = v == 1.0
+    ),
+    p!(
+        "SIM_MAG_NOISE",
+        REAL32,
+        0.0,
+        180.0,
+        "deg",
+        "compass noise std",
+        |s| s.sensors.compass_noise_deg,
+        |s, v| s.sensors.compass_noise_deg = v
+    ),
+    p!(
+        "SIM_TLM_STALL",
+        REAL32,
+        0.0,
+        3600.0,
+        "s",
+        "stop telemetry for this long from now",
+        |s| s.tlm_stall_s,
+        |s, v| s.tlm_stall_s = v
+    ),
+    p!(
+        "SIM_TCP_LOSS",
+        REAL32,
+        0.0,
+        1.0,
+        "",
+        "TCP frame loss probability",
+        |s| s.faults.tcp_loss,
+        |s, v| s.faults.tcp_loss = v
+    ),
+    p!(
+        "SIM_TCP_LAT_MS",
+        REAL32,
+        0.0,
+        60_000.0,
+        "ms",
+        "TCP latency (simulated time)",
+        |s| s.faults.tcp_latency_ms,
+        |s, v| s.faults.tcp_latency_ms = v
+    ),
+    p!(
+        "SIM_UDP_LOSS",
+        REAL32,
+        0.0,
+        1.0,
+        "",
+        "UDP frame loss probability",
+        |s| s.faults.udp_loss,
+        |s, v| s.faults.udp_loss = v
+    ),
+    p!(
+        "SIM_UDP_LAT_MS",
+        REAL32,
+        0.0,
+        60_000.0,
+        "ms",
+        "UDP latency (simulated time)",
+        |s| s.faults.udp_latency_ms,
+        |s, v| s.faults.udp_latency_ms = v
+    ),
+]);
+
+/// The MAVLink type of parameter `i`.
+pub fn type_of(i: usize) -> Option<MavParamType> {
+    TABLE.defs().get(i).map(|p| p.ty)
+}
+
+/// Set `name` to `value` after the table's range and type check and this SITL's own rules
+/// (read-only parameters, INITIAL_MODE must be a mode implemented here). On error nothing
+/// changes. Returns the parameter's index.
+pub fn set(s: &mut Settings, name: &str, value: f64) -> Result<usize, ParamError> {
+    let def = TABLE.def(name)?;
+    if READ_ONLY.contains(&name) {
+        return Err(ParamError::Invalid {
+            name: def.name,
+            reason: "read-only".into(),
+        });
     }
-    Ok(())
+    if name == "INITIAL_MODE" && value.fract() == 0.0 && implemented_mode(value as u32).is_none() {
+        return Err(ParamError::Invalid {
+            name: def.name,
+            reason: format!("mode {value} is not implemented here"),
+        });
+    }
+    TABLE.set(s, name, value)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::SitlConfig;
+
+    fn settings() -> Settings {
+        let c = SitlConfig::default();
+        Settings {
+            autopilot: c.autopilot.clone(),
+            disturbance: c.disturbance.clone(),
+            sensors: c.sensors.clone(),
+            faults: Faults::from(&c.links),
+            tlm_stall_s: 0.0,
+        }
+    }
+
+    #[test]
+    fn table_is_well_formed_and_defaults_are_in_range() {
+        TABLE.check_table().unwrap();
+        assert_eq!(TABLE.len(), 33);
+        let s = settings();
+        for p in TABLE.defs() {
+            let v = (p.get)(&s);
+            assert!(
+                p.check(v).is_ok(),
+                "{} default {v} outside its range",
+                p.name
+            );
+        }
+        assert_eq!(type_of(0), Some(INT8));
+        assert_eq!(TABLE.index_of("SIM_UDP_LAT_MS"), Some(32));
+    }
+
+    #[test]
+    fn refusals_leave_values_unchanged() {
+        let mut s = settings();
+        let before = s.clone();
+        for (name, v) in [
+            ("LOIT_TYPE", 7.0),
+            ("LOIT_TYPE", 1.5),
+            ("LOIT_RADIUS", 21.0),
+            ("RC_OVERRIDE_TIME", -2.0),
+            ("WP_SPEED", f64::NAN),
+            ("WP_SPEED", 0.0),
+            ("SYSID_MYGCS", 0.0),
+            ("SIM_TCP_LOSS", 1.5),
+            ("SIM_GPS_RATE", 0.0),
+            ("INITIAL_MODE", 10.0),
+            ("FRAME_CLASS", 2.0),
+            ("SYSID_THISMAV", 2.0),
+        ] {
+            assert!(set(&mut s, name, v).is_err(), "{name} = {v} accepted");
+        }
+        assert_eq!(s, before);
+        assert!(matches!(
+            set(&mut s, "NOPE", 1.0),
+            Err(ParamError::Unknown(_))
+        ));
+        assert_eq!(set(&mut s, "RC_OVERRIDE_TIME", -1.0), Ok(3));
+        assert_eq!(set(&mut s, "INITIAL_MODE", 4.0), Ok(4));
+        assert_eq!(s.autopilot.initial_mode, 4);
+        assert_eq!(set(&mut s, "SIM_GPS_DISABLE", 1.0), Ok(26));
+        assert!(s.sensors.gps_dropout);
+    }
 }

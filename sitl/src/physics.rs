@@ -10,6 +10,7 @@ use nalgebra::{Vector2, Vector3};
 
 use crate::config::{DisturbanceConfig, SensorConfig, SitlConfig};
 use crate::rng::Rng;
+use crate::sensors::{GpsFix, Measurement};
 
 /// The true state, in the paper's frame and in NED.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -47,28 +48,6 @@ impl Truth {
     pub fn ned_velocity(&self) -> (f64, f64, f64) {
         body_velocity_to_ned(&self.nu, self.yaw())
     }
-}
-
-/// One GPS fix, held until the next.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct GpsFix {
-    /// Time of the fix (s).
-    pub t: f64,
-    pub north: f64,
-    pub east: f64,
-    pub v_north: f64,
-    pub v_east: f64,
-}
-
-/// What the autopilot's sensors see.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Measurement {
-    /// Latest GPS fix; `None` during a dropout.
-    pub gps: Option<GpsFix>,
-    /// Compass heading, NED yaw (rad).
-    pub yaw: f64,
-    /// Gyro yaw rate, NED (rad/s, clockwise positive).
-    pub yaw_rate: f64,
 }
 
 /// The simulated boat and its sensors.

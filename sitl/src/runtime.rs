@@ -10,8 +10,9 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use holdfast_core::ConfigError;
+use holdfast_mav::{frames, msg, Address};
 use mavlink::dialects::ardupilotmega::{MavCmd, MavMessage, MavResult, COMMAND_ACK_DATA};
-use mavlink::{MavHeader, MavlinkVersion, Message};
+use mavlink::{MavHeader, Message, MessageData};
 use thiserror::Error;
 use tokio::net::{TcpListener, UdpSocket};
 use tokio::sync::{mpsc, oneshot, watch};
@@ -19,10 +20,10 @@ use tokio::task::JoinHandle;
 use tokio::time::Instant;
 
 use crate::config::SitlConfig;
-use crate::links::{self, Event, LinkKind, Packet, Router};
+use crate::links::{self, Event, LinkKind, Packet, PeerId, Router};
 use crate::physics::{Truth, TruthLog};
 use crate::rng::Rng;
-use crate::vehicle::{Dest, Outgoing, PeerId, Vehicle};
+use crate::vehicle::{Dest, Outgoing, Vehicle};
 
 /// Why the SITL could not start or stopped.
 #[derive(Debug, Error)]
@@ -326,37 +327,35 @@ impl Runner {
     }
 
     fn encode(&mut self, msg: &MavMessage) -> Arc<Vec<u8>> {
-        let header = MavHeader {
-            system_id: self.vehicle.sysid() as u32,
-            component_id: self.vehicle.compid(),
-            sequence: self.seq,
-        };
+        let header = self.vehicle.address().header(self.seq);
         self.seq = self.seq.wrapping_add(1);
-        let mut buf = Vec::with_capacity(64);
-        if let Err(e) = mavlink::write_versioned_msg(&mut buf, MavlinkVersion::V2, header, msg) {
-            tracing::error!(%e, "encode failed");
+        match frames::encode(header, msg) {
+            Ok(buf) => Arc::new(buf),
+            Err(e) => {
+                tracing::error!(%e, "encode failed");
+                Arc::new(Vec::new())
+            }
         }
-        Arc::new(buf)
     }
 
     /// COMMAND_ACK UNSUPPORTED for a command id the dialect's `MavCmd` cannot represent:
     /// encode with a placeholder command, patch the id in and recompute the CRC.
     fn unsupported_ack(&mut self, command: u16, to: &MavHeader) -> Arc<Vec<u8>> {
-        let msg = MavMessage::COMMAND_ACK(COMMAND_ACK_DATA {
-            command: MavCmd::MAV_CMD_NAV_WAYPOINT,
-            result: MavResult::MAV_RESULT_UNSUPPORTED,
-            progress: 0,
-            result_param2: 0,
-            target_system: u8::try_from(to.system_id).unwrap_or(0),
-            target_component: to.component_id,
-        });
+        let msg = msg::command_ack(
+            Address::of_sender(to),
+            MavCmd::MAV_CMD_NAV_WAYPOINT,
+            MavResult::MAV_RESULT_UNSUPPORTED,
+        );
         let bytes = self.encode(&msg);
         let mut b = (*bytes).clone();
         // MAVLink 2: 10 header bytes, payload (command first), 2 CRC bytes.
         let len = b[1] as usize;
         if b.len() >= 12 + len && len >= 2 {
             b[10..12].copy_from_slice(&command.to_le_bytes());
-            let crc = mavlink::calculate_crc(&b[1..10 + len], MavMessage::extra_crc(77));
+            let crc = mavlink::calculate_crc(
+                &b[1..10 + len],
+                MavMessage::extra_crc(COMMAND_ACK_DATA::ID),
+            );
             b[10 + len..12 + len].copy_from_slice(&crc.to_le_bytes());
         }
         Arc::new(b)
@@ -400,14 +399,12 @@ impl Runner {
                     return;
                 }
                 // Our own sysid/compid arriving from outside is a loop or an impostor.
-                if frame.header.system_id == self.vehicle.sysid() as u32
-                    && frame.header.component_id == self.vehicle.compid()
-                {
+                if frame.sender() == self.vehicle.address() {
                     self.out = out;
                     return;
                 }
                 self.router.learn(id, &frame.header);
-                let ours = (self.vehicle.sysid(), self.vehicle.compid());
+                let ours = self.vehicle.address();
                 let (fwd, local) =
                     self.router
                         .route(id, frame.target, ours, self.peers.keys().copied());

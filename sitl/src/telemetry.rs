@@ -3,9 +3,12 @@
 
 use holdfast_core::model::frames::LocalFrame;
 use mavlink::dialects::ardupilotmega::*;
+use mavlink::MessageData;
 use nalgebra::Vector3;
 
-use crate::autopilot::{Autopilot, Mode, Nav};
+use holdfast_mav::RoverMode;
+
+use crate::autopilot::{Autopilot, Nav};
 
 /// A message the SITL can stream or send on request.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
@@ -41,17 +44,17 @@ impl Stream {
     /// MAVLink message id.
     pub fn id(self) -> u32 {
         match self {
-            Stream::Heartbeat => 0,
-            Stream::SysStatus => 1,
-            Stream::GpsRawInt => 24,
-            Stream::Attitude => 30,
-            Stream::LocalPositionNed => 32,
-            Stream::GlobalPositionInt => 33,
-            Stream::ServoOutputRaw => 36,
-            Stream::GpsGlobalOrigin => 49,
-            Stream::RcChannels => 65,
-            Stream::VfrHud => 74,
-            Stream::HomePosition => 242,
+            Stream::Heartbeat => HEARTBEAT_DATA::ID,
+            Stream::SysStatus => SYS_STATUS_DATA::ID,
+            Stream::GpsRawInt => GPS_RAW_INT_DATA::ID,
+            Stream::Attitude => ATTITUDE_DATA::ID,
+            Stream::LocalPositionNed => LOCAL_POSITION_NED_DATA::ID,
+            Stream::GlobalPositionInt => GLOBAL_POSITION_INT_DATA::ID,
+            Stream::ServoOutputRaw => SERVO_OUTPUT_RAW_DATA::ID,
+            Stream::GpsGlobalOrigin => GPS_GLOBAL_ORIGIN_DATA::ID,
+            Stream::RcChannels => RC_CHANNELS_DATA::ID,
+            Stream::VfrHud => VFR_HUD_DATA::ID,
+            Stream::HomePosition => HOME_POSITION_DATA::ID,
         }
     }
 
@@ -151,10 +154,10 @@ pub struct Snapshot<'a> {
 /// HEARTBEAT of Rover in boat frame (GCS_MAVLINK_Rover::base_mode, vehicle_system_status).
 pub fn heartbeat(a: &Autopilot) -> MavMessage {
     let mut base = MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED;
-    if a.mode().uses_pilot_input() {
+    if a.mode().is_manual_input() {
         base |= MavModeFlag::MAV_MODE_FLAG_MANUAL_INPUT_ENABLED;
     }
-    if matches!(a.mode(), Mode::Loiter | Mode::Guided) {
+    if matches!(a.mode(), RoverMode::Loiter | RoverMode::Guided) {
         base |= MavModeFlag::MAV_MODE_FLAG_GUIDED_ENABLED;
     }
     if a.armed() {
@@ -165,7 +168,7 @@ pub fn heartbeat(a: &Autopilot) -> MavMessage {
         mavtype: MavType::MAV_TYPE_SURFACE_BOAT,
         autopilot: MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA,
         base_mode: base,
-        system_status: if a.mode() == Mode::Hold {
+        system_status: if a.mode() == RoverMode::Hold {
             MavState::MAV_STATE_STANDBY
         } else {
             MavState::MAV_STATE_ACTIVE

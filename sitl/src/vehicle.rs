@@ -6,17 +6,17 @@
 use std::collections::BTreeMap;
 
 use holdfast_core::model::frames::LocalFrame;
+use holdfast_mav::param::ParamRequest;
+use holdfast_mav::{msg, Address};
 use mavlink::dialects::ardupilotmega::*;
 use mavlink::{MavHeader, Message};
 
 use crate::autopilot::{Autopilot, ModeRefusal, Nav};
-use crate::config::{LinkConfig, SitlConfig};
-use crate::params;
+use crate::config::SitlConfig;
+pub use crate::links::PeerId;
+use crate::params::{self, Faults, Settings, TABLE};
 use crate::physics::{Physics, Truth};
 use crate::telemetry::{self, Schedule, Snapshot, Stream};
-
-/// Identifies one remote endpoint (a TCP client or a UDP peer address).
-pub type PeerId = u64;
 
 /// Where an outgoing message goes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -32,26 +32,6 @@ pub struct Outgoing {
     pub msg: MavMessage,
 }
 
-/// Link fault settings, runtime-settable through `SIM_` parameters.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct Faults {
-    pub tcp_loss: f64,
-    pub tcp_latency_ms: f64,
-    pub udp_loss: f64,
-    pub udp_latency_ms: f64,
-}
-
-impl From<&LinkConfig> for Faults {
-    fn from(l: &LinkConfig) -> Self {
-        Faults {
-            tcp_loss: l.tcp_loss,
-            tcp_latency_ms: l.tcp_latency_ms,
-            udp_loss: l.udp_loss,
-            udp_latency_ms: l.udp_latency_ms,
-        }
-    }
-}
-
 /// The simulated boat with its autopilot.
 pub struct Vehicle {
     pub physics: Physics,
@@ -63,11 +43,6 @@ pub struct Vehicle {
     peers: BTreeMap<PeerId, Schedule>,
     default_hz: f64,
     due: Vec<Stream>,
-}
-
-/// The sender's system id as the 8-bit value of the wire format.
-fn sysid8(h: &MavHeader) -> u8 {
-    u8::try_from(h.system_id).unwrap_or(0)
 }
 
 fn finite_f32(x: f32) -> Option<f64> {
@@ -96,6 +71,10 @@ impl Vehicle {
     }
     pub fn compid(&self) -> u8 {
         self.autopilot.params.compid
+    }
+    /// Our (system, component) address.
+    pub fn address(&self) -> Address {
+        Address::new(self.sysid(), self.compid())
     }
     pub fn time_us(&self) -> u64 {
         self.physics.time_us()
@@ -192,13 +171,30 @@ impl Vehicle {
 
     /// Whether a message addressed by `msg`'s target fields is for us (0 = broadcast).
     pub fn is_for_us(&self, msg: &MavMessage) -> bool {
-        let sys_ok = msg
-            .target_system_id()
-            .is_none_or(|t| t == 0 || t == self.sysid());
-        let comp_ok = msg
-            .target_component_id()
-            .is_none_or(|t| t == 0 || t == self.compid());
-        sys_ok && comp_ok
+        self.address().accepts(
+            msg.target_system_id().unwrap_or(0),
+            msg.target_component_id().unwrap_or(0),
+        )
+    }
+
+    /// What the parameter table reads and writes, gathered from the parts that own it.
+    pub fn settings(&self) -> Settings {
+        Settings {
+            autopilot: self.autopilot.params.clone(),
+            disturbance: self.physics.disturbance.clone(),
+            sensors: self.physics.sensors.clone(),
+            faults: self.faults,
+            tlm_stall_s: self.stall_remaining(),
+        }
+    }
+
+    /// Write `s` back to the parts that own it.
+    pub fn apply_settings(&mut self, s: Settings) {
+        self.autopilot.params = s.autopilot;
+        self.physics.disturbance = s.disturbance;
+        self.physics.sensors = s.sensors;
+        self.faults = s.faults;
+        self.stall_until = self.physics.time() + s.tlm_stall_s;
     }
 
     /// Handle one message from `peer`.
@@ -212,7 +208,12 @@ impl Vehicle {
         if !self.is_for_us(msg) {
             return;
         }
+        if let Some(req) = TABLE.request(self.address(), true, msg) {
+            self.param_request(peer, req, out);
+            return;
+        }
         let t = self.physics.time();
+        let sender = Address::of_sender(h);
         match msg {
             MavMessage::COMMAND_LONG(c) => {
                 let p = [
@@ -241,78 +242,51 @@ impl Vehicle {
                         .set_mode(m.base_mode.bits() as u32, m.custom_mode, &self.nav);
             }
             MavMessage::RC_CHANNELS_OVERRIDE(r) => {
-                let ch = [
-                    r.chan1_raw,
-                    r.chan2_raw,
-                    r.chan3_raw,
-                    r.chan4_raw,
-                    r.chan5_raw,
-                    r.chan6_raw,
-                    r.chan7_raw,
-                    r.chan8_raw,
-                ];
-                self.autopilot.rc_override(sysid8(h), ch, t);
+                let ch = msg::override_channels(r);
+                self.autopilot.rc_override(sender.system, ch, t);
             }
             MavMessage::MANUAL_CONTROL(m) => {
                 self.autopilot
-                    .manual_control(sysid8(h), m.target, m.y, m.z, t);
+                    .manual_control(sender.system, m.target, m.y, m.z, t);
             }
             MavMessage::REQUEST_DATA_STREAM(r) => self.request_data_stream(peer, r),
-            MavMessage::PARAM_REQUEST_LIST(_) => {
-                for i in 0..params::PARAMS.len() {
-                    out.push(Outgoing {
-                        dest: Dest::Peer(peer),
-                        msg: self.param_value(i),
-                    });
-                }
-            }
-            MavMessage::PARAM_REQUEST_READ(r) => {
-                let idx = if r.param_index >= 0 {
-                    Some(r.param_index as usize).filter(|i| *i < params::PARAMS.len())
-                } else {
-                    r.param_id.to_str().ok().and_then(params::index_of)
-                };
-                if let Some(i) = idx {
-                    out.push(Outgoing {
-                        dest: Dest::Peer(peer),
-                        msg: self.param_value(i),
-                    });
-                }
-            }
-            MavMessage::PARAM_SET(s) => {
-                let Some(name) = s.param_id.to_str().ok().map(str::to_string) else {
-                    return;
-                };
-                let Some(i) = params::index_of(&name) else {
-                    return;
-                };
-                match params::set(self, &name, s.param_value as f64) {
-                    Ok(()) => {
-                        tracing::info!(%name, value = s.param_value, "parameter set");
-                        out.push(Outgoing {
-                            dest: Dest::All,
-                            msg: self.param_value(i),
-                        });
-                    }
-                    Err(_) => out.push(Outgoing {
-                        dest: Dest::Peer(peer),
-                        msg: self.param_value(i),
-                    }),
-                }
-            }
             _ => {}
         }
     }
 
-    fn param_value(&self, i: usize) -> MavMessage {
-        let (name, ty) = params::PARAMS[i];
-        MavMessage::PARAM_VALUE(PARAM_VALUE_DATA {
-            param_value: params::get(self, name).unwrap_or(0.0) as f32,
-            param_count: params::PARAMS.len() as u16,
-            param_index: i as u16,
-            param_id: name.into(),
-            param_type: ty,
-        })
+    /// The parameter protocol (GCS_Param.cpp): a list or a read answers the asking peer; a
+    /// set that passes the table's checks is announced to every peer, a refused one answers
+    /// the asking peer with the unchanged value.
+    fn param_request(&mut self, peer: PeerId, req: ParamRequest, out: &mut Vec<Outgoing>) {
+        let to_peer = |msg| Outgoing {
+            dest: Dest::Peer(peer),
+            msg,
+        };
+        match req {
+            ParamRequest::List => {
+                let s = self.settings();
+                out.extend(TABLE.all_msgs(&s).into_iter().map(to_peer));
+            }
+            ParamRequest::Read(i) => out.extend(TABLE.value_msg(&self.settings(), i).map(to_peer)),
+            ParamRequest::Set { index, value } => {
+                let name = TABLE.defs()[index].name;
+                let mut s = self.settings();
+                let dest = match params::set(&mut s, name, value) {
+                    Ok(_) => {
+                        tracing::info!(%name, value, "parameter set");
+                        self.apply_settings(s);
+                        Dest::All
+                    }
+                    Err(e) => {
+                        tracing::info!(%e, "parameter set refused");
+                        Dest::Peer(peer)
+                    }
+                };
+                if let Some(msg) = TABLE.value_msg(&self.settings(), index) {
+                    out.push(Outgoing { dest, msg });
+                }
+            }
+        }
     }
 
     fn ack(
@@ -325,14 +299,7 @@ impl Vehicle {
     ) {
         out.push(Outgoing {
             dest: Dest::Peer(peer),
-            msg: MavMessage::COMMAND_ACK(COMMAND_ACK_DATA {
-                command,
-                result,
-                progress: 0,
-                result_param2: 0,
-                target_system: sysid8(h),
-                target_component: h.component_id,
-            }),
+            msg: msg::command_ack(Address::of_sender(h), command, result),
         });
     }
 

@@ -3,35 +3,37 @@
 mod common;
 
 use common::*;
+use holdfast_mav::RoverMode;
 use mavlink::dialects::ardupilotmega::*;
 
 fn param_set(name: &str, v: f32) -> MavMessage {
-    MavMessage::PARAM_SET(PARAM_SET_DATA {
-        param_value: v,
-        target_system: 1,
-        target_component: 1,
-        param_id: name.into(),
-        param_type: MavParamType::MAV_PARAM_TYPE_REAL32,
-    })
+    msg::param_set(Address::AUTOPILOT, name, v)
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn telemetry_stall_stops_streams_but_not_heartbeat() {
     let sitl = spawn(quiet_config(20.0)).await;
-    let mut g = Gcs::tcp(sitl.tcp_addr().unwrap(), 255, 190).await;
-    g.heartbeat().await;
-    assert_eq!(g.set_rate(33, 10.0).await, MavResult::MAV_RESULT_ACCEPTED);
-    g.position().await;
-    g.send(&param_set("SIM_TLM_STALL", 5.0)).await;
+    let mut g = Gcs::tcp(sitl.tcp_addr().unwrap(), Address::new(255, 190))
+        .await
+        .unwrap();
+    g.wait_heartbeat().await.unwrap();
+    assert_eq!(
+        g.set_rate(GLOBAL_POSITION_INT_DATA::ID, 10.0)
+            .await
+            .unwrap(),
+        MavResult::MAV_RESULT_ACCEPTED
+    );
+    g.position().await.unwrap();
+    g.send(&param_set("SIM_TLM_STALL", 5.0)).await.unwrap();
     g.recv_match("PARAM_VALUE SIM_TLM_STALL", |_, m| {
         matches!(m, MavMessage::PARAM_VALUE(p) if p.param_id.to_str() == Ok("SIM_TLM_STALL"))
     })
-    .await;
+    .await.unwrap();
     let t_set = g.sim_ms;
     // Positions resume about 5 s (simulated) later; heartbeats continue meanwhile.
     let mut heartbeats = 0;
     let resumed = loop {
-        match g.recv_match("anything", |_, _| true).await {
+        match g.recv_match("anything", |_, _| true).await.unwrap() {
             MavMessage::HEARTBEAT(_) => heartbeats += 1,
             MavMessage::GLOBAL_POSITION_INT(p) if p.time_boot_ms > t_set + 300 => {
                 break p.time_boot_ms
@@ -48,18 +50,23 @@ async fn telemetry_stall_stops_streams_but_not_heartbeat() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn gps_dropout_reports_no_fix_and_refuses_loiter() {
     let sitl = spawn(quiet_config(20.0)).await;
-    let mut g = Gcs::tcp(sitl.tcp_addr().unwrap(), 255, 190).await;
-    g.heartbeat().await;
-    assert_eq!(g.set_rate(24, 10.0).await, MavResult::MAV_RESULT_ACCEPTED);
+    let mut g = Gcs::tcp(sitl.tcp_addr().unwrap(), Address::new(255, 190))
+        .await
+        .unwrap();
+    g.wait_heartbeat().await.unwrap();
+    assert_eq!(
+        g.set_rate(GPS_RAW_INT_DATA::ID, 10.0).await.unwrap(),
+        MavResult::MAV_RESULT_ACCEPTED
+    );
     g.recv_match("3D fix", |_, m| {
         matches!(m, MavMessage::GPS_RAW_INT(r) if r.fix_type == GpsFixType::GPS_FIX_TYPE_3D_FIX)
     })
-    .await;
-    g.send(&param_set("SIM_GPS_DISABLE", 1.0)).await;
+    .await.unwrap();
+    g.send(&param_set("SIM_GPS_DISABLE", 1.0)).await.unwrap();
     g.recv_match("no fix", |_, m| {
         matches!(m, MavMessage::GPS_RAW_INT(r) if r.fix_type == GpsFixType::GPS_FIX_TYPE_NO_FIX)
     })
-    .await;
+    .await.unwrap();
     // Position modes need a position estimate (after the 2 s dead-reckoning allowance).
     let t_lost = g.sim_ms;
     loop {
@@ -68,6 +75,7 @@ async fn gps_dropout_reports_no_fix_and_refuses_loiter() {
                 matches!(m, MavMessage::GPS_RAW_INT(_))
             })
             .await
+            .unwrap()
         else {
             unreachable!()
         };
@@ -75,15 +83,27 @@ async fn gps_dropout_reports_no_fix_and_refuses_loiter() {
             break;
         }
     }
-    assert_eq!(g.set_mode(5).await, MavResult::MAV_RESULT_FAILED);
-    assert_eq!(g.set_mode(15).await, MavResult::MAV_RESULT_FAILED);
-    assert_eq!(g.set_mode(4).await, MavResult::MAV_RESULT_ACCEPTED);
-    g.send(&param_set("SIM_GPS_DISABLE", 0.0)).await;
+    assert_eq!(
+        g.set_mode(RoverMode::Loiter).await.unwrap(),
+        MavResult::MAV_RESULT_FAILED
+    );
+    assert_eq!(
+        g.set_mode(RoverMode::Guided).await.unwrap(),
+        MavResult::MAV_RESULT_FAILED
+    );
+    assert_eq!(
+        g.set_mode(RoverMode::Hold).await.unwrap(),
+        MavResult::MAV_RESULT_ACCEPTED
+    );
+    g.send(&param_set("SIM_GPS_DISABLE", 0.0)).await.unwrap();
     g.recv_match("fix back", |_, m| {
         matches!(m, MavMessage::GPS_RAW_INT(r) if r.fix_type == GpsFixType::GPS_FIX_TYPE_3D_FIX)
     })
-    .await;
-    assert_eq!(g.set_mode(5).await, MavResult::MAV_RESULT_ACCEPTED);
+    .await.unwrap();
+    assert_eq!(
+        g.set_mode(RoverMode::Loiter).await.unwrap(),
+        MavResult::MAV_RESULT_ACCEPTED
+    );
     sitl.shutdown().await;
 }
 
@@ -92,28 +112,33 @@ async fn packet_loss_on_one_link_spares_the_other() {
     let mut c = quiet_config(20.0);
     c.links.udp_loss = 1.0;
     let sitl = spawn(c).await;
-    let mut tcp = Gcs::tcp(sitl.tcp_addr().unwrap(), 255, 190).await;
-    let mut udp = Gcs::udp(sitl.udp_addr().unwrap(), 254, 190).await;
+    let mut tcp = Gcs::tcp(sitl.tcp_addr().unwrap(), Address::new(255, 190))
+        .await
+        .unwrap();
+    let mut udp = Gcs::udp(sitl.udp_addr().unwrap(), Address::new(254, 190))
+        .await
+        .unwrap();
     udp.send(&MavMessage::HEARTBEAT(HEARTBEAT_DATA {
         base_mode: MavModeFlag::empty(),
         ..Default::default()
     }))
-    .await;
+    .await
+    .unwrap();
     // TCP works; every UDP packet is lost, in both directions.
     for _ in 0..3 {
-        tcp.heartbeat().await;
+        tcp.wait_heartbeat().await.unwrap();
     }
     assert!(
-        udp.drain_count().await == 0,
+        udp.drain_count(std::time::Duration::from_millis(300)).await == 0,
         "UDP peer got packets despite 100 % loss"
     );
     // Lift the loss through the parameter; the UDP peer must speak again to be heard.
-    tcp.send(&param_set("SIM_UDP_LOSS", 0.0)).await;
+    tcp.send(&param_set("SIM_UDP_LOSS", 0.0)).await.unwrap();
     tcp.recv_match("SIM_UDP_LOSS=0", |_, m| {
         matches!(m, MavMessage::PARAM_VALUE(p) if p.param_id.to_str() == Ok("SIM_UDP_LOSS") && p.param_value == 0.0)
     })
-    .await;
-    udp.heartbeat().await;
+    .await.unwrap();
+    udp.wait_heartbeat().await.unwrap();
     sitl.shutdown().await;
 }
 
@@ -150,12 +175,15 @@ async fn latency_delays_packets_by_simulated_time() {
     let mut c = quiet_config(20.0);
     c.links.tcp_latency_ms = 2000.0;
     let sitl = spawn(c).await;
-    let mut g = Gcs::tcp(sitl.tcp_addr().unwrap(), 255, 190).await;
-    g.heartbeat().await;
+    let mut g = Gcs::tcp(sitl.tcp_addr().unwrap(), Address::new(255, 190))
+        .await
+        .unwrap();
+    g.wait_heartbeat().await.unwrap();
     for _ in 0..5 {
         let MavMessage::ATTITUDE(a) = g
             .recv_match("ATTITUDE", |_, m| matches!(m, MavMessage::ATTITUDE(_)))
             .await
+            .unwrap()
         else {
             unreachable!()
         };

@@ -105,10 +105,7 @@ fn mavproxy_detects_rover_fetches_parameters_and_arms() {
             }
         }
     });
-    let want_params = format!(
-        "Received {} parameters",
-        holdfast_sitl::params::PARAMS.len()
-    );
+    let want_params = format!("Received {} parameters", holdfast_sitl::params::TABLE.len());
     let mut seen = Vec::new();
     let (mut detected, mut params, mut armed) = (false, false, false);
     let deadline = Instant::now() + Duration::from_secs(120);

@@ -6,14 +6,17 @@
 mod common;
 
 use common::*;
+use holdfast_mav::RoverMode;
 use mavlink::dialects::ardupilotmega::*;
 use mavlink::MavlinkVersion;
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn heartbeat_is_rover_boat_and_arming_sets_the_flag() {
     let sitl = spawn(quiet_config(20.0)).await;
-    let mut g = Gcs::tcp(sitl.tcp_addr().unwrap(), 255, 190).await;
-    let hb = g.heartbeat().await;
+    let mut g = Gcs::tcp(sitl.tcp_addr().unwrap(), Address::new(255, 190))
+        .await
+        .unwrap();
+    let hb = g.wait_heartbeat().await.unwrap();
     assert_eq!(hb.mavtype, MavType::MAV_TYPE_SURFACE_BOAT);
     assert_eq!(hb.autopilot, MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA);
     assert_eq!(hb.custom_mode, 0, "boots in MANUAL");
@@ -23,39 +26,44 @@ async fn heartbeat_is_rover_boat_and_arming_sets_the_flag() {
         "custom + manual input, disarmed"
     );
     assert_eq!(hb.system_status, MavState::MAV_STATE_ACTIVE);
-    assert_eq!(g.arm(true).await, MavResult::MAV_RESULT_ACCEPTED);
+    assert_eq!(g.arm(true).await.unwrap(), MavResult::MAV_RESULT_ACCEPTED);
     g.drain();
-    let hb = g.heartbeat().await;
+    let hb = g.wait_heartbeat().await.unwrap();
     let hb = if hb.base_mode.bits() & 128 == 0 {
-        g.heartbeat().await
+        g.wait_heartbeat().await.unwrap()
     } else {
         hb
     };
     assert_eq!(hb.base_mode.bits(), 1 | 64 | 128);
-    assert_eq!(g.set_mode(4).await, MavResult::MAV_RESULT_ACCEPTED);
+    assert_eq!(
+        g.set_mode(RoverMode::Hold).await.unwrap(),
+        MavResult::MAV_RESULT_ACCEPTED
+    );
     g.drain();
-    let mut hb = g.heartbeat().await;
+    let mut hb = g.wait_heartbeat().await.unwrap();
     if hb.custom_mode != 4 {
-        hb = g.heartbeat().await;
+        hb = g.wait_heartbeat().await.unwrap();
     }
     assert_eq!((hb.custom_mode, hb.base_mode.bits()), (4, 1 | 128));
     assert_eq!(hb.system_status, MavState::MAV_STATE_STANDBY);
-    assert_eq!(g.arm(false).await, MavResult::MAV_RESULT_ACCEPTED);
+    assert_eq!(g.arm(false).await.unwrap(), MavResult::MAV_RESULT_ACCEPTED);
     sitl.shutdown().await;
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn mode_refusals_and_unsupported_commands() {
     let sitl = spawn(quiet_config(20.0)).await;
-    let mut g = Gcs::tcp(sitl.tcp_addr().unwrap(), 255, 190).await;
-    g.heartbeat().await;
+    let mut g = Gcs::tcp(sitl.tcp_addr().unwrap(), Address::new(255, 190))
+        .await
+        .unwrap();
+    g.wait_heartbeat().await.unwrap();
     assert_eq!(
-        g.set_mode(10).await,
+        g.set_mode(RoverMode::Auto).await.unwrap(),
         MavResult::MAV_RESULT_FAILED,
         "AUTO not implemented"
     );
     assert_eq!(
-        g.set_mode(3).await,
+        g.set_mode(RoverMode::Steering).await.unwrap(),
         MavResult::MAV_RESULT_FAILED,
         "STEERING not implemented"
     );
@@ -64,16 +72,25 @@ async fn mode_refusals_and_unsupported_commands() {
             MavCmd::MAV_CMD_DO_SET_MODE,
             [0.0, 4.0, 0.0, 0.0, 0.0, 0.0, 0.0],
         )
-        .await;
+        .await
+        .unwrap();
     assert_eq!(r, MavResult::MAV_RESULT_DENIED, "no custom-mode flag");
-    for m in [0, 4, 5, 15] {
+    for m in [
+        RoverMode::Manual,
+        RoverMode::Hold,
+        RoverMode::Loiter,
+        RoverMode::Guided,
+    ] {
         assert_eq!(
-            g.set_mode(m).await,
+            g.set_mode(m).await.unwrap(),
             MavResult::MAV_RESULT_ACCEPTED,
             "mode {m}"
         );
     }
-    let r = g.command(MavCmd::MAV_CMD_NAV_TAKEOFF, [0.0; 7]).await;
+    let r = g
+        .command(MavCmd::MAV_CMD_NAV_TAKEOFF, [0.0; 7])
+        .await
+        .unwrap();
     assert_eq!(r, MavResult::MAV_RESULT_UNSUPPORTED);
     // COMMAND_INT is acknowledged too.
     g.send(&MavMessage::COMMAND_INT(COMMAND_INT_DATA {
@@ -84,9 +101,10 @@ async fn mode_refusals_and_unsupported_commands() {
         target_component: 1,
         ..Default::default()
     }))
-    .await;
+    .await
+    .unwrap();
     assert_eq!(
-        g.ack(MavCmd::MAV_CMD_DO_SET_MODE).await,
+        g.ack(MavCmd::MAV_CMD_DO_SET_MODE).await.unwrap(),
         MavResult::MAV_RESULT_ACCEPTED
     );
     // Deprecated SET_MODE still works (no ACK).
@@ -95,12 +113,14 @@ async fn mode_refusals_and_unsupported_commands() {
         target_system: 1,
         base_mode: MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
     }))
-    .await;
+    .await
+    .unwrap();
     g.recv_match(
         "HEARTBEAT in MANUAL",
         |_, m| matches!(m, MavMessage::HEARTBEAT(h) if h.custom_mode == 0),
     )
-    .await;
+    .await
+    .unwrap();
     sitl.shutdown().await;
 }
 
@@ -110,27 +130,41 @@ async fn manual_override_moves_the_boat_and_hold_stops_it() {
     // Never lapse here, so a slow test client cannot make the override drop out.
     c.autopilot.rc_override_time = -1.0;
     let sitl = spawn(c).await;
-    let mut g = Gcs::tcp(sitl.tcp_addr().unwrap(), 255, 190).await;
-    g.heartbeat().await;
-    assert_eq!(g.set_rate(33, 10.0).await, MavResult::MAV_RESULT_ACCEPTED);
-    assert_eq!(g.set_rate(36, 10.0).await, MavResult::MAV_RESULT_ACCEPTED);
-    assert_eq!(g.arm(true).await, MavResult::MAV_RESULT_ACCEPTED);
-    assert_eq!(g.set_mode(0).await, MavResult::MAV_RESULT_ACCEPTED);
-    let p0 = g.position().await;
-    g.send(&Gcs::rc_override_msg(1500, 1900)).await;
+    let mut g = Gcs::tcp(sitl.tcp_addr().unwrap(), Address::new(255, 190))
+        .await
+        .unwrap();
+    g.wait_heartbeat().await.unwrap();
+    assert_eq!(
+        g.set_rate(GLOBAL_POSITION_INT_DATA::ID, 10.0)
+            .await
+            .unwrap(),
+        MavResult::MAV_RESULT_ACCEPTED
+    );
+    assert_eq!(
+        g.set_rate(SERVO_OUTPUT_RAW_DATA::ID, 10.0).await.unwrap(),
+        MavResult::MAV_RESULT_ACCEPTED
+    );
+    assert_eq!(g.arm(true).await.unwrap(), MavResult::MAV_RESULT_ACCEPTED);
+    assert_eq!(
+        g.set_mode(RoverMode::Manual).await.unwrap(),
+        MavResult::MAV_RESULT_ACCEPTED
+    );
+    let p0 = g.position().await.unwrap();
+    g.send(&rc(1500, 1900)).await.unwrap();
     let s = g
         .recv_match(
             "servo3 at 1900",
             |_, m| matches!(m, MavMessage::SERVO_OUTPUT_RAW(s) if s.servo3_raw == 1900),
         )
-        .await;
+        .await
+        .unwrap();
     let MavMessage::SERVO_OUTPUT_RAW(s) = s else {
         unreachable!()
     };
     assert_eq!(s.servo1_raw, 1500);
     // Drive north (initial heading) until 5 m away.
     let p1 = loop {
-        let p = g.position().await;
+        let p = g.position().await.unwrap();
         if ne_between(&p0, &p).0 > 5.0 {
             break p;
         }
@@ -143,12 +177,15 @@ async fn manual_override_moves_the_boat_and_hold_stops_it() {
     assert!(de.abs() < 0.5, "straight north: {de}");
     assert!(p1.vx > 50, "moving north at {} cm/s", p1.vx);
     // HOLD: thrust stops and overrides are ignored.
-    assert_eq!(g.set_mode(4).await, MavResult::MAV_RESULT_ACCEPTED);
-    g.send(&Gcs::rc_override_msg(1900, 1900)).await;
+    assert_eq!(
+        g.set_mode(RoverMode::Hold).await.unwrap(),
+        MavResult::MAV_RESULT_ACCEPTED
+    );
+    g.send(&rc(1900, 1900)).await.unwrap();
     let t_hold = g.sim_ms;
     loop {
-        let s = g.servo().await;
-        g.send(&Gcs::rc_override_msg(1900, 1900)).await;
+        let s = g.servo().await.unwrap();
+        g.send(&rc(1900, 1900)).await.unwrap();
         if s.time_usec / 1000 > t_hold + 500 {
             assert_eq!(
                 (s.servo1_raw, s.servo3_raw),
@@ -161,7 +198,7 @@ async fn manual_override_moves_the_boat_and_hold_stops_it() {
         }
     }
     // Coasting to a stop: speed decays.
-    let p = g.position().await;
+    let p = g.position().await.unwrap();
     assert!((p.vx as f64) < p1.vx as f64 * 0.9, "{} vs {}", p.vx, p1.vx);
     sitl.shutdown().await;
 }
@@ -169,21 +206,29 @@ async fn manual_override_moves_the_boat_and_hold_stops_it() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn overrides_lapse_after_rc_override_time_and_respect_sysid() {
     let sitl = spawn(quiet_config(20.0)).await;
-    let mut g = Gcs::tcp(sitl.tcp_addr().unwrap(), 255, 190).await;
-    g.heartbeat().await;
-    assert_eq!(g.set_rate(36, 20.0).await, MavResult::MAV_RESULT_ACCEPTED);
-    assert_eq!(g.arm(true).await, MavResult::MAV_RESULT_ACCEPTED);
+    let mut g = Gcs::tcp(sitl.tcp_addr().unwrap(), Address::new(255, 190))
+        .await
+        .unwrap();
+    g.wait_heartbeat().await.unwrap();
+    assert_eq!(
+        g.set_rate(SERVO_OUTPUT_RAW_DATA::ID, 20.0).await.unwrap(),
+        MavResult::MAV_RESULT_ACCEPTED
+    );
+    assert_eq!(g.arm(true).await.unwrap(), MavResult::MAV_RESULT_ACCEPTED);
     // A companion with another sysid is not the GCS: ignored.
-    let mut other = Gcs::tcp(sitl.tcp_addr().unwrap(), 42, 191).await;
-    other.send(&Gcs::rc_override_msg(1500, 1700)).await;
+    let mut other = Gcs::tcp(sitl.tcp_addr().unwrap(), Address::new(42, 191))
+        .await
+        .unwrap();
+    other.send(&rc(1500, 1700)).await.unwrap();
     // The GCS sends one override and stops.
-    g.send(&Gcs::rc_override_msg(1600, 1800)).await;
+    g.send(&rc(1600, 1800)).await.unwrap();
     let s = g
         .recv_match(
             "servo3 1800",
             |_, m| matches!(m, MavMessage::SERVO_OUTPUT_RAW(s) if s.servo3_raw == 1800),
         )
-        .await;
+        .await
+        .unwrap();
     let MavMessage::SERVO_OUTPUT_RAW(s) = s else {
         unreachable!()
     };
@@ -194,7 +239,8 @@ async fn overrides_lapse_after_rc_override_time_and_respect_sysid() {
             "servo3 back to 1500",
             |_, m| matches!(m, MavMessage::SERVO_OUTPUT_RAW(s) if s.servo3_raw == 1500),
         )
-        .await;
+        .await
+        .unwrap();
     let MavMessage::SERVO_OUTPUT_RAW(s) = s else {
         unreachable!()
     };
@@ -209,7 +255,7 @@ async fn overrides_lapse_after_rc_override_time_and_respect_sysid() {
     // Never the other sysid's 1700.
     g.drain();
     for _ in 0..10 {
-        assert_eq!(g.servo().await.servo3_raw, 1500);
+        assert_eq!(g.servo().await.unwrap().servo3_raw, 1500);
     }
     // MANUAL_CONTROL works likewise (z = 500 -> 1700).
     g.send(&MavMessage::MANUAL_CONTROL(MANUAL_CONTROL_DATA {
@@ -220,19 +266,23 @@ async fn overrides_lapse_after_rc_override_time_and_respect_sysid() {
         target: 1,
         ..Default::default()
     }))
-    .await;
+    .await
+    .unwrap();
     g.recv_match(
         "servo3 1700 from MANUAL_CONTROL",
         |_, m| matches!(m, MavMessage::SERVO_OUTPUT_RAW(s) if s.servo3_raw == 1700),
     )
-    .await;
+    .await
+    .unwrap();
     sitl.shutdown().await;
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn stream_rates_change_on_request() {
     let sitl = spawn(quiet_config(20.0)).await;
-    let mut g = Gcs::udp(sitl.udp_addr().unwrap(), 255, 190).await;
+    let mut g = Gcs::udp(sitl.udp_addr().unwrap(), Address::new(255, 190))
+        .await
+        .unwrap();
     // A UDP server answers once a peer has spoken.
     g.send(&MavMessage::HEARTBEAT(HEARTBEAT_DATA {
         mavtype: MavType::MAV_TYPE_GCS,
@@ -240,12 +290,14 @@ async fn stream_rates_change_on_request() {
         base_mode: MavModeFlag::empty(),
         ..Default::default()
     }))
-    .await;
-    g.heartbeat().await;
+    .await
+    .unwrap();
+    g.wait_heartbeat().await.unwrap();
     async fn attitudes_in(g: &mut Gcs, sim_ms: u32) -> usize {
         let first = match g
             .recv_match("ATTITUDE", |_, m| matches!(m, MavMessage::ATTITUDE(_)))
             .await
+            .unwrap()
         {
             MavMessage::ATTITUDE(a) => a.time_boot_ms,
             _ => unreachable!(),
@@ -255,6 +307,7 @@ async fn stream_rates_change_on_request() {
             let MavMessage::ATTITUDE(a) = g
                 .recv_match("ATTITUDE", |_, m| matches!(m, MavMessage::ATTITUDE(_)))
                 .await
+                .unwrap()
             else {
                 unreachable!()
             };
@@ -264,7 +317,10 @@ async fn stream_rates_change_on_request() {
             n += 1;
         }
     }
-    assert_eq!(g.set_rate(30, 10.0).await, MavResult::MAV_RESULT_ACCEPTED);
+    assert_eq!(
+        g.set_rate(ATTITUDE_DATA::ID, 10.0).await.unwrap(),
+        MavResult::MAV_RESULT_ACCEPTED
+    );
     g.drain();
     let n = attitudes_in(&mut g, 3000).await;
     assert!((29..=31).contains(&n), "10 Hz for 3 s gave {n}");
@@ -276,12 +332,15 @@ async fn stream_rates_change_on_request() {
         req_stream_id: MavDataStream::MAV_DATA_STREAM_EXTRA1,
         start_stop: 1,
     }))
-    .await;
+    .await
+    .unwrap();
     // Let the change take effect, then count.
     g.recv_match("ATTITUDE", |_, m| matches!(m, MavMessage::ATTITUDE(_)))
-        .await;
+        .await
+        .unwrap();
     g.recv_match("ATTITUDE", |_, m| matches!(m, MavMessage::ATTITUDE(_)))
-        .await;
+        .await
+        .unwrap();
     let n = attitudes_in(&mut g, 5000).await;
     assert!((9..=11).contains(&n), "2 Hz for 5 s gave {n}");
     // Stop it; REQUEST_MESSAGE still answers once.
@@ -290,7 +349,8 @@ async fn stream_rates_change_on_request() {
             MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
             [30.0, -1.0, 0.0, 0.0, 0.0, 0.0, 0.0]
         )
-        .await,
+        .await
+        .unwrap(),
         MavResult::MAV_RESULT_ACCEPTED
     );
     assert_eq!(
@@ -298,26 +358,29 @@ async fn stream_rates_change_on_request() {
             MavCmd::MAV_CMD_REQUEST_MESSAGE,
             [242.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
         )
-        .await,
+        .await
+        .unwrap(),
         MavResult::MAV_RESULT_ACCEPTED
     );
     g.recv_match("HOME_POSITION", |_, m| {
         matches!(m, MavMessage::HOME_POSITION(_))
     })
-    .await;
+    .await
+    .unwrap();
     assert_eq!(
         g.command(
             MavCmd::MAV_CMD_REQUEST_MESSAGE,
             [9999.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
         )
-        .await,
+        .await
+        .unwrap(),
         MavResult::MAV_RESULT_FAILED
     );
     g.drain();
     let mut att = 0;
     let mut hb = 0;
     while hb < 4 {
-        match g.recv_match("messages", |_, _| true).await {
+        match g.recv_match("messages", |_, _| true).await.unwrap() {
             MavMessage::ATTITUDE(_) => att += 1,
             MavMessage::HEARTBEAT(_) => hb += 1,
             _ => {}
@@ -330,13 +393,16 @@ async fn stream_rates_change_on_request() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn parameters_list_read_and_set() {
     let sitl = spawn(quiet_config(20.0)).await;
-    let mut g = Gcs::tcp(sitl.tcp_addr().unwrap(), 255, 190).await;
-    g.heartbeat().await;
+    let mut g = Gcs::tcp(sitl.tcp_addr().unwrap(), Address::new(255, 190))
+        .await
+        .unwrap();
+    g.wait_heartbeat().await.unwrap();
     g.send(&MavMessage::PARAM_REQUEST_LIST(PARAM_REQUEST_LIST_DATA {
         target_system: 1,
         target_component: 1,
     }))
-    .await;
+    .await
+    .unwrap();
     let mut seen = std::collections::BTreeMap::new();
     let mut total = usize::MAX;
     while seen.len() < total {
@@ -345,6 +411,7 @@ async fn parameters_list_read_and_set() {
                 matches!(m, MavMessage::PARAM_VALUE(_))
             })
             .await
+            .unwrap()
         {
             total = p.param_count as usize;
             seen.insert(
@@ -372,49 +439,57 @@ async fn parameters_list_read_and_set() {
             param_id: name.into(),
             param_type: MavParamType::MAV_PARAM_TYPE_REAL32,
         });
-        g.encode(&m)
+        g.encode(&m).unwrap()
     };
     let b = set(&mut g, "LOIT_RADIUS", 3.5);
-    g.send_raw(&b).await;
+    g.send_raw(&b).await.unwrap();
     g.recv_match("LOIT_RADIUS = 3.5", |_, m| {
         matches!(m, MavMessage::PARAM_VALUE(p) if p.param_id.to_str() == Ok("LOIT_RADIUS") && p.param_value == 3.5)
     })
-    .await;
+    .await.unwrap();
     // Out of range and NaN are refused: the current value comes back.
     let b = set(&mut g, "LOIT_TYPE", 7.0);
-    g.send_raw(&b).await;
+    g.send_raw(&b).await.unwrap();
     g.recv_match("LOIT_TYPE unchanged", |_, m| {
         matches!(m, MavMessage::PARAM_VALUE(p) if p.param_id.to_str() == Ok("LOIT_TYPE") && p.param_value == 0.0)
     })
-    .await;
+    .await.unwrap();
     let b = set(&mut g, "WP_SPEED", f32::NAN);
-    g.send_raw(&b).await;
+    g.send_raw(&b).await.unwrap();
     g.recv_match("WP_SPEED unchanged", |_, m| {
         matches!(m, MavMessage::PARAM_VALUE(p) if p.param_id.to_str() == Ok("WP_SPEED") && p.param_value == 2.0)
     })
-    .await;
+    .await.unwrap();
     g.send(&MavMessage::PARAM_REQUEST_READ(PARAM_REQUEST_READ_DATA {
         param_index: -1,
         target_system: 1,
         target_component: 1,
         param_id: "SYSID_MYGCS".into(),
     }))
-    .await;
+    .await
+    .unwrap();
     g.recv_match("SYSID_MYGCS", |_, m| {
         matches!(m, MavMessage::PARAM_VALUE(p) if p.param_id.to_str() == Ok("SYSID_MYGCS") && p.param_value == 255.0)
     })
-    .await;
+    .await.unwrap();
     sitl.shutdown().await;
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn bad_packets_neither_crash_nor_move_the_boat() {
     let sitl = spawn(quiet_config(20.0)).await;
-    let mut g = Gcs::tcp(sitl.tcp_addr().unwrap(), 255, 190).await;
-    g.heartbeat().await;
-    assert_eq!(g.set_rate(33, 10.0).await, MavResult::MAV_RESULT_ACCEPTED);
-    assert_eq!(g.arm(true).await, MavResult::MAV_RESULT_ACCEPTED);
-    let p0 = g.position().await;
+    let mut g = Gcs::tcp(sitl.tcp_addr().unwrap(), Address::new(255, 190))
+        .await
+        .unwrap();
+    g.wait_heartbeat().await.unwrap();
+    assert_eq!(
+        g.set_rate(GLOBAL_POSITION_INT_DATA::ID, 10.0)
+            .await
+            .unwrap(),
+        MavResult::MAV_RESULT_ACCEPTED
+    );
+    assert_eq!(g.arm(true).await.unwrap(), MavResult::MAV_RESULT_ACCEPTED);
+    let p0 = g.position().await.unwrap();
     // Random bytes, including stray start markers, on TCP and UDP.
     let mut x: u64 = 0x1234_5678;
     let mut junk = Vec::new();
@@ -430,55 +505,67 @@ async fn bad_packets_neither_crash_nor_move_the_boat() {
             x as u8
         });
     }
-    g.send_raw(&junk).await;
+    g.send_raw(&junk).await.unwrap();
     // A stray start marker near the end may open a frame that swallows what follows until
     // its length is reached and its CRC fails; fill it, as a GCS's retries would.
-    g.send_raw(&[0u8; 600]).await;
-    let mut u = Gcs::udp(sitl.udp_addr().unwrap(), 255, 190).await;
+    g.send_raw(&[0u8; 600]).await.unwrap();
+    let mut u = Gcs::udp(sitl.udp_addr().unwrap(), Address::new(255, 190))
+        .await
+        .unwrap();
     for chunk in junk.chunks(300) {
-        u.send_raw(chunk).await;
+        u.send_raw(chunk).await.unwrap();
     }
     // NaN and nonsense in commands.
     let nan = [f32::NAN; 7];
     assert_eq!(
-        g.command(MavCmd::MAV_CMD_DO_SET_MODE, nan).await,
+        g.command(MavCmd::MAV_CMD_DO_SET_MODE, nan).await.unwrap(),
         MavResult::MAV_RESULT_DENIED
     );
     assert_eq!(
-        g.command(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, nan).await,
+        g.command(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, nan)
+            .await
+            .unwrap(),
         MavResult::MAV_RESULT_UNSUPPORTED
     );
     assert_eq!(
-        g.command(MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL, nan).await,
+        g.command(MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL, nan)
+            .await
+            .unwrap(),
         MavResult::MAV_RESULT_FAILED
     );
     assert_eq!(
-        g.command(MavCmd::MAV_CMD_REQUEST_MESSAGE, nan).await,
+        g.command(MavCmd::MAV_CMD_REQUEST_MESSAGE, nan)
+            .await
+            .unwrap(),
         MavResult::MAV_RESULT_FAILED
     );
     let inf = [f32::INFINITY, -1e30, 1e30, 0.0, 0.0, 0.0, 0.0];
     assert_eq!(
-        g.command(MavCmd::MAV_CMD_DO_SET_MODE, inf).await,
+        g.command(MavCmd::MAV_CMD_DO_SET_MODE, inf).await.unwrap(),
         MavResult::MAV_RESULT_DENIED
     );
-    assert_eq!(g.set_mode(1_000_000).await, MavResult::MAV_RESULT_FAILED);
+    assert_eq!(
+        g.set_mode_number(1_000_000).await.unwrap(),
+        MavResult::MAV_RESULT_FAILED
+    );
     // Wrong target: ignored (no ACK, no effect).
-    let mut m = g.command_long_msg(
+    let mut m = msg::command_long(
+        Address::AUTOPILOT,
         MavCmd::MAV_CMD_DO_SET_MODE,
         [1.0, 4.0, 0.0, 0.0, 0.0, 0.0, 0.0],
     );
     if let MavMessage::COMMAND_LONG(c) = &mut m {
         c.target_system = 7;
     }
-    g.send(&m).await;
+    g.send(&m).await.unwrap();
     // Out-of-range overrides in MANUAL are clamped, and with throttle at trim nothing moves:
     // steering 3000 alone must not move the boat.
-    let mut o = Gcs::rc_override_msg(3000, u16::MAX);
+    let mut o = rc(3000, u16::MAX);
     if let MavMessage::RC_CHANNELS_OVERRIDE(r) = &mut o {
         r.target_system = 1;
     }
-    g.send(&o).await;
-    let hb = g.heartbeat().await;
+    g.send(&o).await.unwrap();
+    let hb = g.wait_heartbeat().await.unwrap();
     assert_eq!(
         hb.custom_mode, 0,
         "still MANUAL: the wrong-target command was ignored"
@@ -487,7 +574,7 @@ async fn bad_packets_neither_crash_nor_move_the_boat() {
     // Several seconds later the boat is where it was.
     let t0 = g.sim_ms;
     let p = loop {
-        let p = g.position().await;
+        let p = g.position().await.unwrap();
         if p.time_boot_ms > t0 + 5000 {
             break p;
         }
@@ -495,7 +582,10 @@ async fn bad_packets_neither_crash_nor_move_the_boat() {
     let (dn, de) = ne_between(&p0, &p);
     assert!(dn.hypot(de) < 0.05, "boat moved {dn} {de}");
     // And the SITL still answers.
-    assert_eq!(g.set_mode(4).await, MavResult::MAV_RESULT_ACCEPTED);
+    assert_eq!(
+        g.set_mode(RoverMode::Hold).await.unwrap(),
+        MavResult::MAV_RESULT_ACCEPTED
+    );
     sitl.shutdown().await;
 }
 
@@ -503,15 +593,17 @@ async fn bad_packets_neither_crash_nor_move_the_boat() {
 async fn routes_between_links_and_accepts_mavlink1() {
     let sitl = spawn(quiet_config(20.0)).await;
     let addr = sitl.tcp_addr().unwrap();
-    let mut gcs = Gcs::tcp(addr, 255, 190).await;
-    let mut companion = Gcs::tcp(addr, 1, 191).await;
-    let mut udp_gcs = Gcs::udp(sitl.udp_addr().unwrap(), 254, 190).await;
+    let mut gcs = Gcs::tcp(addr, Address::new(255, 190)).await.unwrap();
+    let mut companion = Gcs::tcp(addr, Address::new(1, 191)).await.unwrap();
+    let mut udp_gcs = Gcs::udp(sitl.udp_addr().unwrap(), Address::new(254, 190))
+        .await
+        .unwrap();
     udp_gcs.version = MavlinkVersion::V1;
-    gcs.heartbeat().await;
-    companion.heartbeat().await;
+    gcs.wait_heartbeat().await.unwrap();
+    companion.wait_heartbeat().await.unwrap();
     // MAVLink 1 from the UDP GCS is understood (and registers the peer).
     assert_eq!(
-        udp_gcs.set_rate(30, 5.0).await,
+        udp_gcs.set_rate(ATTITUDE_DATA::ID, 5.0).await.unwrap(),
         MavResult::MAV_RESULT_ACCEPTED
     );
     // The companion's HEARTBEAT and STATUSTEXT reach both ground stations.
@@ -523,41 +615,47 @@ async fn routes_between_links_and_accepts_mavlink1() {
                 base_mode: MavModeFlag::empty(),
                 ..Default::default()
             }))
-            .await;
+            .await
+            .unwrap();
         companion
             .send(&MavMessage::STATUSTEXT(STATUSTEXT_DATA {
                 severity: MavSeverity::MAV_SEVERITY_INFO,
                 text: "holdfast: ready".into(),
                 ..Default::default()
             }))
-            .await;
+            .await
+            .unwrap();
     }
     for g in [&mut gcs, &mut udp_gcs] {
         g.recv_match("companion HEARTBEAT", |h, m| {
             h.system_id == 1 && h.component_id == 191 && matches!(m, MavMessage::HEARTBEAT(_))
         })
-        .await;
+        .await
+        .unwrap();
         g.recv_match("companion STATUSTEXT", |h, m| {
             h.component_id == 191 && matches!(m, MavMessage::STATUSTEXT(_))
         })
-        .await;
+        .await
+        .unwrap();
     }
     // A command from the GCS to the companion's component is forwarded, not executed here.
-    let mut m = gcs.command_long_msg(
+    let mut m = msg::command_long(
+        Address::AUTOPILOT,
         MavCmd::MAV_CMD_DO_SET_MODE,
         [1.0, 4.0, 0.0, 0.0, 0.0, 0.0, 0.0],
     );
     if let MavMessage::COMMAND_LONG(c) = &mut m {
         c.target_component = 191;
     }
-    gcs.send(&m).await;
+    gcs.send(&m).await.unwrap();
     companion
         .recv_match("forwarded COMMAND_LONG", |h, m| {
             h.system_id == 255 && matches!(m, MavMessage::COMMAND_LONG(_))
         })
-        .await;
+        .await
+        .unwrap();
     gcs.drain();
-    let hb = gcs.heartbeat().await;
+    let hb = gcs.wait_heartbeat().await.unwrap();
     assert_eq!(hb.custom_mode, 0, "not executed by the autopilot");
     sitl.shutdown().await;
 }
@@ -568,16 +666,24 @@ async fn loiter_holds_near_the_stopping_point_against_a_current() {
     c.disturbance.force_n = 8.0;
     c.disturbance.from_deg = 90.0; // pushes west
     let sitl = spawn(c).await;
-    let mut g = Gcs::tcp(sitl.tcp_addr().unwrap(), 255, 190).await;
-    g.heartbeat().await;
-    assert_eq!(g.set_rate(33, 5.0).await, MavResult::MAV_RESULT_ACCEPTED);
-    assert_eq!(g.arm(true).await, MavResult::MAV_RESULT_ACCEPTED);
-    let p0 = g.position().await;
-    assert_eq!(g.set_mode(5).await, MavResult::MAV_RESULT_ACCEPTED);
+    let mut g = Gcs::tcp(sitl.tcp_addr().unwrap(), Address::new(255, 190))
+        .await
+        .unwrap();
+    g.wait_heartbeat().await.unwrap();
+    assert_eq!(
+        g.set_rate(GLOBAL_POSITION_INT_DATA::ID, 5.0).await.unwrap(),
+        MavResult::MAV_RESULT_ACCEPTED
+    );
+    assert_eq!(g.arm(true).await.unwrap(), MavResult::MAV_RESULT_ACCEPTED);
+    let p0 = g.position().await.unwrap();
+    assert_eq!(
+        g.set_mode(RoverMode::Loiter).await.unwrap(),
+        MavResult::MAV_RESULT_ACCEPTED
+    );
     // After 120 s of simulated time the boat is within a few metres of where it started.
     let mut worst_late = 0.0f64;
     loop {
-        let p = g.position().await;
+        let p = g.position().await.unwrap();
         let (dn, de) = ne_between(&p0, &p);
         if p.time_boot_ms > p0.time_boot_ms + 60_000 {
             worst_late = worst_late.max(dn.hypot(de));
@@ -605,16 +711,13 @@ async fn unknown_command_id_is_answered_unsupported() {
         target_component: 1,
         ..Default::default()
     });
-    let h = mavlink::MavHeader {
-        system_id: 255,
-        component_id: 190,
-        sequence: 0,
-    };
-    let mut b = Vec::new();
-    mavlink::write_versioned_msg(&mut b, MavlinkVersion::V2, h, &msg).unwrap();
+    let mut b = frames::encode(Address::GCS.header(0), &msg).unwrap();
     let len = b[1] as usize;
     b[10 + 28..10 + 30].copy_from_slice(&65000u16.to_le_bytes());
-    let crc = mavlink::calculate_crc(&b[1..10 + len], MavMessage::extra_crc(76));
+    let crc = mavlink::calculate_crc(
+        &b[1..10 + len],
+        MavMessage::extra_crc(COMMAND_LONG_DATA::ID),
+    );
     b[10 + len..12 + len].copy_from_slice(&crc.to_le_bytes());
     tokio::io::AsyncWriteExt::write_all(&mut wr, &b)
         .await
@@ -623,7 +726,7 @@ async fn unknown_command_id_is_answered_unsupported() {
     let found = tokio::time::timeout(WALL_TIMEOUT, async {
         loop {
             let raw = r.read_any_raw_message::<MavMessage>().await.unwrap();
-            if raw.message_id() == 77 {
+            if raw.message_id() == COMMAND_ACK_DATA::ID {
                 let p = raw.payload();
                 let g = |i: usize| p.get(i).copied().unwrap_or(0);
                 break (u16::from_le_bytes([g(0), g(1)]), g(2), g(8), g(9));
@@ -645,10 +748,16 @@ async fn unknown_command_id_is_answered_unsupported() {
 async fn random_crc_valid_frames_do_not_crash() {
     use mavlink::Message;
     let sitl = spawn(quiet_config(20.0)).await;
-    let mut clean = Gcs::tcp(sitl.tcp_addr().unwrap(), 255, 190).await;
-    clean.heartbeat().await;
-    let mut fuzz = Gcs::tcp(sitl.tcp_addr().unwrap(), 77, 1).await;
-    let mut udp = Gcs::udp(sitl.udp_addr().unwrap(), 78, 1).await;
+    let mut clean = Gcs::tcp(sitl.tcp_addr().unwrap(), Address::new(255, 190))
+        .await
+        .unwrap();
+    clean.wait_heartbeat().await.unwrap();
+    let mut fuzz = Gcs::tcp(sitl.tcp_addr().unwrap(), Address::new(77, 1))
+        .await
+        .unwrap();
+    let mut udp = Gcs::udp(sitl.udp_addr().unwrap(), Address::new(78, 1))
+        .await
+        .unwrap();
     let mut x: u64 = 0x9E37_79B9_7F4A_7C15;
     let mut rnd = move || {
         x ^= x << 13;
@@ -686,15 +795,21 @@ async fn random_crc_valid_frames_do_not_crash() {
             f.extend_from_slice(&crc.to_le_bytes());
             bytes.extend_from_slice(&f);
             if round == 3 {
-                udp.send_raw(&f).await;
+                udp.send_raw(&f).await.unwrap();
             }
         }
-        fuzz.send_raw(&bytes).await;
+        fuzz.send_raw(&bytes).await.unwrap();
     }
     // Still alive and answering the clean ground station.
     clean.drain();
-    clean.heartbeat().await;
-    assert_eq!(clean.set_mode(4).await, MavResult::MAV_RESULT_ACCEPTED);
-    assert_eq!(clean.set_mode(0).await, MavResult::MAV_RESULT_ACCEPTED);
+    clean.wait_heartbeat().await.unwrap();
+    assert_eq!(
+        clean.set_mode(RoverMode::Hold).await.unwrap(),
+        MavResult::MAV_RESULT_ACCEPTED
+    );
+    assert_eq!(
+        clean.set_mode(RoverMode::Manual).await.unwrap(),
+        MavResult::MAV_RESULT_ACCEPTED
+    );
     sitl.shutdown().await;
 }

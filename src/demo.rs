@@ -12,8 +12,9 @@ use holdfast_sitl::{Sitl, SitlConfig, SitlHandle};
 use mavlink::dialects::ardupilotmega::MavResult;
 
 use crate::companion::{self, CompanionConfig};
-use crate::gcs::{Gcs, HOLD, LOITER, MANUAL};
 use crate::plots::{self, TrackPoint};
+use holdfast_mav::gcs::Gcs;
+use holdfast_mav::RoverMode;
 
 /// The embedded simulator defaults: the repository's `config/sitl.toml` (holdfast's own are
 /// [`companion::config::SHIPPED_TOML`]).
@@ -224,8 +225,8 @@ async fn operate(
 ) -> Result<(f64, Target)> {
     let mut g = Gcs::connect(sitl.tcp_addr().context("no TCP")?).await?;
     g.wait_mode(None).await?;
-    g.arm().await?;
-    if g.set_mode(MANUAL).await? != MavResult::MAV_RESULT_ACCEPTED {
+    g.arm_accepted().await?;
+    if g.set_mode(RoverMode::Manual).await? != MavResult::MAV_RESULT_ACCEPTED {
         bail!("MANUAL refused");
     }
     tracing::info!("operator: driving away in MANUAL");
@@ -240,14 +241,14 @@ async fn operate(
     let Some(holdfast) = holdfast else {
         tracing::info!(t = t_press, "operator: pressing LOITER");
         let pose = sitl.truth().eta;
-        if g.set_mode(LOITER).await? != MavResult::MAV_RESULT_ACCEPTED {
+        if g.set_mode(RoverMode::Loiter).await? != MavResult::MAV_RESULT_ACCEPTED {
             bail!("LOITER refused");
         }
         until_sim(sitl, t_press + s.hold_s).await?;
         return Ok((t_press, (pose[0], pose[1], pose[2])));
     };
     tracing::info!(t = t_press, "operator: pressing HOLD");
-    if g.set_mode(HOLD).await? != MavResult::MAV_RESULT_ACCEPTED {
+    if g.set_mode(RoverMode::Hold).await? != MavResult::MAV_RESULT_ACCEPTED {
         bail!("HOLD refused");
     }
     g.wait_text("engaged")

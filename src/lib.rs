@@ -8,7 +8,6 @@
 
 pub mod companion;
 pub mod demo;
-pub mod gcs;
 pub mod logging;
 pub mod plots;
 pub mod simulate;

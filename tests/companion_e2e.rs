@@ -5,6 +5,7 @@ mod companion_support;
 
 use companion_support::*;
 use holdfast::companion::spawn;
+use holdfast_mav::{Address, RoverMode};
 use mavlink::dialects::ardupilotmega::*;
 
 const SPEEDUP: f64 = 5.0;
@@ -36,11 +37,11 @@ async fn hold_while_coasting(c: holdfast_sitl::SitlConfig) {
     let speed = sitl.truth().nu[0];
     assert!(speed > 0.3, "coasting forward at {speed} m/s");
     assert_eq!(
-        g.set_mode(HOLD).await.unwrap(),
+        g.set_mode(RoverMode::Hold).await.unwrap(),
         MavResult::MAV_RESULT_ACCEPTED
     );
     g.wait_text("pressed").await.unwrap();
-    g.wait_mode(Some(MANUAL)).await.unwrap();
+    g.wait_mode(Some(RoverMode::Manual)).await.unwrap();
     g.wait_text("engaged").await.unwrap();
     let s = holdfast.status();
     assert_eq!(s.phase, "engaged");
@@ -99,9 +100,9 @@ async fn reposition_10m_away_and_90_degrees_round() {
     })
     .await
     .unwrap();
-    g.arm().await.unwrap();
+    g.arm_accepted().await.unwrap();
     assert_eq!(
-        g.set_mode(HOLD).await.unwrap(),
+        g.set_mode(RoverMode::Hold).await.unwrap(),
         MavResult::MAV_RESULT_ACCEPTED
     );
     // holdfast needs a fix; HOLD at start is not a press (no transition seen yet or seen).
@@ -132,12 +133,12 @@ async fn reposition_10m_away_and_90_degrees_round() {
     .await
     .unwrap();
     let r = g
-        .ack_from((255, 191), MavCmd::MAV_CMD_DO_REPOSITION)
+        .ack_from(Address::new(255, 191), MavCmd::MAV_CMD_DO_REPOSITION)
         .await
         .unwrap();
     assert_eq!(r, MavResult::MAV_RESULT_ACCEPTED);
     let t0 = sitl.truth().t;
-    g.wait_mode(Some(MANUAL)).await.unwrap();
+    g.wait_mode(Some(RoverMode::Manual)).await.unwrap();
     let trace = track(&sitl, home, target, target_yaw, t0 + 120.0).await;
     let (settle, worst) = settled(&trace, 0.5, 5.0, t0 + 90.0);
     let settle = settle.expect("inside the tolerance at the end");
@@ -171,10 +172,10 @@ async fn engaged(
     let mut g = Gcs::connect(sitl.tcp_addr().unwrap()).await.unwrap();
     arm_and_drive(&mut g, &sitl, 1500, 1700, 3.0).await;
     assert_eq!(
-        g.set_mode(HOLD).await.unwrap(),
+        g.set_mode(RoverMode::Hold).await.unwrap(),
         MavResult::MAV_RESULT_ACCEPTED
     );
-    g.wait_mode(Some(MANUAL)).await.unwrap();
+    g.wait_mode(Some(RoverMode::Manual)).await.unwrap();
     g.wait_text("engaged").await.unwrap();
     until_sim(&sitl, sitl.truth().t + 2.0).await;
     assert!(holdfast.status().pwm.is_some(), "overriding");
@@ -189,7 +190,7 @@ async fn operator_mode_change_releases_overrides_within_one_step() {
     let period = 0.1;
     let t_change = sitl.truth().t;
     assert_eq!(
-        g.set_mode(LOITER).await.unwrap(),
+        g.set_mode(RoverMode::Loiter).await.unwrap(),
         MavResult::MAV_RESULT_ACCEPTED
     );
     let t_released = wait_for(&sitl, "overrides released", 2.0, || {
@@ -214,7 +215,10 @@ async fn operator_mode_change_releases_overrides_within_one_step() {
     // The boat stays in LOITER: holdfast commanded nothing.
     until_sim(&sitl, sitl.truth().t + 2.0).await;
     g.drain();
-    assert_eq!(g.last_heartbeat.unwrap().custom_mode, LOITER);
+    assert_eq!(
+        g.last_heartbeat.unwrap().custom_mode,
+        RoverMode::Loiter.number()
+    );
     holdfast.stop().await.unwrap();
     sitl.shutdown().await;
 }
@@ -258,7 +262,7 @@ async fn telemetry_stall_stops_overriding_within_the_stale_limit() {
         t_released - t_stall
     );
     g.wait_text("telemetry stale").await.unwrap();
-    g.wait_mode(Some(HOLD)).await.unwrap();
+    g.wait_mode(Some(RoverMode::Hold)).await.unwrap();
     // After the stall the telemetry resumes; holdfast stays out (its own HOLD is no press).
     until_sim(&sitl, t_stall + 8.0).await;
     assert_eq!(holdfast.status().phase, "idle");
@@ -274,14 +278,14 @@ async fn disengage_command_and_shutdown_leave_the_boat_in_hold() {
     let (sitl, holdfast, mut g) = engaged(SPEEDUP).await;
     let r = g
         .command_to(
-            (255, 191),
+            Address::new(255, 191),
             MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
             [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
         )
         .await
         .unwrap();
     assert_eq!(r, MavResult::MAV_RESULT_ACCEPTED);
-    g.wait_mode(Some(HOLD)).await.unwrap();
+    g.wait_mode(Some(RoverMode::Hold)).await.unwrap();
     g.wait_text("disengaged").await.unwrap();
     assert!(holdfast.status().pwm.is_none());
     until_sim(&sitl, sitl.truth().t + 2.0).await;
@@ -293,16 +297,16 @@ async fn disengage_command_and_shutdown_leave_the_boat_in_hold() {
     // Engage again at the current pose (COMPONENT_ARM param1 = 1), then stop the companion.
     let r = g
         .command_to(
-            (255, 191),
+            Address::new(255, 191),
             MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
             [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
         )
         .await
         .unwrap();
     assert_eq!(r, MavResult::MAV_RESULT_ACCEPTED);
-    g.wait_mode(Some(MANUAL)).await.unwrap();
+    g.wait_mode(Some(RoverMode::Manual)).await.unwrap();
     holdfast.stop().await.unwrap();
-    g.wait_mode(Some(HOLD)).await.unwrap();
+    g.wait_mode(Some(RoverMode::Hold)).await.unwrap();
     g.wait_text("shutting down").await.unwrap();
     sitl.shutdown().await;
 }
@@ -318,7 +322,7 @@ async fn stick_input_releases_and_leaves_manual() {
     let mut g = Gcs::connect(sitl.tcp_addr().unwrap()).await.unwrap();
     arm_and_drive(&mut g, &sitl, 1500, 1700, 3.0).await;
     assert_eq!(
-        g.set_mode(HOLD).await.unwrap(),
+        g.set_mode(RoverMode::Hold).await.unwrap(),
         MavResult::MAV_RESULT_ACCEPTED
     );
     g.wait_text("engaged").await.unwrap();
@@ -353,7 +357,7 @@ async fn stick_input_releases_and_leaves_manual() {
     g.drain();
     assert_eq!(
         g.last_heartbeat.clone().unwrap().custom_mode,
-        MANUAL,
+        RoverMode::Manual.number(),
         "left in MANUAL"
     );
     holdfast.stop().await.unwrap();

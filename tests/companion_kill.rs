@@ -7,6 +7,7 @@ mod companion_support;
 use std::process::{Command, Stdio};
 
 use companion_support::*;
+use holdfast_mav::RoverMode;
 use mavlink::dialects::ardupilotmega::*;
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -25,10 +26,10 @@ async fn kill_9_leaves_the_thruster_to_rc_override_time() {
     let mut g = Gcs::connect(sitl.tcp_addr().unwrap()).await.unwrap();
     arm_and_drive(&mut g, &sitl, 1500, 1800, 6.0).await;
     assert_eq!(
-        g.set_mode(HOLD).await.unwrap(),
+        g.set_mode(RoverMode::Hold).await.unwrap(),
         MavResult::MAV_RESULT_ACCEPTED
     );
-    g.wait_mode(Some(MANUAL)).await.unwrap();
+    g.wait_mode(Some(RoverMode::Manual)).await.unwrap();
     g.wait_text("engaged").await.unwrap();
     // Kill while it commands real thrust (it is bringing the boat back).
     wait_for(&sitl, "holdfast commanding thrust", 20.0, || {

@@ -6,6 +6,7 @@ mod companion_support;
 
 use companion_support::*;
 use holdfast::companion::spawn;
+use holdfast_mav::RoverMode;
 use mavlink::dialects::ardupilotmega::*;
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -23,15 +24,15 @@ async fn engages_over_udpout() {
     })
     .await;
     assert_eq!(
-        g.set_mode(HOLD).await.unwrap(),
+        g.set_mode(RoverMode::Hold).await.unwrap(),
         MavResult::MAV_RESULT_ACCEPTED
     );
-    g.wait_mode(Some(MANUAL)).await.unwrap();
+    g.wait_mode(Some(RoverMode::Manual)).await.unwrap();
     g.wait_text("engaged").await.unwrap();
     until_sim(&sitl, sitl.truth().t + 3.0).await;
     assert!(holdfast.status().steps > 10);
     holdfast.stop().await.unwrap();
-    g.wait_mode(Some(HOLD)).await.unwrap();
+    g.wait_mode(Some(RoverMode::Hold)).await.unwrap();
     sitl.shutdown().await;
 }
 
@@ -43,7 +44,7 @@ async fn lost_link_lets_go_reconnects_and_commands_hold() {
     let mut g = Gcs::connect(addr).await.unwrap();
     arm_and_drive(&mut g, &sitl, 1500, 1700, 3.0).await;
     assert_eq!(
-        g.set_mode(HOLD).await.unwrap(),
+        g.set_mode(RoverMode::Hold).await.unwrap(),
         MavResult::MAV_RESULT_ACCEPTED
     );
     g.wait_text("engaged").await.unwrap();
@@ -71,7 +72,7 @@ async fn lost_link_lets_go_reconnects_and_commands_hold() {
     .expect("holdfast reconnects")
     .unwrap();
     // holdfast let go with the boat in MANUAL: it puts it in HOLD, and does not engage on it.
-    g.wait_mode(Some(HOLD)).await.unwrap();
+    g.wait_mode(Some(RoverMode::Hold)).await.unwrap();
     until_sim(&sitl, sitl.truth().t + 2.0).await;
     assert_eq!(holdfast.status().phase, "idle");
     holdfast.stop().await.unwrap();

@@ -14,10 +14,6 @@ use nalgebra::Vector3;
 /// Wall-clock bound of any single wait: generous for a loaded 2-core machine.
 pub const WALL_TIMEOUT: Duration = Duration::from_secs(120);
 
-pub const HOLD: u32 = 4;
-pub const MANUAL: u32 = 0;
-pub const LOITER: u32 = 5;
-
 /// The SITL with exact sensors, no wind, sped up (`HOLDFAST_TEST_NOISY=1`: the SITL's default
 /// GPS and compass noise).
 pub fn sitl_config(speedup: f64) -> SitlConfig {
@@ -166,7 +162,8 @@ pub fn settled(
     (settle, worst)
 }
 
-pub use holdfast::gcs::Gcs;
+pub use holdfast_mav::gcs::Gcs;
+pub use holdfast_mav::RoverMode;
 
 /// Drive in MANUAL with the given sticks for `secs` simulated seconds, then release them.
 pub async fn drive(g: &mut Gcs, sitl: &SitlHandle, steering: u16, throttle: u16, secs: f64) {
@@ -189,9 +186,9 @@ pub async fn arm_and_drive(
     secs: f64,
 ) {
     g.wait_mode(None).await.unwrap();
-    g.arm().await.unwrap();
+    g.arm_accepted().await.unwrap();
     assert_eq!(
-        g.set_mode(MANUAL).await.unwrap(),
+        g.set_mode(RoverMode::Manual).await.unwrap(),
         MavResult::MAV_RESULT_ACCEPTED
     );
     drive(g, sitl, steering, throttle, secs).await;

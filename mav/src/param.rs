@@ -208,7 +208,7 @@ impl<T> ParamTable<T> {
             if self.index_of(p.name) != Some(i) {
                 return Err(format!("{}: listed twice", p.name));
             }
-            if !(p.min <= p.max) {
+            if p.min.is_nan() || p.max.is_nan() || p.min > p.max {
                 return Err(format!("{}: range {}..{}", p.name, p.min, p.max));
             }
         }

@@ -10,6 +10,7 @@ use nalgebra::{Vector2, Vector3};
 
 use crate::config::{EnvironmentConfig, SensorConfig, SitlConfig};
 use crate::rng::Rng;
+use crate::sensors::{GpsFix, Measurement};
 
 /// The true state, in the paper's frame and in NED.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -49,34 +50,12 @@ impl Truth {
     }
 }
 
-/// One GPS fix, held until the next.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct GpsFix {
-    /// Time of the fix (s).
-    pub t: f64,
-    pub north: f64,
-    pub east: f64,
-    pub v_north: f64,
-    pub v_east: f64,
-}
-
-/// What the autopilot's sensors see.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Measurement {
-    /// Latest GPS fix; `None` during a dropout.
-    pub gps: Option<GpsFix>,
-    /// Compass heading, NED yaw (rad).
-    pub yaw: f64,
-    /// Gyro yaw rate, NED (rad/s, clockwise positive).
-    pub yaw_rate: f64,
-}
-
 /// The simulated boat and its sensors.
 #[derive(Debug, Clone)]
 pub struct Physics {
     pub vessel: VesselParams,
     pub actuator: ActuatorParams,
-    pub disturbance: EnvironmentConfig,
+    pub environment: EnvironmentConfig,
     pub sensors: SensorConfig,
     dt: f64,
     steps: u64,
@@ -101,7 +80,7 @@ impl Physics {
         let mut p = Physics {
             vessel: c.vessel,
             actuator: c.actuator,
-            disturbance: c.environment.clone(),
+            environment: c.environment.clone(),
             sensors: c.sensors.clone(),
             dt: 1.0 / c.sim.rate_hz,
             steps: 0,
@@ -152,7 +131,7 @@ impl Physics {
 
     /// The constant disturbance force, east and north (N).
     fn constant_force(&self) -> Vector2<f64> {
-        let d = &self.disturbance;
+        let d = &self.environment;
         // The force comes FROM `from_deg`, so it pushes towards from_deg + 180.
         let to = d.from_deg.to_radians() + std::f64::consts::PI;
         Vector2::new(d.force_n * to.sin(), d.force_n * to.cos())
@@ -176,7 +155,7 @@ impl Physics {
         let tau = a.thrust_azimuth_to_tau(self.thrust, self.azimuth);
 
         // Gusts: first-order Gauss-Markov per axis, held over the step.
-        let d = &self.disturbance;
+        let d = &self.environment;
         if d.gust_std_n > 0.0 {
             let phi = (-dt / d.gust_time_constant_s).exp();
             let q = d.gust_std_n * (1.0 - phi * phi).sqrt();

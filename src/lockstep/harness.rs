@@ -16,10 +16,11 @@ use holdfast_core::model::frames::{GeoPoint, Pose};
 use holdfast_mav::addr::COMPID_GCS;
 use holdfast_mav::dialect::MavMessage;
 use holdfast_mav::{msg, Address};
+use holdfast_sitl::links::PeerId;
 use holdfast_sitl::links::Router;
 use holdfast_sitl::physics::Truth;
 use holdfast_sitl::rng::Rng;
-use holdfast_sitl::vehicle::{Dest, Outgoing, PeerId};
+use holdfast_sitl::vehicle::{Dest, Outgoing};
 use holdfast_sitl::{SitlConfig, Vehicle};
 use mavlink::{MavHeader, Message};
 
@@ -166,11 +167,11 @@ impl Harness {
         out: &mut Vec<Outgoing>,
     ) {
         self.router.learn(peer, &h);
-        let target = (
+        let target = Address::new(
             m.target_system_id().unwrap_or(0),
             m.target_component_id().unwrap_or(0),
         );
-        let ours = (self.vehicle.sysid(), self.vehicle.compid());
+        let ours = Address::new(self.vehicle.sysid(), self.vehicle.compid());
         let (fwd, local) =
             self.router
                 .route(peer, target, ours, [COMPANION_PEER, GCS_PEER].into_iter());

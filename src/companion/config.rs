@@ -20,37 +20,8 @@ use anyhow::Context;
 use holdfast_core::actuator::ActuatorParams;
 use holdfast_core::config::{finite, positive, ConfigError};
 use holdfast_core::control::{parse_with_controller, ControllerConfig};
+use holdfast_mav::RoverMode;
 use serde::{Deserialize, Serialize};
-
-/// ArduPilot Rover mode numbers (HEARTBEAT `custom_mode`).
-pub mod rover_mode {
-    pub const MANUAL: u32 = 0;
-    pub const ACRO: u32 = 1;
-    pub const STEERING: u32 = 3;
-    pub const HOLD: u32 = 4;
-    pub const LOITER: u32 = 5;
-    pub const GUIDED: u32 = 15;
-
-    pub fn name(mode: u32) -> String {
-        match mode {
-            0 => "MANUAL".into(),
-            1 => "ACRO".into(),
-            3 => "STEERING".into(),
-            4 => "HOLD".into(),
-            5 => "LOITER".into(),
-            6 => "FOLLOW".into(),
-            7 => "SIMPLE".into(),
-            8 => "DOCK".into(),
-            9 => "CIRCLE".into(),
-            10 => "AUTO".into(),
-            11 => "RTL".into(),
-            12 => "SMART_RTL".into(),
-            15 => "GUIDED".into(),
-            16 => "INITIALISING".into(),
-            m => format!("mode {m}"),
-        }
-    }
-}
 
 /// `[link]`: how to reach the autopilot and who holdfast is on the link.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -145,8 +116,8 @@ pub struct EngageConfig {
 impl Default for EngageConfig {
     fn default() -> Self {
         EngageConfig {
-            takeover_mode: rover_mode::MANUAL,
-            trigger_mode: rover_mode::HOLD,
+            takeover_mode: RoverMode::Manual.number(),
+            trigger_mode: RoverMode::Hold.number(),
             stale_limit_s: 0.5,
             control_rate_hz: 10.0,
             mode_timeout_s: 1.5,
@@ -344,6 +315,17 @@ impl CompanionConfig {
                 "must be 1..=500 us",
             ));
         }
+        for (key, m) in [
+            ("engage.takeover_mode", self.engage.takeover_mode),
+            ("engage.trigger_mode", self.engage.trigger_mode),
+        ] {
+            if RoverMode::from_number(m).is_none() {
+                return Err(ConfigError::invalid(
+                    key,
+                    format!("{m} is not an ArduPilot Rover mode number"),
+                ));
+            }
+        }
         if self.engage.takeover_mode == self.engage.trigger_mode {
             return Err(ConfigError::invalid(
                 "engage.takeover_mode",
@@ -515,6 +497,8 @@ mod tests {
         assert!(e.contains("engage.stale_limit_s"), "{e}");
         let e = err("[rc]\nthrottle_channel = 1\n");
         assert!(e.contains("rc.throttle_channel"), "{e}");
+        let e = err("[engage]\ntakeover_mode = 2\n");
+        assert!(e.contains("engage.takeover_mode") && e.contains("Rover mode"), "{e}");
         let e = with_sources(
             &CompanionConfig::from_toml(&PAPER.replace("t_v = 5.0", "t_v = 0.0")).unwrap_err(),
         );

@@ -14,8 +14,7 @@
 use holdfast_core::model::frames::Pose;
 use mavlink::dialects::ardupilotmega::MavSeverity;
 
-use super::config::rover_mode;
-use holdfast_mav::mode;
+use holdfast_mav::{mode, RoverMode};
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EngageParams {
@@ -30,8 +29,8 @@ pub struct EngageParams {
 impl Default for EngageParams {
     fn default() -> Self {
         EngageParams {
-            takeover_mode: rover_mode::MANUAL,
-            trigger_mode: rover_mode::HOLD,
+            takeover_mode: RoverMode::Manual.number(),
+            trigger_mode: RoverMode::Hold.number(),
             mode_timeout: 1.5,
             max_attempts: 3,
         }
@@ -453,7 +452,9 @@ impl EngageMachine {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use rover_mode::{HOLD, LOITER, MANUAL};
+    const HOLD: u32 = RoverMode::Hold.number();
+    const LOITER: u32 = RoverMode::Loiter.number();
+    const MANUAL: u32 = RoverMode::Manual.number();
 
     const HERE: Pose = Pose {
         x: 3.0,

@@ -1,13 +1,14 @@
-//! One MAVLink connection to the autopilot: opened with `mavlink::connect_async`, MAVLink 1 and
-//! 2 accepted, MAVLink 2 sent. A reader task forwards frames to a channel and ends on an I/O
-//! error (a disconnect); frames that fail to parse are skipped.
+//! One MAVLink connection to the autopilot: opened with `mavlink::connect_async` (tcpout,
+//! tcpin, udpin, udpout, serial), MAVLink 1 and 2 accepted, MAVLink 2 sent. Frames are read by
+//! the one reader loop of `holdfast_mav::frames` (its error triage: unparsable frames are
+//! skipped, a closed transport ends the link).
 
 use std::sync::Arc;
 use std::time::Duration;
 
+use holdfast_mav::frames::{self, ReadEnd};
 use holdfast_mav::Address;
 use mavlink::dialects::ardupilotmega::MavMessage;
-use mavlink::error::MessageReadError;
 use mavlink::{AsyncConnection, AsyncMavConnection, MavHeader, MavlinkVersion};
 use tokio::sync::mpsc;
 use tokio::task::JoinHandle;
@@ -17,13 +18,14 @@ const SEND_TIMEOUT: Duration = Duration::from_secs(2);
 
 #[derive(Debug, thiserror::Error)]
 pub enum LinkError {
-    #[error("cannot open {address}: {source}")]
+    #[error("cannot open {address}")]
     Open {
         address: String,
+        #[source]
         source: std::io::Error,
     },
-    #[error("send failed: {0}")]
-    Send(String),
+    #[error("send failed")]
+    Send(#[source] mavlink::error::MessageWriteError),
     #[error("send timed out")]
     SendTimeout,
 }
@@ -32,7 +34,7 @@ pub struct Link {
     conn: Arc<AsyncConnection<MavMessage>>,
     header: MavHeader,
     rx: mpsc::Receiver<(MavHeader, MavMessage)>,
-    reader: JoinHandle<()>,
+    reader: JoinHandle<ReadEnd>,
 }
 
 impl Link {
@@ -48,33 +50,7 @@ impl Link {
         conn.set_allow_recv_any_version(true);
         let conn = Arc::new(conn);
         let (tx, rx) = mpsc::channel(1024);
-        let reader_conn = conn.clone();
-        let reader = tokio::spawn(async move {
-            loop {
-                match reader_conn.recv().await {
-                    Ok(frame) => {
-                        if tx.send(frame).await.is_err() {
-                            return;
-                        }
-                    }
-                    Err(MessageReadError::Parse(e)) => {
-                        tracing::debug!("skipping a frame that does not parse: {e}");
-                    }
-                    Err(MessageReadError::Io(e))
-                        if matches!(
-                            e.kind(),
-                            std::io::ErrorKind::Interrupted | std::io::ErrorKind::WouldBlock
-                        ) =>
-                    {
-                        continue
-                    }
-                    Err(MessageReadError::Io(e)) => {
-                        tracing::warn!("link read error: {e}");
-                        return;
-                    }
-                }
-            }
-        });
+        let reader = frames::spawn_reader(conn.clone(), tx);
         Ok(Link {
             conn,
             header: me.header(0),
@@ -91,7 +67,7 @@ impl Link {
     pub async fn send(&self, msg: &MavMessage) -> Result<(), LinkError> {
         match tokio::time::timeout(SEND_TIMEOUT, self.conn.send(&self.header, msg)).await {
             Ok(Ok(_)) => Ok(()),
-            Ok(Err(e)) => Err(LinkError::Send(e.to_string())),
+            Ok(Err(e)) => Err(LinkError::Send(e)),
             Err(_) => Err(LinkError::SendTimeout),
         }
     }

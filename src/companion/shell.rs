@@ -110,7 +110,7 @@ pub async fn run(
             Err(e) => {
                 failures += 1;
                 if failures == 1 || failures % 30 == 0 {
-                    warn!("{e} (attempt {failures}); retrying");
+                    warn!("{:#} (attempt {failures}); retrying", anyhow::Error::new(e));
                 }
                 tokio::select! {
                     biased;
@@ -131,7 +131,7 @@ pub async fn run(
         tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
         loop {
             if let Err(e) = s.flush(&link).await {
-                warn!("link: {e}");
+                warn!("link: {:#}", anyhow::Error::new(e));
                 break;
             }
             let deadline =
@@ -143,7 +143,10 @@ pub async fn run(
                 _ = &mut stop => {
                     s.shutdown();
                     if let Err(e) = s.flush(&link).await {
-                        warn!("could not send the release at shutdown: {e}");
+                        warn!(
+                            "could not send the release at shutdown: {:#}",
+                            anyhow::Error::new(e)
+                        );
                     }
                     return Ok(());
                 }

@@ -1,24 +1,35 @@
 //! `holdfast demo`: the whole system on one machine, as on a boat. holdfast-sitl (in-process,
 //! real loopback TCP), the holdfast companion (in-process, its own MAVLink connection) and a
-//! scripted operator (a third MAVLink connection, sysid 255) that arms, drives the boat away in
-//! MANUAL, presses HOLD, waits, and reports the hold error. Writes the trajectory plot and CSV.
+//! scripted operator (a third MAVLink connection, the ground station 255/190) that arms,
+//! drives the boat away in MANUAL, presses HOLD, waits, and reports the hold error judged on
+//! the SITL's truth with the scenario statistics of [`crate::lockstep::metrics`]. Writes the
+//! trajectory plot and the truth CSV. Prints a progress line and a summary; the logs are there
+//! with `RUST_LOG=info`.
 
+use std::io::{IsTerminal, Write};
 use std::path::PathBuf;
 use std::time::Duration;
 
 use anyhow::{bail, Context, Result};
-use holdfast_core::model::frames::{wrap_pi, LocalFrame};
-use holdfast_sitl::{Sitl, SitlConfig, SitlHandle};
-use mavlink::dialects::ardupilotmega::MavResult;
-
-use crate::companion::{self, CompanionConfig};
-use crate::plots::{self, TrackPoint};
+use holdfast_core::model::frames::{GeoPoint, LocalFrame, Pose};
 use holdfast_mav::gcs::Gcs;
 use holdfast_mav::RoverMode;
+use holdfast_sitl::physics::Truth;
+use holdfast_sitl::{Sitl, SitlConfig, SitlHandle};
+
+use crate::companion::{self, CompanionConfig, CompanionHandle, PhaseKind};
+use crate::lockstep::metrics::{error, hold_metrics, HoldMetrics};
+use crate::plots::{self, TrackPoint};
 
 /// The embedded simulator defaults: the repository's `config/sitl.toml` (holdfast's own are
 /// [`companion::config::SHIPPED_TOML`]).
 pub const SITL_TOML: &str = include_str!("../config/sitl.toml");
+
+/// Seconds of driving in MANUAL before the press, and the sticks (steering, throttle PWM).
+const DRIVE_S: f64 = 12.0;
+const DRIVE_PWM: (u16, u16) = (1620, 1800);
+/// The hold the demo promises, over the judged window.
+const TOLERANCE: (f64, f64) = (0.5, 5.0);
 
 #[derive(Debug, Clone, clap::Args)]
 pub struct DemoArgs {
@@ -58,20 +69,26 @@ impl Default for DemoArgs {
 /// What the operator measured, from the simulator's truth.
 #[derive(Debug, Clone)]
 pub struct DemoReport {
-    /// Simulated time HOLD was pressed, and the time from which it stayed within 0.5 m and 5 deg.
+    /// Simulated time HOLD was pressed.
     pub t_press: f64,
-    pub t_within: Option<f64>,
-    /// Worst distance (m) and heading error (deg) over the last `settled_window` of the hold.
-    pub settled_max: (f64, f64),
+    /// The statistics over the judged window (the last 30 s of the hold, or its last half),
+    /// with the settle time searched from the press.
+    pub metrics: HoldMetrics,
     /// Final distance (m) and heading error (deg).
     pub last: (f64, f64),
     pub plot: PathBuf,
     pub csv: PathBuf,
 }
 
+impl DemoReport {
+    pub fn held(&self) -> bool {
+        self.metrics.max_position_m <= TOLERANCE.0 && self.metrics.max_heading_deg <= TOLERANCE.1
+    }
+}
+
 /// The end of the hold over which the demo judges it: the last 30 s, or the last half if shorter.
-fn settled_window(args: &DemoArgs) -> f64 {
-    (args.hold_seconds / 2.0).min(30.0)
+fn judged_window(hold_s: f64) -> f64 {
+    (hold_s / 2.0).min(30.0)
 }
 
 pub fn run(args: DemoArgs) -> Result<()> {
@@ -84,173 +101,96 @@ pub fn run(args: DemoArgs) -> Result<()> {
             args.hold_seconds
         );
     }
+    if !(args.wind.is_finite() && args.wind >= 0.0) {
+        bail!("--wind must be a force in newtons >= 0, got {}", args.wind);
+    }
     let rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .enable_all()
         .build()?;
     let r = rt.block_on(demo(&args))?;
+    let m = &r.metrics;
     println!(
-        "HOLD pressed at t = {:.1} s; within 0.5 m / 5 deg for good {}; over the last {:.0} s: worst {:.2} m / {:.1} deg; final {:.2} m / {:.1} deg",
+        "HOLD pressed at t = {:.1} s; within {} m / {} deg for good {}; over the last {:.0} s: \
+         p95 {:.2} m, worst {:.2} m / {:.1} deg, RMS heading {:.2} deg; final {:.2} m / {:.1} deg",
         r.t_press,
-        r.t_within.map(|t| format!("{:.1} s later", t - r.t_press)).unwrap_or_else(|| "never".into()),
-        settled_window(&args),
-        r.settled_max.0,
-        r.settled_max.1,
+        TOLERANCE.0,
+        TOLERANCE.1,
+        m.settled_at
+            .map(|t| format!("{:.1} s later", t - r.t_press))
+            .unwrap_or_else(|| "never".into()),
+        m.to - m.from,
+        m.p95_position_m,
+        m.max_position_m,
+        m.max_heading_deg,
+        m.rms_heading_deg,
         r.last.0,
         r.last.1
     );
     println!("trajectory plot: {}", r.plot.display());
     println!("truth CSV: {}", r.csv.display());
-    if r.settled_max.0 > 0.5 || r.settled_max.1 > 5.0 {
+    if !r.held() {
         bail!(
-            "the hold was not achieved (worst settled error {:.2} m / {:.1} deg)",
-            r.settled_max.0,
-            r.settled_max.1
+            "the hold was not achieved (worst judged error {:.2} m / {:.1} deg)",
+            m.max_position_m,
+            m.max_heading_deg
         );
     }
     Ok(())
 }
 
-/// Who keeps the boat in place once the operator presses the button.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Keeper {
-    /// The operator presses HOLD and holdfast takes over.
-    Holdfast,
-    /// The operator presses LOITER: the SITL's imitation of ArduPilot's boat loiter, no holdfast.
-    Loiter,
-}
-
-/// A scripted session: drive away in MANUAL, press the button, keep station.
-#[derive(Debug, Clone)]
-pub struct Session {
-    pub keeper: Keeper,
-    pub speedup: f64,
-    pub seed: u64,
-    /// Steady force (N) and the direction it comes from (deg from north).
-    pub wind_n: f64,
-    pub wind_from_deg: f64,
-    pub gust_std_n: f64,
-    /// Seconds of driving (steering, throttle PWM) before the press.
-    pub drive_s: f64,
-    pub drive_pwm: (u16, u16),
-    /// Simulated seconds after the press.
-    pub hold_s: f64,
-    /// holdfast's CSV flight log.
-    pub flight_log: Option<PathBuf>,
-}
-
-impl Session {
-    pub fn demo(args: &DemoArgs) -> Self {
-        Session {
-            keeper: Keeper::Holdfast,
-            speedup: args.speedup,
-            seed: args.seed,
-            wind_n: args.wind,
-            wind_from_deg: 45.0,
-            gust_std_n: 0.0,
-            drive_s: 12.0,
-            drive_pwm: (1620, 1800),
-            hold_s: args.hold_seconds,
-            flight_log: args.flight_log.clone(),
-        }
-    }
-}
-
-/// The truth track of a session, the press time and the pose to keep, all in the SITL's
-/// paper frame (the holdfast target for [`Keeper::Holdfast`], the pose at the press for LOITER).
-#[derive(Debug, Clone)]
-pub struct SessionRun {
-    pub track: Vec<TrackPoint>,
-    pub t_press: f64,
-    pub target: Target,
-}
-
-/// Run a session on the current tokio runtime: SITL, (holdfast), operator, all over loopback.
-pub async fn run_session(s: &Session) -> Result<SessionRun> {
+/// Run the demo on the current tokio runtime.
+pub async fn demo(args: &DemoArgs) -> Result<DemoReport> {
     let mut sitl_cfg = SitlConfig::from_toml(SITL_TOML).context("embedded config/sitl.toml")?;
-    sitl_cfg.sim.speedup = s.speedup;
-    sitl_cfg.sim.seed = s.seed;
+    sitl_cfg.sim.speedup = args.speedup;
+    sitl_cfg.sim.seed = args.seed;
     sitl_cfg.links.tcp = "127.0.0.1:0".into();
     sitl_cfg.links.udp = String::new();
-    sitl_cfg.environment.force_n = s.wind_n;
-    sitl_cfg.environment.from_deg = s.wind_from_deg;
-    sitl_cfg.environment.gust_std_n = s.gust_std_n;
+    sitl_cfg.environment.force_n = args.wind;
+    sitl_cfg.environment.from_deg = 45.0;
     let home = sitl_cfg.home();
     let sitl = Sitl::spawn(sitl_cfg)
         .await
         .context("starting holdfast-sitl")?;
     let addr = sitl.tcp_addr().context("SITL has no TCP port")?;
-    tracing::info!(%addr, speedup = s.speedup, keeper = ?s.keeper, "SITL up");
-
-    let holdfast = match s.keeper {
-        Keeper::Holdfast => {
-            let mut hf_cfg = CompanionConfig::shipped().context("embedded config/holdfast.toml")?;
-            hf_cfg.link.address = format!("tcpout:{addr}");
-            hf_cfg.log.csv = s.flight_log.clone();
-            Some(companion::spawn(hf_cfg)?)
-        }
-        Keeper::Loiter => None,
-    };
+    let mut hf_cfg = CompanionConfig::shipped().context("embedded config/holdfast.toml")?;
+    hf_cfg.link.address = format!("tcpout:{addr}");
+    hf_cfg.log.csv = args.flight_log.clone();
+    let holdfast = companion::spawn(hf_cfg)?;
     let (stop_rec, stopped) = tokio::sync::oneshot::channel();
     let recorder = tokio::spawn(record(sitl.truth_watch(), stopped));
-    let result = operate(&sitl, holdfast.as_ref(), s, home).await;
+    let result = operate(&sitl, &holdfast, args, home).await;
     let _ = stop_rec.send(());
-    let track = recorder.await.context("truth recorder")?;
-    if let Some(h) = holdfast {
-        let _ = h.stop().await;
-    }
+    let truth = recorder.await.context("truth recorder")?;
+    let _ = holdfast.stop().await;
     sitl.shutdown().await;
     let (t_press, target) = result?;
-    Ok(SessionRun {
-        track,
-        t_press,
-        target,
-    })
+    report(args, &truth, t_press, &target)
 }
 
-/// Run the demo on the current tokio runtime.
-pub async fn demo(args: &DemoArgs) -> Result<DemoReport> {
-    let run = run_session(&Session::demo(args)).await?;
-    report(args, &run.track, run.t_press, run.target)
-}
-
-/// The target in the SITL's paper frame: (X east, Y north, psi).
-pub type Target = (f64, f64, f64);
-
+/// Arm, drive away in MANUAL, press HOLD; returns the press time and holdfast's target in the
+/// SITL's paper frame.
 async fn operate(
     sitl: &SitlHandle,
-    holdfast: Option<&companion::CompanionHandle>,
-    s: &Session,
-    home: holdfast_core::model::GeoPoint,
-) -> Result<(f64, Target)> {
+    holdfast: &CompanionHandle,
+    args: &DemoArgs,
+    home: GeoPoint,
+) -> Result<(f64, Pose)> {
     let mut g = Gcs::connect(sitl.tcp_addr().context("no TCP")?).await?;
     g.wait_mode(None).await?;
     g.arm_accepted().await?;
-    if g.set_mode(RoverMode::Manual).await? != MavResult::MAV_RESULT_ACCEPTED {
-        bail!("MANUAL refused");
-    }
-    tracing::info!("operator: driving away in MANUAL");
-    let t_end = sitl.truth().t + s.drive_s;
+    g.set_mode(RoverMode::Manual).await?;
+    progress("operator: driving away in MANUAL");
+    let t_end = sitl.truth().t + DRIVE_S;
     while sitl.truth().t < t_end {
-        g.rc_override(s.drive_pwm.0, s.drive_pwm.1).await?;
+        g.rc_override(DRIVE_PWM.0, DRIVE_PWM.1).await?;
         until_sim(sitl, sitl.truth().t + 0.2).await?;
         g.drain();
     }
     g.rc_override(0, 0).await?;
     let t_press = sitl.truth().t;
-    let Some(holdfast) = holdfast else {
-        tracing::info!(t = t_press, "operator: pressing LOITER");
-        let pose = sitl.truth().eta;
-        if g.set_mode(RoverMode::Loiter).await? != MavResult::MAV_RESULT_ACCEPTED {
-            bail!("LOITER refused");
-        }
-        until_sim(sitl, t_press + s.hold_s).await?;
-        return Ok((t_press, (pose[0], pose[1], pose[2])));
-    };
-    tracing::info!(t = t_press, "operator: pressing HOLD");
-    if g.set_mode(RoverMode::Hold).await? != MavResult::MAV_RESULT_ACCEPTED {
-        bail!("HOLD refused");
-    }
+    progress(&format!("operator: HOLD pressed at {t_press:.1} s"));
+    g.set_mode(RoverMode::Hold).await?;
     g.wait_text("engaged")
         .await
         .context("holdfast did not engage")?;
@@ -259,20 +199,43 @@ async fn operate(
         .target_geo
         .context("holdfast engaged without a target")?;
     let psi = status.target.context("no target pose")?.psi;
-    let ned = LocalFrame::new(home).to_ned(&holdfast_core::model::GeoPoint::new(
-        geo.lat_deg,
-        geo.lon_deg,
-        home.alt_m,
-    ));
-    until_sim(sitl, t_press + s.hold_s).await?;
-    g.drain();
-    if holdfast.status().phase != companion::PhaseKind::Engaged {
-        bail!(
-            "holdfast is no longer engaged: {:?}",
-            holdfast.status().phase
-        );
+    let ned = LocalFrame::new(home).to_ned(&GeoPoint::new(geo.lat_deg, geo.lon_deg, home.alt_m));
+    let target = Pose::new(ned[1], ned[0], psi);
+    let mut t = t_press;
+    while t < t_press + args.hold_seconds {
+        t = (t + 5.0).min(t_press + args.hold_seconds);
+        until_sim(sitl, t).await?;
+        g.drain();
+        let (d, h) = error(&sitl.truth(), &target);
+        progress(&format!(
+            "holding: {:>3.0}/{:.0} s, {d:.2} m / {h:.1} deg from the target",
+            t - t_press,
+            args.hold_seconds
+        ));
+        if holdfast.status().phase != PhaseKind::Engaged {
+            bail!("holdfast is no longer engaged: {}", holdfast.status().phase);
+        }
     }
-    Ok((t_press, (ned[1], ned[0], psi)))
+    progress_done();
+    Ok((t_press, target))
+}
+
+/// One progress line on stderr, rewritten in place on a terminal.
+fn progress(line: &str) {
+    let mut e = std::io::stderr();
+    if e.is_terminal() {
+        let _ = write!(e, "\r\x1b[2K{line}");
+    } else {
+        let _ = writeln!(e, "{line}");
+    }
+    let _ = e.flush();
+}
+
+fn progress_done() {
+    let mut e = std::io::stderr();
+    if e.is_terminal() {
+        let _ = writeln!(e);
+    }
 }
 
 async fn until_sim(sitl: &SitlHandle, t: f64) -> Result<()> {
@@ -290,20 +253,15 @@ async fn until_sim(sitl: &SitlHandle, t: f64) -> Result<()> {
 
 /// Sample the truth every 0.1 simulated s until told to stop.
 async fn record(
-    mut w: tokio::sync::watch::Receiver<holdfast_sitl::physics::Truth>,
+    mut w: tokio::sync::watch::Receiver<Truth>,
     mut stop: tokio::sync::oneshot::Receiver<()>,
-) -> Vec<TrackPoint> {
+) -> Vec<Truth> {
     let mut out = Vec::new();
     let mut next = 0.0;
     loop {
         let t = *w.borrow_and_update();
         if t.t >= next {
-            out.push(TrackPoint {
-                t: t.t,
-                x: t.eta[0],
-                y: t.eta[1],
-                psi: t.eta[2],
-            });
+            out.push(t);
             next = (t.t / 0.1).floor() * 0.1 + 0.1;
         }
         tokio::select! {
@@ -313,52 +271,37 @@ async fn record(
     }
 }
 
-fn report(
-    args: &DemoArgs,
-    track: &[TrackPoint],
-    t_press: f64,
-    target: Target,
-) -> Result<DemoReport> {
-    let err = |p: &TrackPoint| {
-        (
-            (p.x - target.0).hypot(p.y - target.1),
-            wrap_pi(p.psi - target.2).abs().to_degrees(),
-        )
-    };
-    let after: Vec<&TrackPoint> = track.iter().filter(|p| p.t >= t_press).collect();
-    // The first time after which the boat stayed within 0.5 m and 5 deg.
-    let t_within = match after.iter().rposition(|p| {
-        let (d, h) = err(p);
-        d >= 0.5 || h >= 5.0
-    }) {
-        None => after.first(),
-        Some(i) => after.get(i + 1),
-    };
-    let settled = after
-        .iter()
-        .filter(|p| p.t >= t_press + args.hold_seconds / 2.0);
-    let settled_max = settled.fold((0.0f64, 0.0f64), |a, p| {
-        let (d, h) = err(p);
-        (a.0.max(d), a.1.max(h))
-    });
-    let last = after
+fn report(args: &DemoArgs, truth: &[Truth], t_press: f64, target: &Pose) -> Result<DemoReport> {
+    let end = t_press + args.hold_seconds;
+    let from = end - judged_window(args.hold_seconds);
+    let metrics = hold_metrics(truth, target, from, end, t_press, TOLERANCE);
+    let last = truth
         .last()
-        .map(|p| err(p))
-        .context("no samples after HOLD")?;
+        .map(|t| error(t, target))
+        .context("no truth samples")?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create {}", args.out.display()))?;
+    let track: Vec<TrackPoint> = truth
+        .iter()
+        .map(|t| TrackPoint {
+            t: t.t,
+            x: t.eta[0],
+            y: t.eta[1],
+            psi: t.eta[2],
+        })
+        .collect();
     let plot = plots::in_dir(&args.out, "trajectory.png")?;
     plots::trajectory(
         &plot,
         &format!("holdfast demo: HOLD pressed at {t_press:.0} s (arrows every 2 s)"),
-        track,
-        target,
+        &track,
+        (target.x, target.y, target.psi),
         2.0,
         Some((t_press, "driven in MANUAL", "held by holdfast")),
     )?;
     let csv = args.out.join("truth.csv");
     let mut text = String::from("t,x_east,y_north,psi,held\n");
-    for p in track {
+    for p in &track {
         text.push_str(&format!(
             "{:.2},{:.4},{:.4},{:.5},{}\n",
             p.t,
@@ -371,8 +314,7 @@ fn report(
     std::fs::write(&csv, text).with_context(|| format!("cannot write {}", csv.display()))?;
     Ok(DemoReport {
         t_press,
-        t_within: t_within.map(|p| p.t),
-        settled_max,
+        metrics,
         last,
         plot,
         csv,

@@ -28,7 +28,12 @@ enum Command {
 
 fn main() -> anyhow::Result<()> {
     let cli = Cli::parse();
-    holdfast::logging::init();
+    // The demo prints a progress line and a summary; its logs are there with RUST_LOG.
+    #[cfg(feature = "sim")]
+    let quiet = matches!(cli.command, Command::Demo(_));
+    #[cfg(not(feature = "sim"))]
+    let quiet = false;
+    holdfast::logging::init(if quiet { "warn" } else { "info" });
     match cli.command {
         Command::Run(a) => holdfast::companion::cli::run(a),
         Command::Simulate(a) => holdfast::simulate::run(a),

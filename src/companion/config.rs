@@ -498,7 +498,10 @@ mod tests {
         let e = err("[rc]\nthrottle_channel = 1\n");
         assert!(e.contains("rc.throttle_channel"), "{e}");
         let e = err("[engage]\ntakeover_mode = 2\n");
-        assert!(e.contains("engage.takeover_mode") && e.contains("Rover mode"), "{e}");
+        assert!(
+            e.contains("engage.takeover_mode") && e.contains("Rover mode"),
+            "{e}"
+        );
         let e = with_sources(
             &CompanionConfig::from_toml(&PAPER.replace("t_v = 5.0", "t_v = 0.0")).unwrap_err(),
         );

@@ -210,6 +210,12 @@ impl EngageMachine {
                         "holdfast: shutting down, released, HOLD",
                         &mut out,
                     );
+                    // Asked for, not a failsafe: a notice.
+                    for a in out.iter_mut() {
+                        if let Action::Status(sev, _) = a {
+                            *sev = MavSeverity::MAV_SEVERITY_NOTICE;
+                        }
+                    }
                 } else {
                     out.push(Action::Status(
                         MavSeverity::MAV_SEVERITY_INFO,

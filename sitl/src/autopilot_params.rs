@@ -25,38 +25,38 @@ pub fn implemented_mode(n: u32) -> Option<RoverMode> {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct AutopilotParams {
-    /// [SYSID_THISMAV] our system id.
+    /// `SYSID_THISMAV` our system id.
     pub sysid: u8,
     /// Our component id (MAV_COMP_ID_AUTOPILOT1).
     pub compid: u8,
-    /// [SYSID_MYGCS] the only sysid whose RC_CHANNELS_OVERRIDE / MANUAL_CONTROL is obeyed.
+    /// `SYSID_MYGCS` the only sysid whose RC_CHANNELS_OVERRIDE / MANUAL_CONTROL is obeyed.
     pub sysid_mygcs: u8,
-    /// [RC_OVERRIDE_TIME] seconds an override lasts after the last one; 0 disables
+    /// `RC_OVERRIDE_TIME` seconds an override lasts after the last one; 0 disables
     /// overrides, negative never lapses.
     pub rc_override_time: f64,
     /// Mode at boot (Rover INITIAL_MODE, default MANUAL).
     pub initial_mode: u32,
-    /// [LOIT_RADIUS] drift zone (m).
+    /// `LOIT_RADIUS` drift zone (m).
     pub loit_radius: f64,
-    /// [LOIT_TYPE] 0 forward or reverse, 1 bow toward target, 2 stern toward target.
+    /// `LOIT_TYPE` 0 forward or reverse, 1 bow toward target, 2 stern toward target.
     pub loit_type: u8,
-    /// [LOIT_SPEED_GAIN] speed per metre outside the radius (1/s).
+    /// `LOIT_SPEED_GAIN` speed per metre outside the radius (1/s).
     pub loit_speed_gain: f64,
-    /// [WP_SPEED] speed cap (m/s).
+    /// `WP_SPEED` speed cap (m/s).
     pub wp_speed: f64,
-    /// [ATC_DECEL_MAX] deceleration used to project the stopping point (m/s^2).
+    /// `ATC_DECEL_MAX` deceleration used to project the stopping point (m/s^2).
     pub atc_decel_max: f64,
-    /// [CRUISE_SPEED] and [CRUISE_THROTTLE] (percent): the throttle feed-forward.
+    /// `CRUISE_SPEED` and `CRUISE_THROTTLE` (percent): the throttle feed-forward.
     pub cruise_speed: f64,
     pub cruise_throttle: f64,
-    /// [ATC_SPEED_P], [ATC_SPEED_I]: speed PI (throttle fraction per m/s).
+    /// `ATC_SPEED_P`, `ATC_SPEED_I`: speed PI (throttle fraction per m/s).
     pub atc_speed_p: f64,
     pub atc_speed_i: f64,
-    /// [ATC_STR_ANG_P]: desired turn rate per rad of heading error (1/s).
+    /// `ATC_STR_ANG_P`: desired turn rate per rad of heading error (1/s).
     pub atc_str_ang_p: f64,
-    /// [ATC_STR_RAT_MAX] (deg/s).
+    /// `ATC_STR_RAT_MAX` (deg/s).
     pub atc_str_rat_max: f64,
-    /// [ATC_STR_RAT_FF], [ATC_STR_RAT_P], [ATC_STR_RAT_I]: turn-rate controller (steering
+    /// `ATC_STR_RAT_FF`, `ATC_STR_RAT_P`, `ATC_STR_RAT_I`: turn-rate controller (steering
     /// fraction per rad/s). Tuned for the paper's kayak, not ArduPilot's rover defaults.
     pub atc_str_rat_ff: f64,
     pub atc_str_rat_p: f64,

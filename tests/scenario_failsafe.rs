@@ -244,3 +244,19 @@ fn hold_through_a_lossy_slow_link() {
     assert_eq!(out.status.phase, PhaseKind::Engaged);
     assert!(m.max_position_m < 0.5 && m.max_heading_deg < 5.0, "{m:?}");
 }
+
+/// The GPS is lost during a hold (SIM_GPS_DISABLE): holdfast lets go within a second and the
+/// boat ends in HOLD, whatever the autopilot keeps sending.
+#[test]
+fn gps_loss_releases_within_a_second_and_leaves_hold() {
+    let mut s = engaged(Scenario::quiet(1));
+    let t_loss = s.t();
+    s.op(Op::SetVehicleParam("SIM_GPS_DISABLE", 1.0));
+    let t_released = s.run_until_cond(t_loss + 3.0, |s| !overriding(s)).expect("released");
+    assert!(t_released - t_loss <= 1.0, "released {:.2} s after the loss", t_released - t_loss);
+    s.run_until(t_loss + 5.0);
+    let o = s.outcome();
+    assert_eq!(o.last_mode(), Some(RoverMode::Hold.number()));
+    assert_eq!(o.status.phase, PhaseKind::Idle);
+    assert!(!overriding(&s));
+}

@@ -45,6 +45,9 @@ pub struct LinkConfig {
     /// Rate (Hz) asked for the autopilot's HEARTBEAT on this link, so that an operator's mode
     /// change is seen within a control step (ArduPilot streams HEARTBEAT at 1 Hz by default).
     pub heartbeat_hz: f64,
+    /// Rate (Hz) asked for GPS_RAW_INT and EKF_STATUS_REPORT, which say whether the position
+    /// can be trusted: a fix loss is noticed within one period plus a tick.
+    pub health_hz: f64,
     /// No HEARTBEAT from the autopilot for this long (s, autopilot time): the link is lost.
     pub timeout_s: f64,
     /// Wait between reconnection attempts (s, wall clock).
@@ -62,6 +65,7 @@ impl Default for LinkConfig {
             telemetry_hz: 10.0,
             rc_channels_hz: 5.0,
             heartbeat_hz: 10.0,
+            health_hz: 5.0,
             timeout_s: 3.0,
             reconnect_s: 1.0,
         }
@@ -108,6 +112,9 @@ pub struct EngageConfig {
     pub stale_limit_s: f64,
     /// Controller rate (Hz, autopilot time). Steps are taken on telemetry arrival.
     pub control_rate_hz: f64,
+    /// On every release holdfast sends trim on its channels for this long (s, autopilot time),
+    /// then 0: on a boat without an RC receiver a bare 0 would leave the last command applied.
+    pub release_neutral_s: f64,
     /// How long to wait (s, autopilot time) for the autopilot to confirm a mode change before
     /// retrying; after 3 attempts holdfast gives up.
     pub mode_timeout_s: f64,
@@ -121,6 +128,7 @@ impl Default for EngageConfig {
             stale_limit_s: 0.5,
             control_rate_hz: 10.0,
             mode_timeout_s: 1.5,
+            release_neutral_s: 0.5,
         }
     }
 }
@@ -282,6 +290,7 @@ impl CompanionConfig {
         rate("link.telemetry_hz", self.link.telemetry_hz)?;
         rate("link.rc_channels_hz", self.link.rc_channels_hz)?;
         rate("link.heartbeat_hz", self.link.heartbeat_hz)?;
+        rate("link.health_hz", self.link.health_hz)?;
         positive("link.timeout_s", self.link.timeout_s)?;
         positive("link.reconnect_s", self.link.reconnect_s)?;
         for (key, ch) in [
@@ -335,6 +344,13 @@ impl CompanionConfig {
         positive("engage.stale_limit_s", self.engage.stale_limit_s)?;
         rate("engage.control_rate_hz", self.engage.control_rate_hz)?;
         positive("engage.mode_timeout_s", self.engage.mode_timeout_s)?;
+        positive("engage.release_neutral_s", self.engage.release_neutral_s)?;
+        if self.engage.release_neutral_s > 5.0 {
+            return Err(ConfigError::invalid(
+                "engage.release_neutral_s",
+                "must be <= 5 s (the thruster is held at neutral that long)",
+            ));
+        }
         for (key, g) in [
             ("estimator.position_gain", self.estimator.position_gain),
             ("estimator.velocity_gain", self.estimator.velocity_gain),

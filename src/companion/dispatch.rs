@@ -22,6 +22,7 @@ use super::config::CompanionConfig;
 use super::control::ControlLoop;
 use super::engage::{Action, Context, EngageMachine, EngageParams, Event, Phase};
 use super::flightlog::FlightLog;
+use super::health::Health;
 use super::liveness::{Heard, Liveness};
 use super::params::{self, Tunables};
 use super::report::{errors, Reporter};
@@ -104,9 +105,15 @@ pub struct Companion {
     tel: Telemetry,
     clock: ApClock,
     live: Liveness,
+    health: Health,
     streams: Streams,
     sticks: StickWatch,
     report: Reporter,
+    /// The caller's time at the current input.
+    now: WallTime,
+    /// Releasing: trim is held on holdfast's channels until then, then 0 is sent.
+    neutral_until: Option<WallTime>,
+    neutral_sent: WallTime,
     status: CompanionStatus,
     outbox: Vec<MavMessage>,
 }
@@ -148,6 +155,7 @@ impl Companion {
                 cfg.link.target_compid,
                 cfg.link.timeout_s,
             ),
+            health: Health::default(),
             streams: Streams::default(),
             sticks: StickWatch::new(
                 cfg.rc.watch_channels.clone(),
@@ -156,6 +164,9 @@ impl Companion {
                 cfg.actuator.pwm_trim,
             ),
             report: Reporter::new(cfg.log.named_value_hz, log),
+            now: WallTime::default(),
+            neutral_until: None,
+            neutral_sent: WallTime::default(),
             status: CompanionStatus::default(),
             outbox: Vec::new(),
             cfg,
@@ -195,12 +206,19 @@ impl Companion {
 
     fn context(&self, now: WallTime) -> Context {
         let ap_now = self.clock.now(now).unwrap_or(0.0);
-        let fix = if self.tel.fresh(ap_now, self.stale_limit()) {
+        let rate = self.clock.rate();
+        let fix_problem = self.health.problem(now, rate);
+        let fix = if self.tel.fresh(ap_now, self.stale_limit()) && fix_problem.is_none() {
             self.tel.estimate().map(|e| e.pose)
         } else {
             None
         };
-        Context { now: ap_now, fix }
+        Context {
+            now: ap_now,
+            fix,
+            fix_problem,
+            failsafe: self.health.failsafe(now, rate),
+        }
     }
 
     fn text(&mut self, severity: MavSeverity, text: &str) {
@@ -230,6 +248,7 @@ impl Companion {
         for a in actions {
             match a {
                 Action::Control { target } => {
+                    self.neutral_until = None;
                     self.control.start(&target);
                     self.report.start();
                     if let Some(g) = self.tel.geo_of(&target) {
@@ -267,7 +286,54 @@ impl Companion {
         }
     }
 
+    /// Let go: trim on holdfast's channels at once and for `engage.release_neutral_s`, then
+    /// 0 ([`Companion::finish_release`]), so that a boat without an RC receiver, which keeps
+    /// the last override it got (`RC_Channel::update`), is left at neutral.
     fn release(&mut self) {
+        self.status.pwm = None;
+        self.control.stop();
+        self.sticks.clear();
+        self.report.flush();
+        let Some(ap) = self.live.autopilot() else {
+            return;
+        };
+        self.outbox.push(self.neutral(ap));
+        self.neutral_sent = self.now;
+        let hold = self.clock.wall_duration(self.cfg.engage.release_neutral_s);
+        self.neutral_until = Some(self.now + hold);
+    }
+
+    fn neutral(&self, ap: Address) -> MavMessage {
+        let rc = &self.cfg.rc;
+        let trim = self.cfg.actuator.pwm_trim.round() as u16;
+        RcOverride::new(ap)
+            .set(rc.steering_channel, trim)
+            .set(rc.throttle_channel, trim)
+            .build()
+    }
+
+    /// Whether a release is still holding neutral (the shell waits for it at shutdown).
+    pub fn releasing(&self) -> bool {
+        self.neutral_until.is_some()
+    }
+
+    /// Trim again every 0.1 s while releasing (a datagram may be lost), then 0, twice.
+    fn keep_releasing(&mut self, now: WallTime) {
+        let (Some(until), Some(ap)) = (self.neutral_until, self.live.autopilot()) else {
+            return;
+        };
+        if now >= until {
+            self.finish_release();
+        } else if now.since(self.neutral_sent) >= self.clock.wall_duration(0.1) {
+            self.outbox.push(self.neutral(ap));
+            self.neutral_sent = now;
+        }
+    }
+
+    /// End a release now: 0 on holdfast's channels (twice: over UDP a single lost datagram
+    /// would leave trim in force for RC_OVERRIDE_TIME).
+    pub fn finish_release(&mut self) {
+        self.neutral_until = None;
         let Some(ap) = self.live.autopilot() else {
             return;
         };
@@ -276,18 +342,13 @@ impl Companion {
             .release(rc.steering_channel)
             .release(rc.throttle_channel)
             .build();
-        // Twice: over UDP a single lost datagram would leave the last command for
-        // RC_OVERRIDE_TIME.
         self.outbox.push(m.clone());
         self.outbox.push(m);
-        self.status.pwm = None;
-        self.control.stop();
-        self.sticks.clear();
-        self.report.flush();
     }
 
     /// Handle one frame from the link.
     pub fn on_message(&mut self, now: WallTime, h: &MavHeader, m: &MavMessage) {
+        self.now = now;
         let from = Address::of_sender(h);
         let from_ap = self.live.is_autopilot(from);
         match m {
@@ -300,11 +361,13 @@ impl Companion {
                             telemetry_hz: l.telemetry_hz,
                             rc_channels_hz: l.rc_channels_hz,
                             heartbeat_hz: l.heartbeat_hz,
+                            health_hz: l.health_hz,
                         });
                         self.poll_streams(now);
                     }
                     Heard::Autopilot => {}
                 }
+                self.health.on_system_status(hb.system_status);
                 let armed = hb
                     .base_mode
                     .contains(MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED);
@@ -327,6 +390,16 @@ impl Companion {
                     debug!("ATTITUDE refused: {e}");
                 }
                 self.maybe_step();
+            }
+            MavMessage::GPS_RAW_INT(g) if from_ap => self.health.on_gps_raw(now, g),
+            MavMessage::EKF_STATUS_REPORT(e) if from_ap => self.health.on_ekf_status(now, e),
+            MavMessage::STATUSTEXT(t) if from_ap => {
+                let rate = self.clock.rate();
+                let before = self.health.failsafe(now, rate);
+                self.health.on_autopilot_text(now, &msg::text(&t.text));
+                if !before && self.health.failsafe(now, rate) {
+                    self.event(now, Event::Failsafe, None);
+                }
             }
             MavMessage::SYSTEM_TIME(t) if from_ap && t.time_boot_ms > 0 => {
                 self.clock.observe(now, t.time_boot_ms as f64 * 1e-3);
@@ -476,7 +549,14 @@ impl Companion {
     /// Housekeeping: mode-change timeouts, staleness, link timeout, rate requests. The shell
     /// calls it every 20 ms or so and at [`Companion::stale_deadline`].
     pub fn on_tick(&mut self, now: WallTime) {
+        self.now = now;
+        self.keep_releasing(now);
         self.event(now, Event::Tick, None);
+        if self.sm.controlling().is_some() {
+            if let Some(why) = self.health.problem(now, self.clock.rate()) {
+                self.event(now, Event::Untrusted(why), None);
+            }
+        }
         if self.sm.controlling().is_some() {
             let limit = self.stale_limit();
             let hb = self.live.last_heartbeat();
@@ -501,9 +581,13 @@ impl Companion {
 
     /// The transport is gone (or the autopilot silent): let go, forget the samples.
     pub fn link_lost(&mut self, now: WallTime) {
+        self.now = now;
         self.event(now, Event::LinkLost, None);
+        // Nothing reaches the autopilot now; a new link starts clean.
+        self.neutral_until = None;
         self.live.lost();
         self.tel.clear();
+        self.health.clear();
         self.publish();
     }
 
@@ -514,6 +598,7 @@ impl Companion {
 
     /// Ctrl-C, SIGTERM or the library's stop: let go and leave the boat in HOLD if driving.
     pub fn shutdown(&mut self, now: WallTime) {
+        self.now = now;
         self.event(now, Event::Shutdown, None);
     }
 

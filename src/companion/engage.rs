@@ -42,8 +42,28 @@ impl Default for EngageParams {
 pub struct Context {
     /// Autopilot time (s).
     pub now: f64,
-    /// The current pose, if position and attitude are fresh.
+    /// The current pose, if position and attitude are fresh and the autopilot's position is
+    /// healthy.
     pub fix: Option<Pose>,
+    /// Why there is no fix, when the telemetry is fresh but the position is not trusted
+    /// (`GPS fix lost`, `EKF position unhealthy`, ...).
+    pub fix_problem: Option<&'static str>,
+    /// An autopilot failsafe is in force (HEARTBEAT `system_status` CRITICAL, or a failsafe
+    /// STATUSTEXT just now): a HOLD now is the failsafe's, not a press, and holdfast must not
+    /// fight the failsafe's action.
+    pub failsafe: bool,
+}
+
+impl Context {
+    /// Fresh and healthy at `now`, no failsafe.
+    pub fn new(now: f64, fix: Option<Pose>) -> Self {
+        Context {
+            now,
+            fix,
+            fix_problem: None,
+            failsafe: false,
+        }
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -62,6 +82,11 @@ pub enum Event {
     StickInput,
     /// Position or attitude older than the stale limit.
     Stale,
+    /// The autopilot announced a failsafe (STATUSTEXT): let go, leave its action alone.
+    Failsafe,
+    /// The position cannot be trusted (fix lost, EKF unhealthy, an implausible jump, the
+    /// autopilot's clock frozen or reset): let go and leave the boat in HOLD.
+    Untrusted(&'static str),
     /// The link to the autopilot is gone (disconnect or no HEARTBEAT).
     LinkLost,
     /// Ctrl-C, SIGTERM or the library's stop.
@@ -196,6 +221,22 @@ impl EngageMachine {
                     );
                 }
             }
+            Event::Failsafe => {
+                if self.controlling().is_some() {
+                    self.let_go(
+                        ctx,
+                        false,
+                        "holdfast: autopilot failsafe, released",
+                        &mut out,
+                    );
+                }
+            }
+            Event::Untrusted(why) => {
+                if self.controlling().is_some() {
+                    let text = format!("holdfast: {why}, released, HOLD");
+                    self.let_go(ctx, true, &text, &mut out);
+                }
+            }
             Event::LinkLost => {
                 if self.controlling().is_some() {
                     self.let_go(ctx, true, "holdfast: link lost, released, HOLD", &mut out);
@@ -250,6 +291,11 @@ impl EngageMachine {
         let prev = self.mode;
         self.mode = Some(mode);
         self.armed = armed;
+        if ctx.failsafe && self.controlling().is_some() {
+            // The autopilot's failsafe action stands: no HOLD command, no re-engage on it.
+            self.let_go(ctx, false, "holdfast: autopilot failsafe, released", out);
+            return;
+        }
         match self.phase {
             Phase::Engaging {
                 from_mode, target, ..
@@ -322,6 +368,16 @@ impl EngageMachine {
         if !armed {
             return;
         }
+        if ctx.failsafe {
+            out.push(Action::Status(
+                MavSeverity::MAV_SEVERITY_WARNING,
+                format!(
+                    "holdfast: {} by autopilot failsafe, not holding",
+                    mode_name(mode)
+                ),
+            ));
+            return;
+        }
         match ctx.fix {
             Some(pose) => {
                 out.push(Action::Control { target: pose });
@@ -341,8 +397,9 @@ impl EngageMachine {
             None => out.push(Action::Status(
                 MavSeverity::MAV_SEVERITY_WARNING,
                 format!(
-                    "holdfast: {} without a fresh fix, not holding",
-                    mode_name(mode)
+                    "holdfast: {} but {}, not holding",
+                    mode_name(mode),
+                    ctx.fix_problem.unwrap_or("no fresh fix")
                 ),
             )),
         }
@@ -384,8 +441,13 @@ impl EngageMachine {
             out.push(Action::Refuse("holdfast: not armed".into()));
             return;
         }
+        if ctx.failsafe {
+            out.push(Action::Refuse("holdfast: autopilot failsafe".into()));
+            return;
+        }
         let Some(fix) = ctx.fix else {
-            out.push(Action::Refuse("holdfast: no fresh fix".into()));
+            let why = ctx.fix_problem.unwrap_or("no fresh fix");
+            out.push(Action::Refuse(format!("holdfast: {why}")));
             return;
         };
         let target = target.unwrap_or(fix);
@@ -474,14 +536,11 @@ mod tests {
     };
 
     fn ctx(now: f64) -> Context {
-        Context {
-            now,
-            fix: Some(HERE),
-        }
+        Context::new(now, Some(HERE))
     }
 
     fn no_fix(now: f64) -> Context {
-        Context { now, fix: None }
+        Context::new(now, None)
     }
 
     fn hb(mode: u32) -> Event {
@@ -641,10 +700,7 @@ mod tests {
     #[test]
     fn pressing_hold_again_recaptures() {
         let mut m = engaged();
-        let c = Context {
-            now: 5.0,
-            fix: Some(THERE),
-        };
+        let c = Context::new(5.0, Some(THERE));
         let a = m.handle(&c, hb(HOLD));
         assert_eq!(a[0], Action::Release);
         assert!(has(&a, &Action::Control { target: THERE }), "{a:?}");
@@ -839,5 +895,70 @@ mod tests {
         assert_eq!(m.handle(&ctx(2.8), hb(MANUAL)), vec![Action::SetMode(HOLD)]);
         assert!(m.handle(&ctx(3.0), hb(HOLD)).is_empty());
         assert_eq!(m.phase(), Phase::Idle);
+    }
+
+    fn failsafe(now: f64) -> Context {
+        Context {
+            failsafe: true,
+            ..ctx(now)
+        }
+    }
+
+    #[test]
+    fn a_hold_by_an_autopilot_failsafe_is_not_a_press() {
+        let mut m = EngageMachine::new(EngageParams::default());
+        m.handle(&ctx(0.0), hb(MANUAL));
+        let a = m.handle(&failsafe(1.0), hb(HOLD));
+        assert!(
+            !a.iter()
+                .any(|x| matches!(x, Action::Control { .. } | Action::SetMode(_))),
+            "{a:?}"
+        );
+        assert!(status(&a).contains("failsafe"), "{a:?}");
+        assert_eq!(m.phase(), Phase::Idle);
+        // Nor a command while it lasts.
+        let a = m.handle(&failsafe(2.0), Event::EngageHere);
+        assert!(
+            matches!(&a[..], [Action::Refuse(w)] if w.contains("failsafe")),
+            "{a:?}"
+        );
+    }
+
+    #[test]
+    fn a_failsafe_during_a_hold_releases_and_leaves_its_action_alone() {
+        for mut m in [engaging(), engaged()] {
+            let a = m.handle(&failsafe(3.0), hb(HOLD));
+            assert_eq!(a[0], Action::Release, "{a:?}");
+            assert!(
+                !a.iter()
+                    .any(|x| matches!(x, Action::SetMode(_) | Action::Control { .. })),
+                "{a:?}"
+            );
+            assert_eq!(m.phase(), Phase::Idle);
+            // The failsafe clears while in HOLD: still no press.
+            assert!(m.handle(&ctx(9.0), hb(HOLD)).is_empty());
+            assert_eq!(m.phase(), Phase::Idle);
+        }
+    }
+
+    #[test]
+    fn untrusted_position_releases_with_hold_and_needs_a_new_press() {
+        let mut m = engaged();
+        let a = m.handle(&ctx(3.0), Event::Untrusted("GPS fix lost"));
+        assert_eq!(a[0], Action::Release);
+        assert!(has(&a, &Action::SetMode(HOLD)));
+        assert!(status(&a).contains("GPS fix lost"), "{a:?}");
+        // Its own HOLD is no press; the fix back is no press either.
+        assert!(m.handle(&ctx(3.2), hb(HOLD)).is_empty());
+        assert!(m.handle(&ctx(9.0), hb(HOLD)).is_empty());
+        assert_eq!(m.phase(), Phase::Idle);
+        // Without a trusted fix, a press says why.
+        m.handle(&ctx(10.0), hb(MANUAL));
+        let bad = Context {
+            fix_problem: Some("GPS fix lost"),
+            ..no_fix(11.0)
+        };
+        let a = m.handle(&bad, hb(HOLD));
+        assert!(status(&a).contains("but GPS fix lost"), "{a:?}");
     }
 }

@@ -8,7 +8,8 @@
 //! - [`commands`]: the command server (DO_REPOSITION, engage / disengage).
 //! - [`sticks`]: pilot stick input.
 //! - [`control`]: the control step; [`report`]: STATUSTEXT, NAMED_VALUE_FLOAT, flight log.
-//! - [`staleness`]: when telemetry is too old to steer on.
+//! - [`staleness`]: when telemetry is too old to steer on; [`health`]: whether the autopilot's
+//!   position can be trusted (GPS fix, EKF) and whether one of its failsafes is in force.
 //! - [`engage`]: when holdfast takes and gives back control (pure state machine).
 //! - [`telemetry`]: the state estimate of eq (5) from GLOBAL_POSITION_INT and ATTITUDE.
 //! - [`time`]: the injected wall time and the autopilot's clock as seen from here.
@@ -36,6 +37,7 @@ pub mod control;
 pub mod dispatch;
 pub mod engage;
 pub mod flightlog;
+pub mod health;
 pub mod link;
 pub mod liveness;
 pub mod params;

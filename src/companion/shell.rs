@@ -50,6 +50,22 @@ impl Shell {
         Ok(())
     }
 
+    /// Neutral for `engage.release_neutral_s` (at most 2 s of wall time), then 0.
+    async fn release_at_shutdown(&mut self, link: &Link) -> Result<(), LinkError> {
+        let give_up = Instant::now() + Duration::from_secs(2);
+        self.flush(link).await?;
+        while self.c.releasing() && Instant::now() < give_up {
+            tokio::time::sleep(TICK).await;
+            let now = self.now();
+            self.c.on_tick(now);
+            self.flush(link).await?;
+        }
+        if self.c.releasing() {
+            self.c.finish_release();
+        }
+        self.flush(link).await
+    }
+
     fn instant_of(&self, w: WallTime) -> Instant {
         self.epoch + Duration::from_secs_f64(w.secs().clamp(0.0, 1e9))
     }
@@ -142,7 +158,7 @@ pub async fn run(
                 biased;
                 _ = &mut stop => {
                     s.shutdown();
-                    if let Err(e) = s.flush(&link).await {
+                    if let Err(e) = s.release_at_shutdown(&link).await {
                         warn!(
                             "could not send the release at shutdown: {:#}",
                             anyhow::Error::new(e)

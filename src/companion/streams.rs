@@ -4,7 +4,8 @@
 
 use holdfast_mav::dialect::{MavResult, MavSeverity};
 use holdfast_mav::dialect::{
-    ATTITUDE_DATA, GLOBAL_POSITION_INT_DATA, HEARTBEAT_DATA, RC_CHANNELS_DATA,
+    ATTITUDE_DATA, EKF_STATUS_REPORT_DATA, GLOBAL_POSITION_INT_DATA, GPS_RAW_INT_DATA,
+    HEARTBEAT_DATA, RC_CHANNELS_DATA,
 };
 use holdfast_mav::{msg, Address};
 use mavlink::dialects::ardupilotmega::MavMessage;
@@ -31,6 +32,8 @@ pub struct Rates {
     pub telemetry_hz: f64,
     pub rc_channels_hz: f64,
     pub heartbeat_hz: f64,
+    /// GPS_RAW_INT and EKF_STATUS_REPORT: whether the position can be trusted.
+    pub health_hz: f64,
 }
 
 #[derive(Debug, Clone, Default)]
@@ -46,6 +49,8 @@ impl Streams {
             (ATTITUDE_DATA::ID, r.telemetry_hz),
             (RC_CHANNELS_DATA::ID, r.rc_channels_hz),
             (HEARTBEAT_DATA::ID, r.heartbeat_hz),
+            (GPS_RAW_INT_DATA::ID, r.health_hz),
+            (EKF_STATUS_REPORT_DATA::ID, r.health_hz),
         ]
         .into_iter()
         .map(|(id, hz)| Request {
@@ -125,6 +130,7 @@ mod tests {
             telemetry_hz: 10.0,
             rc_channels_hz: 5.0,
             heartbeat_hz: 10.0,
+            health_hz: 5.0,
         });
         let ap = Address::AUTOPILOT;
         let mut out = Vec::new();
@@ -154,9 +160,16 @@ mod tests {
             .unwrap()
             .1
             .contains(&RC_CHANNELS_DATA::ID.to_string()));
-        s.poll(t + 20.0, ap, &mut out);
-        assert_eq!(interval_of(out.last().unwrap()).0, HEARTBEAT_DATA::ID);
-        s.on_ack(MavResult::MAV_RESULT_ACCEPTED);
+        for id in [
+            HEARTBEAT_DATA::ID,
+            GPS_RAW_INT_DATA::ID,
+            EKF_STATUS_REPORT_DATA::ID,
+        ] {
+            assert!(!s.settled());
+            s.poll(t + 20.0, ap, &mut out);
+            assert_eq!(interval_of(out.last().unwrap()).0, id);
+            s.on_ack(MavResult::MAV_RESULT_ACCEPTED);
+        }
         assert!(s.settled());
     }
 }

@@ -2,7 +2,7 @@
 //! a silent link, the disengage command and shutdown, pilot stick input. Times are simulated.
 
 use holdfast::companion::PhaseKind;
-use holdfast::lockstep::{LinkFaults, Op, Scenario, Session};
+use holdfast::lockstep::{LinkFaults, Op, Scenario, Session, Tamper};
 use holdfast_mav::dialect::{MavCmd, MavResult};
 use holdfast_mav::{msg, Address, RoverMode};
 
@@ -314,5 +314,65 @@ fn a_release_holds_neutral_then_gives_the_channels_back() {
             "channel {} given back",
             ch + 1
         );
+    }
+}
+
+/// What the autopilot says turns implausible mid-hold: a 1 km position jump, a frozen
+/// `time_boot_ms`, a clock that goes back (a reboot). Each time holdfast lets go within 1 s,
+/// commands nothing beyond what the state before it called for, and does not resume.
+#[test]
+fn jumps_and_broken_clocks_release_within_a_second_and_never_resume() {
+    let cases = [
+        (
+            "position jumped",
+            Tamper {
+                jump_m: (1000.0, 0.0),
+                ..Default::default()
+            },
+        ),
+        (
+            "clock frozen",
+            Tamper {
+                freeze_clock: true,
+                ..Default::default()
+            },
+        ),
+        (
+            "clock went back",
+            Tamper {
+                clock_shift_s: -6.0,
+                ..Default::default()
+            },
+        ),
+    ];
+    for (why, tamper) in cases {
+        let mut s = engaged(Scenario::quiet(1));
+        let t0 = s.t();
+        let before = s.h.companion.status().pwm.unwrap();
+        s.op(Op::Tamper(tamper));
+        let mut worst = 0u16;
+        let t_released = s
+            .run_until_cond(t0 + 3.0, |s| {
+                if let Some((_, thr)) = s.h.companion.status().pwm {
+                    worst = worst.max(thr.abs_diff(1500));
+                }
+                !overriding(s)
+            })
+            .unwrap_or_else(|| panic!("{why}: not released"));
+        assert!(
+            t_released - t0 <= 1.0,
+            "{why}: released {:.2} s later",
+            t_released - t0
+        );
+        // The commands while it was deciding stayed near the pre-jump command.
+        assert!(
+            worst <= before.1.abs_diff(1500) + 100,
+            "{why}: throttle {worst} us off trim (before: {before:?})"
+        );
+        s.run_until(t0 + 8.0);
+        let o = s.outcome();
+        assert!(o.saw_text(why), "{why}: {:?}", o.texts);
+        assert_eq!(o.status.phase, PhaseKind::Idle, "{why}: resumed");
+        assert!(!overriding(&s));
     }
 }

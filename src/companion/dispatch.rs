@@ -32,6 +32,10 @@ use super::streams::{Rates, Streams};
 use super::telemetry::{Smoothing, Telemetry};
 use super::time::{ApClock, WallTime};
 
+/// Messages arriving for this long (autopilot s) with a `time_boot_ms` that does not advance:
+/// the autopilot's clock is frozen and nothing it says can be placed in time.
+const FROZEN_CLOCK_S: f64 = 0.5;
+
 /// Where the engage machine is, without its data.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum PhaseKind {
@@ -378,17 +382,19 @@ impl Companion {
                 self.event(now, ev, None);
             }
             MavMessage::GLOBAL_POSITION_INT(p) if from_ap => {
-                self.clock.observe(now, p.time_boot_ms as f64 * 1e-3);
+                self.observe_clock(now, p.time_boot_ms);
                 if let Err(e) = self.tel.on_global_position(p) {
                     debug!("GLOBAL_POSITION_INT refused: {e}");
                 }
+                self.check_jump(now);
                 self.maybe_step();
             }
             MavMessage::ATTITUDE(a) if from_ap => {
-                self.clock.observe(now, a.time_boot_ms as f64 * 1e-3);
+                self.observe_clock(now, a.time_boot_ms);
                 if let Err(e) = self.tel.on_attitude(a) {
                     debug!("ATTITUDE refused: {e}");
                 }
+                self.check_jump(now);
                 self.maybe_step();
             }
             MavMessage::GPS_RAW_INT(g) if from_ap => self.health.on_gps_raw(now, g),
@@ -402,10 +408,10 @@ impl Companion {
                 }
             }
             MavMessage::SYSTEM_TIME(t) if from_ap && t.time_boot_ms > 0 => {
-                self.clock.observe(now, t.time_boot_ms as f64 * 1e-3);
+                self.observe_clock(now, t.time_boot_ms);
             }
             MavMessage::RC_CHANNELS(rc) if from_ap => {
-                self.clock.observe(now, rc.time_boot_ms as f64 * 1e-3);
+                self.observe_clock(now, rc.time_boot_ms);
                 if self.sm.controlling().is_some()
                     && self.sticks.pilot_moved(rc, self.tunables.rc_deadband_pwm)
                 {
@@ -434,6 +440,27 @@ impl Companion {
                     }
                 }
             }
+        }
+    }
+
+    /// A `time_boot_ms` heard: a reboot (the clock went back) lets go at once.
+    fn observe_clock(&mut self, now: WallTime, time_boot_ms: u32) {
+        self.clock.observe(now, time_boot_ms as f64 * 1e-3);
+        if self.clock.take_reset() {
+            warn!("the autopilot's clock went back: a reboot?");
+            self.event(now, Event::ClockReset, None);
+        }
+    }
+
+    /// A run of implausible jumps ended with the new position or heading taken: let go.
+    fn check_jump(&mut self, now: WallTime) {
+        if let Some(what) = self.tel.take_jump() {
+            let why = if what == "position" {
+                "position jumped"
+            } else {
+                "heading jumped"
+            };
+            self.event(now, Event::Untrusted(why), None);
         }
     }
 
@@ -556,6 +583,9 @@ impl Companion {
             if let Some(why) = self.health.problem(now, self.clock.rate()) {
                 self.event(now, Event::Untrusted(why), None);
             }
+        }
+        if self.sm.controlling().is_some() && self.clock.frozen_for() > FROZEN_CLOCK_S {
+            self.event(now, Event::Untrusted("autopilot clock frozen"), None);
         }
         if self.sm.controlling().is_some() {
             let limit = self.stale_limit();

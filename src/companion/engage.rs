@@ -84,6 +84,9 @@ pub enum Event {
     Stale,
     /// The autopilot announced a failsafe (STATUSTEXT): let go, leave its action alone.
     Failsafe,
+    /// The autopilot's `time_boot_ms` went back (a reboot): let go, and forget its mode, so
+    /// that the mode it boots into is no press.
+    ClockReset,
     /// The position cannot be trusted (fix lost, EKF unhealthy, an implausible jump, the
     /// autopilot's clock frozen or reset): let go and leave the boat in HOLD.
     Untrusted(&'static str),
@@ -230,6 +233,17 @@ impl EngageMachine {
                         &mut out,
                     );
                 }
+            }
+            Event::ClockReset => {
+                if self.controlling().is_some() {
+                    self.let_go(
+                        ctx,
+                        true,
+                        "holdfast: autopilot clock went back, released, HOLD",
+                        &mut out,
+                    );
+                }
+                self.mode = None;
             }
             Event::Untrusted(why) => {
                 if self.controlling().is_some() {
@@ -960,5 +974,16 @@ mod tests {
         };
         let a = m.handle(&bad, hb(HOLD));
         assert!(status(&a).contains("but GPS fix lost"), "{a:?}");
+    }
+
+    #[test]
+    fn an_autopilot_reboot_releases_and_its_boot_mode_is_no_press() {
+        let mut m = engaged();
+        let a = m.handle(&ctx(3.0), Event::ClockReset);
+        assert_eq!(a[0], Action::Release);
+        assert!(status(&a).contains("clock went back"));
+        // It boots into HOLD (INITIAL_MODE 4): the first HEARTBEAT is no press.
+        assert!(m.handle(&ctx(0.2), hb(HOLD)).is_empty());
+        assert_eq!(m.phase(), Phase::Idle);
     }
 }

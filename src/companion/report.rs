@@ -131,12 +131,9 @@ impl Reporter {
                 step: &s.step,
                 pwm: s.pwm,
             };
+            // Written out at every step: a hard kill loses at most the step being taken.
             self.rows += 1;
-            let flush = self.rows % 50 == 0;
-            if let Err(e) = log
-                .write(&row)
-                .and_then(|_| if flush { log.flush() } else { Ok(()) })
-            {
+            if let Err(e) = log.write(&row).and_then(|_| log.flush()) {
                 error!("flight log: {e}; logging stops");
                 self.log = None;
             }

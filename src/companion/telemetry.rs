@@ -24,6 +24,8 @@ pub enum Reject {
     NotFinite(&'static str),
     #[error("older than the previous sample")]
     Old,
+    #[error("{0} moved further than the boat can")]
+    Jump(&'static str),
 }
 
 /// A position sample in the local frame.
@@ -89,6 +91,18 @@ impl Default for Smoothing {
 /// Longest gap (s) across which a smoothed estimate is propagated; after it, restart.
 const MAX_GAP: f64 = 1.0;
 
+/// The plausibility gate: a position further than `JUMP_SPEED * dt + JUMP_MARGIN_M` from the
+/// prediction, or a yaw further than `JUMP_YAW_RATE * dt + JUMP_MARGIN_RAD`, is refused. The
+/// margins cover GPS and compass noise and an EKF's small corrections; the speeds are beyond
+/// what a small boat does (10 m/s, 2 rad/s).
+const JUMP_SPEED: f64 = 10.0;
+const JUMP_MARGIN_M: f64 = 3.0;
+const JUMP_YAW_RATE: f64 = 2.0;
+const JUMP_MARGIN_RAD: f64 = 0.5;
+/// After this many refusals in a row the new value is taken as the truth (an EKF reset, a
+/// new GPS) and [`Telemetry::take_jump`] says so once: holdfast lets go.
+const JUMPS_TO_REANCHOR: u32 = 3;
+
 /// The latest position and attitude, and the local NED frame they are expressed in (its
 /// origin is the first fix heard).
 #[derive(Debug, Clone, Default)]
@@ -97,6 +111,11 @@ pub struct Telemetry {
     position: Option<PositionSample>,
     attitude: Option<AttitudeSample>,
     smoothing: Smoothing,
+    /// Refusals in a row by the plausibility gate, of position and of yaw.
+    position_jumps: u32,
+    yaw_jumps: u32,
+    /// A run of refusals ended with the new value taken: not yet reported.
+    jumped: Option<&'static str>,
 }
 
 impl Telemetry {
@@ -127,6 +146,36 @@ impl Telemetry {
     pub fn clear(&mut self) {
         self.position = None;
         self.attitude = None;
+        self.position_jumps = 0;
+        self.yaw_jumps = 0;
+    }
+
+    /// A run of refused jumps ended with the new value taken (`"position"` or `"heading"`),
+    /// once.
+    pub fn take_jump(&mut self) -> Option<&'static str> {
+        self.jumped.take()
+    }
+
+    /// The gate for a value `err` off its prediction over `dt`: `Ok(false)` passes,
+    /// `Ok(true)` re-anchors after a run of refusals, `Err` refuses.
+    fn gate(
+        count: &mut u32,
+        jumped: &mut Option<&'static str>,
+        what: &'static str,
+        err: f64,
+        limit: f64,
+    ) -> Result<bool, Reject> {
+        if err <= limit {
+            *count = 0;
+            return Ok(false);
+        }
+        *count += 1;
+        if *count < JUMPS_TO_REANCHOR {
+            return Err(Reject::Jump(what));
+        }
+        *count = 0;
+        *jumped = Some(what);
+        Ok(true)
     }
 
     fn check_time(prev: Option<f64>, t: f64) -> Result<bool, Reject> {
@@ -162,9 +211,23 @@ impl Telemetry {
             return Err(Reject::NotFinite("position"));
         }
         let (mut north, mut east, mut v_north, mut v_east) = (ned[0], ned[1], v_north, v_east);
+        let mut reanchor = false;
+        if let Some(prev) = self.position.filter(|p| t >= p.t) {
+            let dt = t - prev.t;
+            let off = (north - (prev.north + prev.v_north * dt))
+                .hypot(east - (prev.east + prev.v_east * dt));
+            let limit = JUMP_SPEED * dt + JUMP_MARGIN_M;
+            reanchor = Self::gate(
+                &mut self.position_jumps,
+                &mut self.jumped,
+                "position",
+                off,
+                limit,
+            )?;
+        }
         if let Some(prev) = self
             .position
-            .filter(|p| t - p.t > 0.0 && t - p.t <= MAX_GAP)
+            .filter(|p| !reanchor && t - p.t > 0.0 && t - p.t <= MAX_GAP)
         {
             let dt = t - prev.t;
             let (a, b) = (self.smoothing.position, self.smoothing.velocity);
@@ -205,9 +268,16 @@ impl Telemetry {
             self.clear();
         }
         let mut yaw = yaw;
+        let mut reanchor = false;
+        if let Some(prev) = self.attitude.filter(|p| t >= p.t) {
+            let dt = t - prev.t;
+            let off = wrap_pi(yaw - (prev.yaw + prev.yaw_rate * dt)).abs();
+            let limit = JUMP_YAW_RATE * dt + JUMP_MARGIN_RAD;
+            reanchor = Self::gate(&mut self.yaw_jumps, &mut self.jumped, "heading", off, limit)?;
+        }
         if let Some(prev) = self
             .attitude
-            .filter(|p| t - p.t > 0.0 && t - p.t <= MAX_GAP)
+            .filter(|p| !reanchor && t - p.t > 0.0 && t - p.t <= MAX_GAP)
         {
             let pred = prev.yaw + rate * (t - prev.t);
             yaw = wrap_pi(pred + self.smoothing.yaw * wrap_pi(yaw - pred));
@@ -268,7 +338,7 @@ mod tests {
     use super::*;
     use holdfast_core::model::frames::LocalFrame;
     use proptest::prelude::*;
-    use std::f64::consts::FRAC_PI_2;
+    use std::f64::consts::{FRAC_PI_2, PI};
 
     const HOME: (f64, f64) = (42.3601, -71.0942);
 
@@ -293,6 +363,39 @@ mod tests {
             yawspeed: rate as f32,
             ..Default::default()
         }
+    }
+
+    #[test]
+    fn jumps_are_refused_then_reanchored_once() {
+        let mut t = Telemetry::new();
+        t.on_global_position(&gpi(1000, 0.0, 0.0, 1.0, 0.0))
+            .unwrap();
+        t.on_attitude(&att(1000, 0.0, 0.0)).unwrap();
+        // 1 km away a tenth of a second later: refused twice, the previous sample stands.
+        for i in 1..=2 {
+            let r = t.on_global_position(&gpi(1000 + 100 * i, 1000.0, 0.0, 1.0, 0.0));
+            assert_eq!(r, Err(Reject::Jump("position")));
+            assert_eq!(t.position().unwrap().t, 1.0);
+        }
+        assert_eq!(t.take_jump(), None);
+        // The third in a row is taken as the new truth, and said once.
+        t.on_global_position(&gpi(1300, 1000.0, 0.0, 1.0, 0.0))
+            .unwrap();
+        assert!(
+            (t.position().unwrap().north - 1000.0).abs() < 0.01,
+            "no smoothing across it"
+        );
+        assert_eq!(t.take_jump(), Some("position"));
+        assert_eq!(t.take_jump(), None);
+        // Normal motion passes: 0.1 m per 0.1 s at 1 m/s, and GPS noise of a metre.
+        t.on_global_position(&gpi(1400, 1000.1, 1.0, 1.0, 0.0))
+            .unwrap();
+        // A heading flip of 180 deg in 0.1 s is refused; 10 deg is not.
+        assert_eq!(
+            t.on_attitude(&att(1100, PI, 0.0)),
+            Err(Reject::Jump("heading"))
+        );
+        t.on_attitude(&att(1200, 0.17, 0.0)).unwrap();
     }
 
     #[test]
@@ -441,8 +544,9 @@ mod tests {
             t.on_global_position(&gpi(1000, 0.0, 0.0, 0.0, 0.0)).unwrap();
             t.on_attitude(&att(1000, gyaw, 0.0)).unwrap();
             let goal = t.estimate().unwrap().pose;
-            t.on_global_position(&gpi(1100, n, e, vn, ve)).unwrap();
-            t.on_attitude(&att(1100, yaw, 0.0)).unwrap();
+            // 100 s later: a move of up to 700 m is no jump then.
+            t.on_global_position(&gpi(101_000, n, e, vn, ve)).unwrap();
+            t.on_attitude(&att(101_000, yaw, 0.0)).unwrap();
             let x = t.estimate().unwrap().relative_to(&goal);
             prop_assert!((x[3].hypot(x[4]) - n.hypot(e)).abs() < 0.05);
             let v = ((vn * 100.0).round() / 100.0).hypot((ve * 100.0).round() / 100.0);

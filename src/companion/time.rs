@@ -58,6 +58,10 @@ pub struct ApClock {
     window: Option<(WallTime, f64)>,
     rate: f64,
     measured: bool,
+    /// When `time_boot_ms` last advanced.
+    advanced_at: Option<WallTime>,
+    /// It went back by more than a second (a reboot), not yet reported.
+    reset: bool,
 }
 
 impl Default for ApClock {
@@ -73,6 +77,22 @@ impl ApClock {
             window: None,
             rate: 1.0,
             measured: false,
+            advanced_at: None,
+            reset: false,
+        }
+    }
+
+    /// The autopilot's clock went back (a reboot) since the last call.
+    pub fn take_reset(&mut self) -> bool {
+        std::mem::take(&mut self.reset)
+    }
+
+    /// Autopilot seconds, at the measured rate, for which messages have kept arriving with a
+    /// `time_boot_ms` that does not advance (0 while it advances).
+    pub fn frozen_for(&self) -> f64 {
+        match (self.advanced_at, self.last) {
+            (Some(adv), Some((w, _))) => w.since(adv) * self.rate,
+            _ => 0.0,
         }
     }
 
@@ -87,13 +107,20 @@ impl ApClock {
 
     /// A message stamped `t` (autopilot s) arrived at `wall`.
     pub fn observe(&mut self, wall: WallTime, t: f64) {
-        if let Some((_, t_last)) = self.last {
-            if t + REBOOT_JUMP < t_last {
+        match self.last {
+            Some((_, t_last)) if t + REBOOT_JUMP < t_last => {
                 // Reboot: start over, keep the rate.
                 self.window = None;
-            } else if t < t_last {
+                self.reset = true;
+                self.advanced_at = Some(wall);
+            }
+            Some((_, t_last)) if t < t_last => return,
+            Some((_, t_last)) if t == t_last => {
+                // No advance: nothing to measure a rate from (a frozen clock would drag it).
+                self.last = Some((wall, t));
                 return;
             }
+            _ => self.advanced_at = Some(wall),
         }
         self.last = Some((wall, t));
         match self.window {
@@ -165,7 +192,29 @@ mod tests {
         c.observe(w0, 100.0);
         c.observe(w0 + 0.01, 99.9);
         assert_eq!(c.now(w0), Some(100.0));
+        assert!(!c.take_reset());
         c.observe(w0 + 0.02, 0.5);
         assert!((c.now(w0 + 0.02).unwrap() - 0.5).abs() < 1e-9);
+        assert!(c.take_reset(), "a reboot is reported");
+        assert!(!c.take_reset(), "once");
+    }
+
+    #[test]
+    fn a_frozen_clock_is_measured() {
+        let mut c = ApClock::new();
+        for i in 0..10 {
+            c.observe(WallTime(0.1 * i as f64), 0.1 * i as f64);
+            c.observe(WallTime(0.1 * i as f64 + 1e-4), 0.1 * i as f64);
+        }
+        assert!(
+            c.frozen_for() < 1e-3,
+            "two messages of one time are no freeze"
+        );
+        for i in 10..20 {
+            c.observe(WallTime(0.1 * i as f64), 0.9);
+        }
+        assert!((c.frozen_for() - 1.0).abs() < 1e-6, "{}", c.frozen_for());
+        c.observe(WallTime(2.0), 2.0);
+        assert_eq!(c.frozen_for(), 0.0);
     }
 }

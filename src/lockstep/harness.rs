@@ -43,6 +43,48 @@ pub struct LinkFaults {
     pub down_until: f64,
 }
 
+/// A man in the middle on the companion's link that corrupts what the autopilot says, from
+/// simulated time `from` on: its `time_boot_ms` frozen or shifted (a reboot looks like a shift
+/// back), its position shifted by `jump_m` (north, east).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Tamper {
+    pub from: f64,
+    pub freeze_clock: bool,
+    pub clock_shift_s: f64,
+    pub jump_m: (f64, f64),
+}
+
+impl Tamper {
+    fn time(&self, ms: u32) -> u32 {
+        let ms = if self.freeze_clock {
+            ms.min((self.from * 1e3) as u32)
+        } else {
+            ms
+        };
+        (ms as f64 + self.clock_shift_s * 1e3).clamp(0.0, u32::MAX as f64) as u32
+    }
+
+    fn apply(&self, frame: &holdfast_core::model::frames::LocalFrame, m: &mut MavMessage) {
+        match m {
+            MavMessage::GLOBAL_POSITION_INT(p) => {
+                p.time_boot_ms = self.time(p.time_boot_ms);
+                if self.jump_m != (0.0, 0.0) {
+                    let geo = GeoPoint::from_e7(p.lat, p.lon, p.alt);
+                    let mut ned = frame.to_ned(&geo);
+                    ned[0] += self.jump_m.0;
+                    ned[1] += self.jump_m.1;
+                    let (lat, lon, _) = frame.from_ned(&ned).to_e7();
+                    (p.lat, p.lon) = (lat, lon);
+                }
+            }
+            MavMessage::ATTITUDE(a) => a.time_boot_ms = self.time(a.time_boot_ms),
+            MavMessage::RC_CHANNELS(r) => r.time_boot_ms = self.time(r.time_boot_ms),
+            MavMessage::SYSTEM_TIME(t) => t.time_boot_ms = self.time(t.time_boot_ms),
+            _ => {}
+        }
+    }
+}
+
 type Frame = (MavHeader, MavMessage);
 
 /// Everything in one process, in lock step.
@@ -52,6 +94,8 @@ pub struct Harness {
     router: Router,
     rng: Rng,
     pub faults: LinkFaults,
+    /// Corruption of what reaches the companion; `None` = none.
+    pub tamper: Option<Tamper>,
     gcs: Address,
     /// Frames in flight to the companion and to the vehicle, with their delivery time.
     to_companion: VecDeque<(f64, Frame)>,
@@ -82,6 +126,7 @@ impl Harness {
             router: Router::default(),
             rng: Rng::stream(sitl.sim.seed, 17),
             faults: LinkFaults::default(),
+            tamper: None,
             gcs: Address::new(255, COMPID_GCS),
             to_companion: VecDeque::new(),
             to_vehicle: VecDeque::new(),
@@ -213,7 +258,10 @@ impl Harness {
             .front()
             .is_some_and(|(at, _)| *at <= now.secs())
         {
-            let (_, (h, m)) = self.to_companion.pop_front().expect("checked");
+            let (_, (h, mut m)) = self.to_companion.pop_front().expect("checked");
+            if let Some(tp) = self.tamper.filter(|tp| now.secs() >= tp.from) {
+                tp.apply(self.vehicle.frame(), &mut m);
+            }
             self.companion.on_message(now, &h, &m);
         }
         let stale_due = self.companion.stale_deadline().is_some_and(|d| d <= now);

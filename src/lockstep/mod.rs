@@ -7,6 +7,6 @@ pub mod harness;
 pub mod metrics;
 pub mod scenario;
 
-pub use harness::{Harness, LinkFaults};
+pub use harness::{Harness, LinkFaults, Tamper};
 pub use metrics::{hold_metrics, HoldMetrics};
 pub use scenario::{Op, Outcome, Scenario, Session};

@@ -16,7 +16,7 @@ use holdfast_mav::{msg, Address, RoverMode};
 use holdfast_sitl::physics::Truth;
 use holdfast_sitl::SitlConfig;
 
-use super::harness::{Harness, LinkFaults};
+use super::harness::{Harness, LinkFaults, Tamper};
 use super::metrics::{hold_metrics, HoldMetrics};
 use crate::companion::{CompanionConfig, CompanionStatus};
 
@@ -46,6 +46,8 @@ pub enum Op {
     SetVehicleParam(&'static str, f32),
     /// Faults on the companion's link from now on.
     Link(LinkFaults),
+    /// Corrupt what reaches the companion from now on (see [`Tamper`]).
+    Tamper(Tamper),
 }
 
 impl Op {
@@ -325,6 +327,7 @@ impl Runner {
             Op::Send(m) => h.gcs_send((**m).clone()),
             Op::SetVehicleParam(name, v) => h.gcs_send(msg::param_set(ap, name, *v)),
             Op::Link(f) => h.faults = *f,
+            Op::Tamper(tp) => h.tamper = Some(Tamper { from: h.t(), ..*tp }),
         }
     }
 

@@ -112,6 +112,11 @@ pub struct EngageConfig {
     pub stale_limit_s: f64,
     /// Controller rate (Hz, autopilot time). Steps are taken on telemetry arrival.
     pub control_rate_hz: f64,
+    /// Take over the autopilot's GCS failsafe: when the autopilot has FS_GCS_ENABLE set and
+    /// the operator's ground-station HEARTBEAT is silent for its FS_GCS_TIMEOUT while holdfast
+    /// drives, let go and leave the boat in HOLD (holdfast's own traffic keeps the
+    /// autopilot's GCS failsafe from firing).
+    pub gcs_failsafe: bool,
     /// On every release holdfast sends trim on its channels for this long (s, autopilot time),
     /// then 0: on a boat without an RC receiver a bare 0 would leave the last command applied.
     pub release_neutral_s: f64,
@@ -129,6 +134,7 @@ impl Default for EngageConfig {
             control_rate_hz: 10.0,
             mode_timeout_s: 1.5,
             release_neutral_s: 0.5,
+            gcs_failsafe: true,
         }
     }
 }

@@ -11,12 +11,13 @@ use std::fmt;
 
 use holdfast_core::control::DpController;
 use holdfast_core::model::frames::{GeoPoint, Pose};
-use holdfast_mav::dialect::{MavCmd, MavMessage, MavModeFlag, MavResult, MavSeverity};
+use holdfast_mav::dialect::{MavCmd, MavMessage, MavModeFlag, MavResult, MavSeverity, MavType};
 use holdfast_mav::msg::{self, RcOverride};
 use holdfast_mav::{mode, Address};
 use mavlink::MavHeader;
 use tracing::{debug, info, warn};
 
+use super::audit::Audit;
 use super::commands::{self, Command};
 use super::config::CompanionConfig;
 use super::control::ControlLoop;
@@ -110,6 +111,9 @@ pub struct Companion {
     clock: ApClock,
     live: Liveness,
     health: Health,
+    audit: Audit,
+    /// The last operator ground-station HEARTBEAT.
+    gcs_heard: Option<WallTime>,
     streams: Streams,
     sticks: StickWatch,
     report: Reporter,
@@ -160,6 +164,8 @@ impl Companion {
                 cfg.link.timeout_s,
             ),
             health: Health::default(),
+            audit: Audit::new(cfg.link.sysid, cfg.rc.steering_channel, cfg.rc.throttle_channel),
+            gcs_heard: None,
             streams: Streams::default(),
             sticks: StickWatch::new(
                 cfg.rc.watch_channels.clone(),
@@ -190,6 +196,11 @@ impl Companion {
         &self.status
     }
 
+    /// The pre-flight audit of the autopilot's parameters.
+    pub fn audit(&self) -> &Audit {
+        &self.audit
+    }
+
     pub fn controller(&self) -> &DpController {
         self.control.controller()
     }
@@ -211,7 +222,7 @@ impl Companion {
     fn context(&self, now: WallTime) -> Context {
         let ap_now = self.clock.now(now).unwrap_or(0.0);
         let rate = self.clock.rate();
-        let fix_problem = self.health.problem(now, rate);
+        let fix_problem = self.audit.refusal().or(self.health.problem(now, rate));
         let fix = if self.tel.fresh(ap_now, self.stale_limit()) && fix_problem.is_none() {
             self.tel.estimate().map(|e| e.pose)
         } else {
@@ -357,9 +368,13 @@ impl Companion {
         let from_ap = self.live.is_autopilot(from);
         match m {
             MavMessage::HEARTBEAT(hb) => {
+                if hb.mavtype == MavType::MAV_TYPE_GCS && from != self.me {
+                    self.gcs_heard = Some(now);
+                }
                 match self.live.on_heartbeat(now, from, hb) {
                     Heard::Other => return,
                     Heard::LinkUp => {
+                        self.audit.restart();
                         let l = &self.cfg.link;
                         self.streams.restart(Rates {
                             telemetry_hz: l.telemetry_hz,
@@ -398,6 +413,7 @@ impl Companion {
                 self.maybe_step();
             }
             MavMessage::GPS_RAW_INT(g) if from_ap => self.health.on_gps_raw(now, g),
+            MavMessage::PARAM_VALUE(p) if from_ap => self.audit.on_value(p),
             MavMessage::EKF_STATUS_REPORT(e) if from_ap => self.health.on_ekf_status(now, e),
             MavMessage::STATUSTEXT(t) if from_ap => {
                 let rate = self.clock.rate();
@@ -563,10 +579,23 @@ impl Companion {
         st.z2_inf = s.step.z2_inf;
     }
 
+    /// The operator's ground station, heard before, has been silent for the autopilot's
+    /// FS_GCS_TIMEOUT while its FS_GCS_ENABLE is set (see `engage.gcs_failsafe`).
+    fn gcs_lost(&self, now: WallTime) -> bool {
+        let Some(timeout) = self.audit.gcs_failsafe_timeout() else {
+            return false;
+        };
+        self.cfg.engage.gcs_failsafe
+            && self
+                .gcs_heard
+                .is_some_and(|t| now.since(t) > self.clock.wall_duration(timeout))
+    }
+
     fn poll_streams(&mut self, now: WallTime) {
         let Some(ap) = self.live.autopilot() else {
             return;
         };
+        self.audit.poll(now, ap, &mut self.outbox);
         if let Some((sev, text)) = self.streams.poll(now, ap, &mut self.outbox) {
             self.text(sev, &text);
             self.streams.poll(now, ap, &mut self.outbox);
@@ -586,6 +615,9 @@ impl Companion {
         }
         if self.sm.controlling().is_some() && self.clock.frozen_for() > FROZEN_CLOCK_S {
             self.event(now, Event::Untrusted("autopilot clock frozen"), None);
+        }
+        if self.sm.controlling().is_some() && self.gcs_lost(now) {
+            self.event(now, Event::Untrusted("ground station lost"), None);
         }
         if self.sm.controlling().is_some() {
             let limit = self.stale_limit();

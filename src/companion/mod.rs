@@ -5,6 +5,7 @@
 //! - [`liveness`]: which node is the autopilot, link timeout.
 //! - [`streams`]: the message intervals holdfast asks for.
 //! - [`params`]: the parameter server and its table (ranges, units).
+//! - [`audit`]: the autopilot parameters that decide whether holding is safe.
 //! - [`commands`]: the command server (DO_REPOSITION, engage / disengage).
 //! - [`sticks`]: pilot stick input.
 //! - [`control`]: the control step; [`report`]: STATUSTEXT, NAMED_VALUE_FLOAT, flight log.
@@ -30,6 +31,7 @@
 //! # Ok(()) }
 //! ```
 
+pub mod audit;
 pub mod cli;
 pub mod commands;
 pub mod config;

@@ -17,6 +17,8 @@ struct Cli {
 enum Command {
     /// Run the companion against an autopilot (holds position and heading when HOLD is pressed).
     Run(holdfast::companion::cli::RunArgs),
+    /// Read the autopilot's safety parameters and say whether holdfast would hold on it.
+    Check(holdfast::companion::cli::CheckArgs),
     /// Run a scenario offline with the paper's controller and write a CSV and plots.
     Simulate(holdfast::simulate::SimulateArgs),
     /// Print the LQR gain of a configuration.
@@ -30,12 +32,13 @@ fn main() -> anyhow::Result<()> {
     let cli = Cli::parse();
     // The demo prints a progress line and a summary; its logs are there with RUST_LOG.
     #[cfg(feature = "sim")]
-    let quiet = matches!(cli.command, Command::Demo(_));
+    let quiet = matches!(cli.command, Command::Demo(_) | Command::Check(_));
     #[cfg(not(feature = "sim"))]
-    let quiet = false;
+    let quiet = matches!(cli.command, Command::Check(_));
     holdfast::logging::init(if quiet { "warn" } else { "info" });
     match cli.command {
         Command::Run(a) => holdfast::companion::cli::run(a),
+        Command::Check(a) => holdfast::companion::cli::check(a),
         Command::Simulate(a) => holdfast::simulate::run(a),
         Command::Lqr(a) => holdfast::simulate::lqr(a),
         #[cfg(feature = "sim")]

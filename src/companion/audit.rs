@@ -286,7 +286,10 @@ mod tests {
         assert!(!a.done());
         a.poll(WallTime(3.3), Address::AUTOPILOT, &mut out);
         assert!(a.done(), "given up after three");
-        assert_eq!(a.refusal(), Some("the autopilot's GCS sysid is unknown (SYSID_MYGCS)"));
+        assert_eq!(
+            a.refusal(),
+            Some("the autopilot's GCS sysid is unknown (SYSID_MYGCS)")
+        );
     }
 
     #[test]
@@ -304,12 +307,20 @@ mod tests {
             pairs.retain(|(n, _)| *n != name);
             pairs.push((name, v));
             let a = answered(&pairs);
-            assert!(a.refusal().is_some_and(|r| r.contains(why)), "{name}={v}: {:?}", a.refusal());
+            assert!(
+                a.refusal().is_some_and(|r| r.contains(why)),
+                "{name}={v}: {:?}",
+                a.refusal()
+            );
         }
         let mut pairs = GOOD.to_vec();
         pairs.push(("FS_THR_ENABLE", 0.0));
         let a = answered(&pairs);
-        let l = a.lines().into_iter().find(|l| l.name == "FS_THR_ENABLE").unwrap();
+        let l = a
+            .lines()
+            .into_iter()
+            .find(|l| l.name == "FS_THR_ENABLE")
+            .unwrap();
         assert!(matches!(l.verdict, Verdict::Warn(_)));
         assert!(l.to_string().contains("warn"), "{l}");
         // ArduPilot 4.7's name instead of SYSID_MYGCS.

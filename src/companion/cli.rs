@@ -95,6 +95,47 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
     })
 }
 
+/// `holdfast check`: the same configuration flags as `run`.
+#[derive(Debug, clap::Args)]
+pub struct CheckArgs {
+    #[command(flatten)]
+    pub run: RunArgs,
+    /// Give up after this many seconds without an autopilot.
+    #[arg(long, default_value_t = 15.0)]
+    pub timeout: f64,
+}
+
+/// Connect, read the autopilot's safety parameters, print one line per parameter (value, ok /
+/// warn / refuse, why) and fail when holdfast would refuse to hold.
+pub fn check(args: CheckArgs) -> anyhow::Result<()> {
+    let cfg = args.run.config()?;
+    if !(args.timeout.is_finite() && args.timeout > 0.0) {
+        anyhow::bail!("--timeout must be a positive number of seconds");
+    }
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()?;
+    let address = cfg.link.address.clone();
+    let lines = rt.block_on(super::shell::check(
+        cfg,
+        std::time::Duration::from_secs_f64(args.timeout),
+    ))?;
+    println!("autopilot on {address}:");
+    let mut refused = Vec::new();
+    for l in &lines {
+        println!("  {l}");
+        if let super::audit::Verdict::Refuse(why) = l.verdict {
+            refused.push(why);
+        }
+    }
+    if refused.is_empty() {
+        println!("ready: holdfast would hold on this autopilot");
+        Ok(())
+    } else {
+        anyhow::bail!("holdfast would refuse to hold: {}", refused.join("; "))
+    }
+}
+
 /// Ctrl-C or SIGTERM.
 async fn shutdown_signal() {
     #[cfg(unix)]

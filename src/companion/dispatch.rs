@@ -164,7 +164,11 @@ impl Companion {
                 cfg.link.timeout_s,
             ),
             health: Health::default(),
-            audit: Audit::new(cfg.link.sysid, cfg.rc.steering_channel, cfg.rc.throttle_channel),
+            audit: Audit::new(
+                cfg.link.sysid,
+                cfg.rc.steering_channel,
+                cfg.rc.throttle_channel,
+            ),
             gcs_heard: None,
             streams: Streams::default(),
             sticks: StickWatch::new(

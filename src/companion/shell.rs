@@ -194,6 +194,41 @@ pub async fn run(
     }
 }
 
+/// `holdfast check`: connect, read the autopilot parameters of the pre-flight audit (waiting
+/// at most `timeout`), and return its lines; nothing is driven.
+pub async fn check(
+    cfg: CompanionConfig,
+    timeout: Duration,
+) -> anyhow::Result<Vec<super::audit::Line>> {
+    use anyhow::Context as _;
+    let address = cfg.link.address.clone();
+    let mut s = Shell {
+        c: Companion::new(cfg)?,
+        epoch: Instant::now(),
+        status: None,
+    };
+    let deadline = Instant::now() + timeout;
+    let mut link = tokio::time::timeout_at(deadline, Link::open(&address, s.c.address()))
+        .await
+        .with_context(|| format!("no connection to {address} within {timeout:?}"))??;
+    s.c.heartbeat();
+    let mut tick = tokio::time::interval(TICK);
+    while !s.c.audit().done() {
+        s.flush(&link).await?;
+        tokio::select! {
+            m = link.recv() => match m {
+                Some((h, m)) => { let now = s.now(); s.c.on_message(now, &h, &m) }
+                None => anyhow::bail!("link to {address} closed"),
+            },
+            _ = tick.tick() => { let now = s.now(); s.c.on_tick(now) }
+            _ = tokio::time::sleep_until(deadline) => {
+                anyhow::bail!("no autopilot answered on {address} within {timeout:?}")
+            }
+        }
+    }
+    Ok(s.c.audit().lines())
+}
+
 /// A companion running on the current tokio runtime.
 pub struct CompanionHandle {
     stop: Option<oneshot::Sender<()>>,

@@ -194,14 +194,14 @@ impl Audit {
                     Verdict::Refuse("FRAME_CLASS is not a boat (2)")
                 }
                 ("FRAME_CLASS", None) => Verdict::Refuse("FRAME_CLASS not reported"),
-                ("RC_OVERRIDE_TIME", Some(v)) if v == 0.0 => {
+                ("RC_OVERRIDE_TIME", Some(0.0)) => {
                     Verdict::Refuse("RC_OVERRIDE_TIME 0 disables RC overrides")
                 }
                 ("RC_OVERRIDE_TIME", Some(v)) if v < 0.0 => {
                     Verdict::Refuse("RC_OVERRIDE_TIME -1: overrides never lapse after a crash")
                 }
                 ("RC_OVERRIDE_TIME", None) => Verdict::Refuse("RC_OVERRIDE_TIME not reported"),
-                ("FS_THR_ENABLE", Some(v)) if v == 0.0 => Verdict::Warn(
+                ("FS_THR_ENABLE", Some(0.0)) => Verdict::Warn(
                     "radio failsafe off: without a receiver nothing stops the boat if holdfast dies"
                         .into(),
                 ),

@@ -13,6 +13,8 @@ use holdfast_mav::dialect::MavModeFlag;
 use holdfast_mav::RoverMode;
 
 use crate::autopilot_params::AutopilotParams;
+use crate::failsafe::Failsafe;
+use crate::radio::{Radio, TRIM_PWM};
 pub use crate::autopilot_params::{implemented, implemented_mode};
 use crate::sensors::Measurement;
 
@@ -71,12 +73,6 @@ impl Nav {
     }
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-struct Override {
-    pwm: u16,
-    t: f64,
-}
-
 /// Loiter controller state.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct LoiterState {
@@ -101,14 +97,17 @@ pub struct Autopilot {
     pub params: AutopilotParams,
     mode: RoverMode,
     armed: bool,
-    overrides: [Option<Override>; 8],
+    /// RC receiver and channels (crate::radio).
+    pub(crate) radio: Radio,
+    /// Radio, GCS and EKF failsafes (crate::failsafe).
+    pub failsafe: Failsafe,
     loiter: LoiterState,
     outputs: Outputs,
     trim: u16,
 }
 
-/// The RC input seen by the autopilot with no receiver: every channel at trim.
-const NO_RECEIVER_PWM: u16 = 1500;
+/// Trim of every output, and the pilot input of a channel that never had any.
+const NO_RECEIVER_PWM: u16 = TRIM_PWM;
 
 impl Autopilot {
     pub fn new(params: AutopilotParams) -> Self {
@@ -117,7 +116,8 @@ impl Autopilot {
             params,
             mode,
             armed: false,
-            overrides: [None; 8],
+            radio: Radio::default(),
+            failsafe: Failsafe::default(),
             loiter: LoiterState::default(),
             outputs: Outputs {
                 steering: NO_RECEIVER_PWM,
@@ -190,17 +190,25 @@ impl Autopilot {
     }
 
     /// RC_CHANNELS_OVERRIDE channels 1-8 from `sysid` at time `t`: 65535 leaves a channel
-    /// alone, 0 releases it, anything else overrides it. Ignored unless from SYSID_MYGCS.
+    /// alone, 0 releases it, anything else overrides it. Ignored unless from SYSID_MYGCS;
+    /// an accepted one counts as GCS traffic (`handle_rc_channels_override`).
     pub fn rc_override(&mut self, sysid: u8, chans: [u16; 8], t: f64) {
         if sysid != self.params.sysid_mygcs {
             return;
         }
-        for (slot, &v) in self.overrides.iter_mut().zip(chans.iter()) {
-            match v {
-                u16::MAX => {}
-                0 => *slot = None,
-                pwm => *slot = Some(Override { pwm, t }),
+        for (ch, &v) in chans.iter().enumerate() {
+            if v != u16::MAX {
+                self.radio.set_override(ch, v, t);
             }
+        }
+        self.failsafe.gcs_seen(t);
+    }
+
+    /// A HEARTBEAT from `sysid`: from SYSID_MYGCS it refreshes `sysid_mygcs_seen`
+    /// (`GCS_MAVLINK::handle_heartbeat`).
+    pub fn heartbeat_from(&mut self, sysid: u8, t: f64) {
+        if sysid == self.params.sysid_mygcs {
+            self.failsafe.gcs_seen(t);
         }
     }
 
@@ -210,44 +218,55 @@ impl Autopilot {
         if sysid != self.params.sysid_mygcs || target != self.params.sysid {
             return;
         }
-        let map = |v: i16| -> Option<Override> {
+        // INT16_MAX sets a 0 override, i.e. releases (`GCS_MAVLINK::manual_override`).
+        let map = |v: i16| -> u16 {
             if v == i16::MAX {
-                None
+                0
             } else {
                 let v = (v as f64).clamp(-1000.0, 1000.0);
-                Some(Override {
-                    pwm: (1100.0 + 800.0 * (v + 1000.0) / 2000.0).round() as u16,
-                    t,
-                })
+                (1100.0 + 800.0 * (v + 1000.0) / 2000.0).round() as u16
             }
         };
-        self.overrides[0] = map(y);
-        self.overrides[2] = map(z);
+        self.radio.set_override(0, map(y), t);
+        self.radio.set_override(2, map(z), t);
+        // "a manual control message is considered to be a 'heartbeat'" (Rover).
+        self.failsafe.gcs_seen(t);
     }
 
-    /// The pilot input of channel `ch` (0-based) at time `t`, applying the override lapse.
+    /// RC input channel `ch` (0-based) at time `t` (`radio_in`): its live override, else the
+    /// receiver, else what it last held (0 if it never had input) - see crate::radio.
     pub fn rc_input(&self, ch: usize, t: f64) -> u16 {
-        let timeout = self.params.rc_override_time;
-        match self.overrides.get(ch).copied().flatten() {
-            Some(o) if timeout != 0.0 && (timeout < 0.0 || t - o.t <= timeout) => o.pwm,
-            _ => NO_RECEIVER_PWM,
-        }
+        self.radio.peek(ch, t, &self.params)
     }
 
     /// Whether channel `ch` currently has a live override.
     pub fn has_override(&self, ch: usize, t: f64) -> bool {
-        let timeout = self.params.rc_override_time;
-        matches!(self.overrides.get(ch).copied().flatten(),
-            Some(o) if timeout != 0.0 && (timeout < 0.0 || t - o.t <= timeout))
+        self.radio.has_override(ch, t, self.params.rc_override_time)
+    }
+
+    /// RC_CHANNELS.chancount: the receiver's channels, 0 without a receiver.
+    pub fn rc_chancount(&self) -> u8 {
+        Radio::chancount(&self.params)
+    }
+
+    /// The pilot's input for MANUAL: a channel that never had input is centred
+    /// (ArduPilot's `control_in` stays 0 until `RC_Channel::update` runs).
+    fn pilot_pwm(&self, ch: usize, t: f64) -> u16 {
+        match self.rc_input(ch, t) {
+            0 => NO_RECEIVER_PWM,
+            pwm => pwm.clamp(1100, 1900),
+        }
     }
 
     /// Run the current mode for one step of `dt` at time `t`; returns the new outputs.
     pub fn update(&mut self, t: f64, dt: f64, nav: &Nav) -> Outputs {
+        // Rover's read_radio and failsafe checks; the estimate is "bad" without a position.
+        crate::failsafe::run(self, t, nav, !nav.position_ok);
         let trim = self.trim;
         let out = match self.mode {
             RoverMode::Manual => Outputs {
-                steering: self.rc_input(0, t).clamp(1100, 1900),
-                throttle: self.rc_input(2, t).clamp(1100, 1900),
+                steering: self.pilot_pwm(0, t),
+                throttle: self.pilot_pwm(2, t),
             },
             RoverMode::Loiter | RoverMode::Guided => {
                 if nav.position_ok {

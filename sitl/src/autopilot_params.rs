@@ -61,6 +61,32 @@ pub struct AutopilotParams {
     pub atc_str_rat_ff: f64,
     pub atc_str_rat_p: f64,
     pub atc_str_rat_i: f64,
+    // Failsafes and the RC receiver (crate::failsafe, crate::radio).
+    /// The boat has an RC receiver whose sticks are centred (not an ArduPilot parameter).
+    pub rc_receiver: bool,
+    /// `SIM_RC_FAIL` 0 none, 1 no pulses, 2 all channels neutral except throttle 950 us.
+    pub sim_rc_fail: u8,
+    /// `RC_FS_TIMEOUT` seconds without valid RC input before the radio failsafe (s).
+    pub rc_fs_timeout: f64,
+    /// `FS_ACTION` 0 nothing, 1 RTL, 2 HOLD, 3 SmartRTL or RTL, 4 SmartRTL or HOLD,
+    /// 5 terminate (disarm), 6 LOITER or HOLD (RTL / SmartRTL: HOLD here).
+    pub fs_action: u8,
+    /// `FS_TIMEOUT` seconds a failsafe condition must last before the action (s).
+    pub fs_timeout: f64,
+    /// `FS_THR_ENABLE` radio (throttle) failsafe: 0 off, 1 on, 2 on (continue AUTO).
+    pub fs_thr_enable: u8,
+    /// `FS_THR_VALUE` throttle PWM below which the radio failsafe triggers (us).
+    pub fs_thr_value: u16,
+    /// `FS_GCS_ENABLE` GCS failsafe: 0 off, 1 on, 2 on (continue AUTO).
+    pub fs_gcs_enable: u8,
+    /// `FS_GCS_TIMEOUT` seconds without the GCS before the GCS failsafe (s).
+    pub fs_gcs_timeout: f64,
+    /// `FS_EKF_ACTION` 0 disabled, 1 HOLD, 2 report only.
+    pub fs_ekf_action: u8,
+    /// `FS_EKF_THRESH` EKF variance threshold; 0 disables the EKF check.
+    pub fs_ekf_thresh: f64,
+    /// `FS_OPTIONS` bit 0: failsafe enabled in HOLD.
+    pub fs_options: u32,
 }
 
 impl Default for AutopilotParams {
@@ -85,6 +111,19 @@ impl Default for AutopilotParams {
             atc_str_rat_ff: 3.0,
             atc_str_rat_p: 1.0,
             atc_str_rat_i: 0.3,
+            // Rover/Parameters.cpp and RC_Channels_VarInfo.h defaults.
+            rc_receiver: true,
+            sim_rc_fail: 0,
+            rc_fs_timeout: 1.0,
+            fs_action: 2,
+            fs_timeout: 1.5,
+            fs_thr_enable: 1,
+            fs_thr_value: 910,
+            fs_gcs_enable: 0,
+            fs_gcs_timeout: 5.0,
+            fs_ekf_action: 1,
+            fs_ekf_thresh: 0.8,
+            fs_options: 0,
         }
     }
 }
@@ -125,6 +164,7 @@ impl AutopilotParams {
             non_negative(&k(n), v)?;
         }
         positive(&k("atc_str_rat_max"), self.atc_str_rat_max)?;
+        crate::failsafe::validate(self, section)?;
         Ok(())
     }
 }

@@ -3,6 +3,8 @@
 //! - [`physics`]: the truth model (pure, steppable without clock or socket).
 //! - [`autopilot`]: modes, arming, pilot input, boat LOITER (pure state machine), with its
 //!   settings in [`autopilot_params`] and its inputs in [`sensors`].
+//! - [`radio`] and [`failsafe`]: the RC receiver and channels, and Rover's radio, GCS and EKF
+//!   failsafes, run by the autopilot each step.
 //! - [`params`]: the parameter table (ArduPilot names, ranges and units) over [`params::Settings`].
 //! - [`vehicle`]: the MAVLink behaviour (commands, parameters, telemetry streams), pure.
 //! - [`links`] and [`runtime`]: TCP/UDP servers, routing, fault injection and the clock;
@@ -28,9 +30,11 @@
 pub mod autopilot;
 pub mod autopilot_params;
 pub mod config;
+pub mod failsafe;
 pub mod links;
 pub mod params;
 pub mod physics;
+pub mod radio;
 pub mod rng;
 pub mod runtime;
 pub mod sensors;

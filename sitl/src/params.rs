@@ -19,7 +19,7 @@
 //! paper's kayak. FRAME_CLASS and SYSID_THISMAV are read-only here.
 
 use holdfast_mav::dialect::MavParamType::{
-    self, MAV_PARAM_TYPE_INT16 as INT16, MAV_PARAM_TYPE_INT8 as INT8,
+    self, MAV_PARAM_TYPE_INT16 as INT16, MAV_PARAM_TYPE_INT32 as INT32, MAV_PARAM_TYPE_INT8 as INT8,
     MAV_PARAM_TYPE_REAL32 as REAL32,
 };
 use holdfast_mav::param::{ParamDef, ParamError, ParamTable};
@@ -413,6 +413,118 @@ pub static TABLE: ParamTable<Settings> = ParamTable(&[
         |s| s.faults.udp_latency_ms,
         |s, v| s.faults.udp_latency_ms = v
     ),
+    // Failsafes (crate::failsafe): Rover/Parameters.cpp, RC_Channels_VarInfo.h (RC_FS_TIMEOUT),
+    // libraries/SITL/SITL.cpp (SIM_RC_FAIL).
+    p!(
+        "FS_ACTION",
+        INT8,
+        0.0,
+        6.0,
+        "",
+        "0 nothing, 1 RTL, 2 HOLD, 3 SmartRTL/RTL, 4 SmartRTL/HOLD, 5 terminate, 6 LOITER/HOLD",
+        |s| s.autopilot.fs_action as f64,
+        |s, v| s.autopilot.fs_action = v as u8
+    ),
+    p!(
+        "FS_TIMEOUT",
+        REAL32,
+        1.0,
+        100.0,
+        "s",
+        "how long a failsafe condition lasts before the action",
+        |s| s.autopilot.fs_timeout,
+        |s, v| s.autopilot.fs_timeout = v
+    ),
+    p!(
+        "FS_THR_ENABLE",
+        INT8,
+        0.0,
+        2.0,
+        "",
+        "radio failsafe: 0 off, 1 on, 2 on, continue in AUTO",
+        |s| s.autopilot.fs_thr_enable as f64,
+        |s, v| s.autopilot.fs_thr_enable = v as u8
+    ),
+    p!(
+        "FS_THR_VALUE",
+        INT16,
+        910.0,
+        1100.0,
+        "PWM",
+        "throttle PWM below which the radio failsafe triggers",
+        |s| s.autopilot.fs_thr_value as f64,
+        |s, v| s.autopilot.fs_thr_value = v as u16
+    ),
+    p!(
+        "FS_GCS_ENABLE",
+        INT8,
+        0.0,
+        2.0,
+        "",
+        "GCS failsafe: 0 off, 1 on, 2 on, continue in AUTO",
+        |s| s.autopilot.fs_gcs_enable as f64,
+        |s, v| s.autopilot.fs_gcs_enable = v as u8
+    ),
+    p!(
+        "FS_GCS_TIMEOUT",
+        REAL32,
+        2.0,
+        120.0,
+        "s",
+        "time without the GCS before the GCS failsafe",
+        |s| s.autopilot.fs_gcs_timeout,
+        |s, v| s.autopilot.fs_gcs_timeout = v
+    ),
+    p!(
+        "FS_EKF_ACTION",
+        INT8,
+        0.0,
+        2.0,
+        "",
+        "EKF failsafe: 0 disabled, 1 HOLD, 2 report only",
+        |s| s.autopilot.fs_ekf_action as f64,
+        |s, v| s.autopilot.fs_ekf_action = v as u8
+    ),
+    p!(
+        "FS_EKF_THRESH",
+        REAL32,
+        0.0,
+        1.0,
+        "",
+        "EKF variance threshold (0.6 strict, 0.8 default, 1.0 relaxed); 0 disables",
+        |s| s.autopilot.fs_ekf_thresh,
+        |s, v| s.autopilot.fs_ekf_thresh = v
+    ),
+    p!(
+        "FS_OPTIONS",
+        INT32,
+        0.0,
+        1.0,
+        "",
+        "bit 0: failsafe enabled in HOLD",
+        |s| s.autopilot.fs_options as f64,
+        |s, v| s.autopilot.fs_options = v as u32
+    ),
+    p!(
+        "RC_FS_TIMEOUT",
+        REAL32,
+        0.1,
+        10.0,
+        "s",
+        "time without valid RC input before the radio failsafe",
+        |s| s.autopilot.rc_fs_timeout,
+        |s, v| s.autopilot.rc_fs_timeout = v
+    ),
+    p!(
+        "SIM_RC_FAIL",
+        INT8,
+        0.0,
+        2.0,
+        "",
+        "0 none, 1 no RC pulses, 2 all channels neutral except throttle 950 us",
+        |s| s.autopilot.sim_rc_fail as f64,
+        |s, v| s.autopilot.sim_rc_fail = v as u8
+    ),
 ]);
 
 /// The MAVLink type of parameter `i`.
@@ -459,7 +571,7 @@ mod tests {
     #[test]
     fn table_is_well_formed_and_defaults_are_in_range() {
         TABLE.check_table().unwrap();
-        assert_eq!(TABLE.len(), 33);
+        assert_eq!(TABLE.len(), 44);
         let s = settings();
         for p in TABLE.defs() {
             let v = (p.get)(&s);

@@ -168,7 +168,10 @@ pub fn heartbeat(a: &Autopilot) -> MavMessage {
         mavtype: MavType::MAV_TYPE_SURFACE_BOAT,
         autopilot: MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA,
         base_mode: base,
-        system_status: if a.mode() == RoverMode::Hold {
+        // CRITICAL while a failsafe is triggered (crate::failsafe, `vehicle_system_status`).
+        system_status: if a.failsafe.critical() {
+            MavState::MAV_STATE_CRITICAL
+        } else if a.mode() == RoverMode::Hold {
             MavState::MAV_STATE_STANDBY
         } else {
             MavState::MAV_STATE_ACTIVE
@@ -283,7 +286,7 @@ pub fn build(s: Stream, snap: &Snapshot) -> MavMessage {
                 chan6_raw: c(5),
                 chan7_raw: c(6),
                 chan8_raw: c(7),
-                chancount: 8,
+                chancount: a.rc_chancount(),
                 rssi: 0,
                 ..Default::default()
             })

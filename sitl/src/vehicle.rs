@@ -147,6 +147,15 @@ impl Vehicle {
         let o = self.autopilot.update(t, dt, &self.nav);
         self.physics.set_pwm(o.steering as f64, o.throttle as f64);
         self.physics.step();
+        // Failsafe STATUSTEXTs (crate::failsafe) go to every link, like gcs().send_text.
+        for (severity, text) in self.autopilot.failsafe.take_texts() {
+            for m in msg::statustext(severity, &text, 0) {
+                out.push(Outgoing {
+                    dest: Dest::All,
+                    msg: m,
+                });
+            }
+        }
         if self.peers.is_empty() {
             return;
         }
@@ -245,6 +254,7 @@ impl Vehicle {
                 let ch = msg::override_channels(r);
                 self.autopilot.rc_override(sender.system, ch, t);
             }
+            MavMessage::HEARTBEAT(_) => self.autopilot.heartbeat_from(sender.system, t),
             MavMessage::MANUAL_CONTROL(m) => {
                 self.autopilot
                     .manual_control(sender.system, m.target, m.y, m.z, t);

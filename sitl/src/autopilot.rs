@@ -13,9 +13,9 @@ use holdfast_mav::dialect::MavModeFlag;
 use holdfast_mav::RoverMode;
 
 use crate::autopilot_params::AutopilotParams;
+pub use crate::autopilot_params::{implemented, implemented_mode};
 use crate::failsafe::Failsafe;
 use crate::radio::{Radio, TRIM_PWM};
-pub use crate::autopilot_params::{implemented, implemented_mode};
 use crate::sensors::Measurement;
 
 /// Why a mode change was refused, mapped to a MAV_RESULT by the MAVLink face.

@@ -13,8 +13,8 @@
 //!   (`GCS_MAVLINK::handle_rc_channels_override`) and an accepted MANUAL_CONTROL
 //!   (`GCS_MAVLINK_Rover::handle_manual_control`).
 //! - `Rover::failsafe_trigger` (Rover/failsafe.cpp): the event bits, the FS_TIMEOUT delay from
-//!   the first bit, no action in RTL nor in HOLD (unless FS_OPTIONS bit 0), "<type> Failsafe"
-//!   (WARNING), `RC_Channels::clear_overrides`, then FS_ACTION; "<type> Failsafe Cleared"
+//!   the first bit, no action in RTL nor in HOLD (unless FS_OPTIONS bit 0), "`<type>` Failsafe"
+//!   (WARNING), `RC_Channels::clear_overrides`, then FS_ACTION; "`<type>` Failsafe Cleared"
 //!   (INFO) when the last bit clears. No armed check: a disarmed boat takes the action too.
 //!   Recovery does not restore the previous mode.
 //! - `Rover::ekf_check` (Rover/ekf_check.cpp, 10 Hz): armed only, FS_EKF_THRESH > 0, after the

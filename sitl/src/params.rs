@@ -19,8 +19,8 @@
 //! paper's kayak. FRAME_CLASS and SYSID_THISMAV are read-only here.
 
 use holdfast_mav::dialect::MavParamType::{
-    self, MAV_PARAM_TYPE_INT16 as INT16, MAV_PARAM_TYPE_INT32 as INT32, MAV_PARAM_TYPE_INT8 as INT8,
-    MAV_PARAM_TYPE_REAL32 as REAL32,
+    self, MAV_PARAM_TYPE_INT16 as INT16, MAV_PARAM_TYPE_INT32 as INT32,
+    MAV_PARAM_TYPE_INT8 as INT8, MAV_PARAM_TYPE_REAL32 as REAL32,
 };
 use holdfast_mav::param::{ParamDef, ParamError, ParamTable};
 

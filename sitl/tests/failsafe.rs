@@ -69,7 +69,7 @@ impl Sim {
     fn send_from(&mut self, from: Address, m: MavMessage) {
         let h = MavHeader {
             system_id: from.system.into(),
-            component_id: from.component.into(),
+            component_id: from.component,
             sequence: 0,
         };
         let mut out = Vec::new();
@@ -200,7 +200,11 @@ fn default_boat_with_centred_sticks_never_failsafes() {
     assert!(s.texts.is_empty(), "{:?}", s.texts);
     assert_eq!(s.current_mode(), RoverMode::Manual);
     assert_eq!(s.next_status(), MavState::MAV_STATE_ACTIVE);
-    assert_eq!(s.throttle_pwm(), 1500.0, "the override lapsed to the sticks");
+    assert_eq!(
+        s.throttle_pwm(),
+        1500.0,
+        "the override lapsed to the sticks"
+    );
     let rc = s.next_rc();
     assert_eq!((rc.chancount, rc.chan3_raw), (8, 1500));
 }
@@ -211,14 +215,18 @@ fn radio_failsafe_no_pulses_holds_and_clears_without_restoring_the_mode() {
     s.run_until(5.0);
     s.set("SIM_RC_FAIL", 1.0);
     let t0 = s.t();
-    let t = s.until_text("Radio Failsafe", 10.0).expect("radio failsafe");
+    let t = s
+        .until_text("Radio Failsafe", 10.0)
+        .expect("radio failsafe");
     // RC_FS_TIMEOUT (1 s) without valid input, then FS_TIMEOUT (1.5 s).
     assert!(near(t - t0, 2.5, 0.05), "{:.3}", t - t0);
     assert_eq!(s.current_mode(), RoverMode::Hold, "FS_ACTION 2");
     assert_eq!(s.next_status(), MavState::MAV_STATE_CRITICAL);
     s.set("SIM_RC_FAIL", 0.0);
     let t1 = s.t();
-    let tc = s.until_text("Radio Failsafe Cleared", t1 + 1.0).expect("cleared");
+    let tc = s
+        .until_text("Radio Failsafe Cleared", t1 + 1.0)
+        .expect("cleared");
     assert!(tc - t1 < 0.05);
     assert_eq!(s.current_mode(), RoverMode::Hold, "no return to MANUAL");
     assert_eq!(s.next_status(), MavState::MAV_STATE_STANDBY);
@@ -237,7 +245,9 @@ fn an_active_override_is_valid_rc_input() {
     // Stop overriding: the failsafe follows.
     s.driving = None;
     let t0 = s.t();
-    let t = s.until_text("Radio Failsafe", 30.0).expect("radio failsafe");
+    let t = s
+        .until_text("Radio Failsafe", 30.0)
+        .expect("radio failsafe");
     assert!(near(t - t0, 2.5, 0.15), "{:.3}", t - t0);
     assert_eq!(s.throttle_pwm(), 1500.0, "HOLD, overrides cleared");
 }
@@ -253,7 +263,11 @@ fn sim_rc_fail_neutral_is_throttle_950_and_trips_only_a_higher_fs_thr_value() {
     let t0 = s.t();
     let t = s.until_text("Radio Failsafe", 20.0).expect("low throttle");
     assert!(near(t - t0, 1.5, 0.05), "{:.3}", t - t0);
-    assert_eq!(s.current_mode(), RoverMode::Hold, "disarmed, but Rover acts anyway");
+    assert_eq!(
+        s.current_mode(),
+        RoverMode::Hold,
+        "disarmed, but Rover acts anyway"
+    );
 }
 
 #[test]
@@ -263,9 +277,14 @@ fn failsafe_in_hold_needs_fs_options_bit_0() {
     s.set("SIM_RC_FAIL", 1.0);
     s.run_until(10.0);
     assert!(s.texts.is_empty(), "{:?}", s.texts);
-    assert_eq!(s.next_status(), MavState::MAV_STATE_STANDBY, "not triggered");
+    assert_eq!(
+        s.next_status(),
+        MavState::MAV_STATE_STANDBY,
+        "not triggered"
+    );
     s.set("FS_OPTIONS", 1.0);
-    s.until_text("Radio Failsafe", 12.0).expect("active in HOLD");
+    s.until_text("Radio Failsafe", 12.0)
+        .expect("active in HOLD");
     assert_eq!(s.next_status(), MavState::MAV_STATE_CRITICAL);
 }
 
@@ -294,7 +313,9 @@ fn gcs_failsafe_after_fs_gcs_timeout_then_cleared_by_a_heartbeat() {
         msg::gcs_heartbeat(),
     );
     let t1 = s.t();
-    let tc = s.until_text("GCS Failsafe Cleared", t1 + 1.0).expect("cleared");
+    let tc = s
+        .until_text("GCS Failsafe Cleared", t1 + 1.0)
+        .expect("cleared");
     assert!(tc - t1 <= 0.11);
     assert_eq!(s.current_mode(), RoverMode::Hold);
     assert_eq!(s.next_status(), MavState::MAV_STATE_STANDBY);
@@ -422,7 +443,8 @@ fn no_receiver_with_fs_thr_enable_the_radio_failsafe_stops_the_boat() {
     assert_eq!(s.current_mode(), RoverMode::Hold);
     // An override is valid input: cleared. Then arm and drive in MANUAL.
     s.driving = Some(1800);
-    s.until_text("Radio Failsafe Cleared", 4.0).expect("cleared");
+    s.until_text("Radio Failsafe Cleared", 4.0)
+        .expect("cleared");
     s.arm();
     s.mode(RoverMode::Manual);
     s.run_until(10.0);
@@ -433,7 +455,9 @@ fn no_receiver_with_fs_thr_enable_the_radio_failsafe_stops_the_boat() {
     s.run_until(t_last + 2.0);
     assert_eq!(s.throttle_pwm(), 1800.0);
     // ...until RC_FS_TIMEOUT (1 s) + FS_TIMEOUT (1.5 s): HOLD, throttle at trim.
-    let t = s.until_text("Radio Failsafe", t_last + 5.0).expect("failsafe");
+    let t = s
+        .until_text("Radio Failsafe", t_last + 5.0)
+        .expect("failsafe");
     assert!(near(t - t_last, 2.5, 0.05), "{:.3}", t - t_last);
     assert_eq!(s.current_mode(), RoverMode::Hold);
     s.step();

@@ -163,9 +163,18 @@ impl Audit {
         enabled.then(|| self.value("FS_GCS_TIMEOUT").unwrap_or(5.0))
     }
 
+    /// The parameters holding cannot do without have been answered (or given up on): the
+    /// rest only inform, and holdfast need not wait for them.
+    pub fn essentials_read(&self) -> bool {
+        self.done
+            || (self.value("FRAME_CLASS").is_some()
+                && self.value("RC_OVERRIDE_TIME").is_some()
+                && (self.value("SYSID_MYGCS").is_some() || self.value("MAV_GCS_SYSID").is_some()))
+    }
+
     /// Why holding is refused, if it is: the first refusing line.
     pub fn refusal(&self) -> Option<&'static str> {
-        if !self.done {
+        if !self.essentials_read() {
             return Some("autopilot parameters not read yet");
         }
         self.lines().into_iter().find_map(|l| match l.verdict {
@@ -184,6 +193,7 @@ impl Audit {
                 ("SYSID_MYGCS" | "MAV_GCS_SYSID", None) if gcs_id.is_some() => {
                     Verdict::Ok("(the other name is used)".into())
                 }
+                (_, None) if !self.done => Verdict::Warn("not read yet".into()),
                 ("SYSID_MYGCS" | "MAV_GCS_SYSID", None) => {
                     Verdict::Refuse("the autopilot's GCS sysid is unknown (SYSID_MYGCS)")
                 }

@@ -154,6 +154,16 @@ pub struct LinkConfig {
     pub udp_latency_ms: f64,
     /// Default interval of every telemetry stream (Hz), like ArduPilot's SRx_ defaults.
     pub default_stream_hz: f64,
+    /// All peers on one MAVLink channel (as behind mavlink-router on one serial port): stream
+    /// rates are the channel's, so one peer's REQUEST_DATA_STREAM changes what all get.
+    pub shared_channel: bool,
+    /// Routing table size (MAVLink_routing.cpp MAVLINK_MAX_ROUTES); the least recently heard
+    /// route is evicted when full.
+    pub max_routes: usize,
+    /// UDP peers served at once; a new source address evicts the longest idle one.
+    pub udp_max_peers: usize,
+    /// A UDP peer silent this long (s, wall time) is dropped; 0 = never.
+    pub udp_peer_timeout_s: f64,
 }
 
 impl Default for LinkConfig {
@@ -166,6 +176,10 @@ impl Default for LinkConfig {
             udp_loss: 0.0,
             udp_latency_ms: 0.0,
             default_stream_hz: 1.0,
+            shared_channel: false,
+            max_routes: 20,
+            udp_max_peers: 16,
+            udp_peer_timeout_s: 10.0,
         }
     }
 }
@@ -262,6 +276,13 @@ impl SitlConfig {
         non_negative("links.tcp_latency_ms", l.tcp_latency_ms)?;
         non_negative("links.udp_latency_ms", l.udp_latency_ms)?;
         positive("links.default_stream_hz", l.default_stream_hz)?;
+        if l.max_routes == 0 {
+            return Err(ConfigError::invalid("links.max_routes", "must be >= 1"));
+        }
+        if l.udp_max_peers == 0 {
+            return Err(ConfigError::invalid("links.udp_max_peers", "must be >= 1"));
+        }
+        non_negative("links.udp_peer_timeout_s", l.udp_peer_timeout_s)?;
         Ok(())
     }
 }

@@ -5,6 +5,8 @@
 //!   settings in [`autopilot_params`] and its inputs in [`sensors`].
 //! - [`params`]: the parameter table (ArduPilot names, ranges and units) over [`params::Settings`].
 //! - [`vehicle`]: the MAVLink behaviour (commands, parameters, telemetry streams), pure.
+//! - [`channels`] (stream rates per channel), [`mission`] (missions, fence, rally) and
+//!   [`version`] (AUTOPILOT_VERSION, TIMESYNC): what a ground station asks at connect.
 //! - [`links`] and [`runtime`]: TCP/UDP servers, routing, fault injection and the clock;
 //!   [`Sitl::spawn`] runs it all on the caller's tokio runtime.
 //!
@@ -27,8 +29,10 @@
 
 pub mod autopilot;
 pub mod autopilot_params;
+pub mod channels;
 pub mod config;
 pub mod links;
+pub mod mission;
 pub mod params;
 pub mod physics;
 pub mod rng;
@@ -36,7 +40,8 @@ pub mod runtime;
 pub mod sensors;
 pub mod telemetry;
 pub mod vehicle;
+pub mod version;
 
 pub use config::SitlConfig;
-pub use runtime::{Sitl, SitlError, SitlHandle};
+pub use runtime::{LinkStats, Sitl, SitlError, SitlHandle};
 pub use vehicle::Vehicle;

@@ -9,10 +9,11 @@
 //! peer has a writer task fed with [`Packet`]s (delivered at their due time, so latency can
 //! be injected).
 
-use std::collections::{BTreeMap, BTreeSet, HashMap};
+use std::collections::{BTreeSet, HashMap};
 use std::net::SocketAddr;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
+use std::time::Duration;
 
 use holdfast_mav::frames::{self, Datagrams, StreamSink, UdpSink};
 pub use holdfast_mav::frames::{Frame, Packet};
@@ -21,6 +22,7 @@ use mavlink::{AsyncMavlinkReader, MavHeader};
 use tokio::net::{TcpListener, UdpSocket};
 use tokio::sync::mpsc;
 use tokio::task::JoinSet;
+use tokio::time::Instant;
 
 /// Identifies one remote endpoint (a TCP client or a UDP peer address).
 pub type PeerId = u64;
@@ -102,8 +104,28 @@ pub async fn tcp_server(listener: TcpListener, events: mpsc::Sender<Event>, ids:
     }
 }
 
-/// Serve UDP: every new source address becomes a peer that gets replies and telemetry.
-pub async fn udp_server(socket: UdpSocket, events: mpsc::Sender<Event>, ids: Arc<AtomicU64>) {
+/// Bounds of the UDP peer list.
+#[derive(Debug, Clone, Copy)]
+pub struct UdpLimits {
+    /// Peers served at once; a new source address evicts the longest idle one.
+    pub max_peers: usize,
+    /// A peer silent this long is dropped (`None` = never).
+    pub idle_timeout: Option<Duration>,
+}
+
+struct UdpPeer {
+    id: PeerId,
+    last_heard: Instant,
+}
+
+/// Serve UDP: every new source address becomes a peer that gets replies and telemetry, until
+/// it has been silent for `limits.idle_timeout` or a new address needs its place.
+pub async fn udp_server(
+    socket: UdpSocket,
+    events: mpsc::Sender<Event>,
+    ids: Arc<AtomicU64>,
+    limits: UdpLimits,
+) {
     let socket = Arc::new(socket);
     let (ftx, mut frx) = mpsc::channel::<(SocketAddr, Frame)>(PEER_QUEUE);
     let reader = tokio::spawn({
@@ -113,12 +135,60 @@ pub async fn udp_server(socket: UdpSocket, events: mpsc::Sender<Event>, ids: Arc
             tracing::warn!(%end, "udp server stopped reading");
         }
     });
-    let mut peers: HashMap<SocketAddr, PeerId> = HashMap::new();
+    let mut peers: HashMap<SocketAddr, UdpPeer> = HashMap::new();
     let mut tasks = JoinSet::new();
-    while let Some((addr, frame)) = frx.recv().await {
-        let id = match peers.get(&addr) {
-            Some(id) => *id,
+    let tick = limits
+        .idle_timeout
+        .map(|t| (t / 4).max(Duration::from_millis(20)))
+        .unwrap_or(Duration::from_secs(3600));
+    let mut sweep = tokio::time::interval(tick);
+    sweep.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    loop {
+        let (addr, frame) = tokio::select! {
+            f = frx.recv() => match f {
+                Some(f) => f,
+                None => break,
+            },
+            _ = sweep.tick() => {
+                if let Some(t) = limits.idle_timeout {
+                    let now = Instant::now();
+                    let idle: Vec<SocketAddr> = peers
+                        .iter()
+                        .filter(|(_, p)| now.duration_since(p.last_heard) >= t)
+                        .map(|(a, _)| *a)
+                        .collect();
+                    for a in idle {
+                        if let Some(p) = peers.remove(&a) {
+                            tracing::info!(%a, id = p.id, "udp peer idle, dropped");
+                            if events.send(Event::Down { id: p.id }).await.is_err() {
+                                reader.abort();
+                                return;
+                            }
+                        }
+                    }
+                }
+                while tasks.try_join_next().is_some() {}
+                continue;
+            }
+        };
+        let id = match peers.get_mut(&addr) {
+            Some(p) => {
+                p.last_heard = Instant::now();
+                p.id
+            }
             None => {
+                if peers.len() >= limits.max_peers.max(1) {
+                    let oldest = peers
+                        .iter()
+                        .min_by_key(|(_, p)| p.last_heard)
+                        .map(|(a, _)| *a);
+                    if let Some(p) = oldest.and_then(|a| peers.remove(&a)) {
+                        tracing::info!(id = p.id, "udp peer list full, longest idle dropped");
+                        if events.send(Event::Down { id: p.id }).await.is_err() {
+                            break;
+                        }
+                    }
+                }
                 let id = ids.fetch_add(1, Ordering::Relaxed);
                 tracing::info!(%addr, id, "udp peer");
                 let (tx, rx) = mpsc::channel::<Packet>(PEER_QUEUE);
@@ -143,7 +213,13 @@ pub async fn udp_server(socket: UdpSocket, events: mpsc::Sender<Event>, ids: Arc
                 {
                     break;
                 }
-                peers.insert(addr, id);
+                peers.insert(
+                    addr,
+                    UdpPeer {
+                        id,
+                        last_heard: Instant::now(),
+                    },
+                );
                 id
             }
         };
@@ -155,25 +231,81 @@ pub async fn udp_server(socket: UdpSocket, events: mpsc::Sender<Event>, ids: Arc
     reader.abort();
 }
 
-/// ArduPilot-style routing table: which peers each (sysid, compid) has been heard on.
-#[derive(Debug, Default)]
+/// Routes ArduPilot keeps by default (MAVLink_routing.h `MAVLINK_MAX_ROUTES`).
+pub const MAVLINK_MAX_ROUTES: usize = 20;
+
+#[derive(Debug, Clone, Copy)]
+struct Route {
+    addr: Address,
+    peer: PeerId,
+    /// Learn counter when last heard (for eviction).
+    heard: u64,
+}
+
+/// ArduPilot-style routing table (`MAVLink_routing::learn_route`): one entry per
+/// (sysid, compid, link), at most `max` of them. ArduPilot stops learning when its table is
+/// full; here the least recently heard entry makes room, so a flood of made-up sender ids
+/// can neither grow the table nor lock a real ground station out for good.
+#[derive(Debug)]
 pub struct Router {
-    routes: BTreeMap<Address, BTreeSet<PeerId>>,
+    routes: Vec<Route>,
+    max: usize,
+    heard: u64,
+}
+
+impl Default for Router {
+    fn default() -> Self {
+        Router::new(MAVLINK_MAX_ROUTES)
+    }
 }
 
 impl Router {
+    /// A table of at most `max` (at least 1) routes.
+    pub fn new(max: usize) -> Self {
+        let max = max.max(1);
+        Router {
+            routes: Vec::with_capacity(max.min(1024)),
+            max,
+            heard: 0,
+        }
+    }
+
+    /// Number of routes held.
+    pub fn len(&self) -> usize {
+        self.routes.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.routes.is_empty()
+    }
+
     /// Learn the sender's route.
     pub fn learn(&mut self, from: PeerId, h: &MavHeader) {
-        self.routes
-            .entry(Address::of_sender(h))
-            .or_default()
-            .insert(from);
+        let addr = Address::of_sender(h);
+        self.heard += 1;
+        let heard = self.heard;
+        if let Some(r) = self
+            .routes
+            .iter_mut()
+            .find(|r| r.addr == addr && r.peer == from)
+        {
+            r.heard = heard;
+            return;
+        }
+        let route = Route {
+            addr,
+            peer: from,
+            heard,
+        };
+        if self.routes.len() < self.max {
+            self.routes.push(route);
+        } else if let Some(oldest) = self.routes.iter_mut().min_by_key(|r| r.heard) {
+            *oldest = route;
+        }
     }
 
     pub fn forget(&mut self, peer: PeerId) {
-        for set in self.routes.values_mut() {
-            set.remove(&peer);
-        }
+        self.routes.retain(|r| r.peer != peer);
     }
 
     /// Peers a frame from `from` with target `(sys, comp)` must be forwarded to, given our
@@ -191,13 +323,15 @@ impl Router {
         }
         let local = ours.accepts(target.system, target.component);
         let mut out = BTreeSet::new();
-        for (a, peers) in &self.routes {
+        for r in &self.routes {
+            let a = r.addr;
             // Routes to `target` (all its components for 0), never to ourselves.
             if a.system == target.system
                 && (target.component == 0 || a.component == target.component)
-                && *a != ours
+                && a != ours
+                && r.peer != from
             {
-                out.extend(peers.iter().copied().filter(|p| *p != from));
+                out.insert(r.peer);
             }
         }
         (out.into_iter().collect(), local)
@@ -246,6 +380,28 @@ mod tests {
         assert_eq!(
             r.route(2, Address::new(42, 0), ours, all()),
             (vec![], false)
+        );
+    }
+
+    /// A flood of distinct senders (200,000 (sysid, compid, link) triples; MAVLink has only
+    /// 65,536 (sysid, compid) pairs) keeps the table at its cap, about 24 bytes a route, and
+    /// a real peer heard again afterwards is routed to.
+    #[test]
+    fn routing_table_is_bounded() {
+        let mut r = Router::default();
+        for i in 0..200_000u64 {
+            r.learn(100 + i % 7, &h((i % 254 + 1) as u32, (i / 254 % 256) as u8));
+        }
+        assert_eq!(r.len(), MAVLINK_MAX_ROUTES);
+        assert!(r.routes.capacity() <= 1024);
+        let bytes = r.routes.capacity() * std::mem::size_of::<Route>();
+        assert!(bytes < 64 * 1024, "{bytes} bytes");
+        r.learn(1, &h(255, 190));
+        assert_eq!(r.len(), MAVLINK_MAX_ROUTES);
+        let all = [1u64, 2].into_iter();
+        assert_eq!(
+            r.route(2, Address::new(255, 0), Address::AUTOPILOT, all).0,
+            vec![1]
         );
     }
 }

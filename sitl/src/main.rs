@@ -120,9 +120,15 @@ fn run(args: Args) -> anyhow::Result<()> {
             sitl.tcp_addr().map(|a| a.to_string()).unwrap_or_default(),
             sitl.udp_addr().map(|a| a.to_string()).unwrap_or_default()
         );
-        tokio::signal::ctrl_c()
-            .await
-            .context("waiting for ctrl-c")?;
+        // SIGINT (ctrl-c) and SIGTERM (kill, systemd, CI) both stop the simulation cleanly:
+        // the truth log is flushed to its last row before the process exits.
+        let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())
+            .context("installing the SIGTERM handler")?;
+        tokio::select! {
+            r = tokio::signal::ctrl_c() => r.context("waiting for ctrl-c")?,
+            _ = term.recv() => {}
+        }
+        tracing::info!("signal received, stopping");
         sitl.shutdown().await;
         anyhow::Ok(())
     })

@@ -17,6 +17,9 @@
 //! ATC_ACCEL_MAX, ATC_STR_RAT_MAX 0 = no limit) or divides by the value (CRUISE_SPEED,
 //! WP_SPEED), the lower bound is raised above 0. `SIM_` ranges are physical bounds for the
 //! paper's kayak. FRAME_CLASS and SYSID_THISMAV are read-only here.
+//!
+//! Types are the AP_Param types of Rover/Parameters.h: FRAME_CLASS, INITIAL_MODE, LOIT_TYPE and
+//! CRUISE_THROTTLE are AP_Int8, SYSID_THISMAV and SYSID_MYGCS AP_Int16, the rest AP_Float.
 
 use holdfast_mav::dialect::MavParamType::{
     self, MAV_PARAM_TYPE_INT16 as INT16, MAV_PARAM_TYPE_INT8 as INT8,
@@ -195,7 +198,7 @@ pub static TABLE: ParamTable<Settings> = ParamTable(&[
     ),
     p!(
         "CRUISE_THROTTLE",
-        REAL32,
+        INT8,
         0.0,
         100.0,
         "%",

@@ -80,10 +80,16 @@ impl Sitl {
                     source,
                 })?;
             udp_addr = s.local_addr().ok();
+            let limits = links::UdpLimits {
+                max_peers: config.links.udp_max_peers,
+                idle_timeout: (config.links.udp_peer_timeout_s > 0.0)
+                    .then(|| Duration::from_secs_f64(config.links.udp_peer_timeout_s)),
+            };
             servers.push(tokio::spawn(links::udp_server(
                 s,
                 ev_tx.clone(),
                 ids.clone(),
+                limits,
             )));
         }
         drop(ev_tx);
@@ -104,6 +110,7 @@ impl Sitl {
         let (truth_tx, truth_rx) = watch::channel(vehicle.truth());
         let (stop_tx, stop_rx) = oneshot::channel();
         let (speed_tx, speed_rx) = watch::channel(config.sim.speedup);
+        let (stats_tx, stats_rx) = watch::channel(LinkStats::default());
         tracing::info!(
             ?tcp_addr,
             ?udp_addr,
@@ -113,7 +120,8 @@ impl Sitl {
         let runner = Runner {
             vehicle,
             peers: BTreeMap::new(),
-            router: Router::default(),
+            router: Router::new(config.links.max_routes),
+            stats_tx,
             rng: Rng::stream(config.sim.seed, 3),
             out: Vec::new(),
             seq: 0,
@@ -133,6 +141,7 @@ impl Sitl {
             task: Some(task),
             truth: truth_rx,
             speed: speed_tx,
+            stats: stats_rx,
         })
     }
 }
@@ -145,9 +154,26 @@ pub struct SitlHandle {
     task: Option<JoinHandle<()>>,
     truth: watch::Receiver<Truth>,
     speed: watch::Sender<f64>,
+    stats: watch::Receiver<LinkStats>,
+}
+
+/// Sizes of the link structures, to check they stay bounded.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct LinkStats {
+    /// Peers connected (TCP clients and live UDP peers).
+    pub peers: usize,
+    /// Routing table entries.
+    pub routes: usize,
+    /// Telemetry channels.
+    pub channels: usize,
 }
 
 impl SitlHandle {
+    /// Current sizes of the peer list, routing table and channel list.
+    pub fn link_stats(&self) -> LinkStats {
+        *self.stats.borrow()
+    }
+
     /// Bound TCP server address, if enabled.
     pub fn tcp_addr(&self) -> Option<SocketAddr> {
         self.tcp_addr
@@ -204,6 +230,7 @@ struct Runner {
     vehicle: Vehicle,
     peers: BTreeMap<PeerId, PeerLink>,
     router: Router,
+    stats_tx: watch::Sender<LinkStats>,
     rng: Rng,
     out: Vec<Outgoing>,
     seq: u8,
@@ -423,6 +450,16 @@ impl Runner {
         }
         self.send_all(&mut out);
         self.out = out;
+        let stats = LinkStats {
+            peers: self.peers.len(),
+            routes: self.router.len(),
+            channels: self.vehicle.channel_count(),
+        };
+        self.stats_tx.send_if_modified(|s| {
+            let changed = *s != stats;
+            *s = stats;
+            changed
+        });
     }
 }
 

@@ -1,5 +1,6 @@
-//! Telemetry: which messages stream to a peer at which interval, and how each is built from
-//! the autopilot's estimate (not the truth), like ArduPilot's GCS_MAVLINK send_* functions.
+//! Telemetry: the messages the SITL streams and how each is built from the autopilot's
+//! estimate (not the truth), like ArduPilot's GCS_MAVLINK send_* functions. Which stream goes
+//! out when, per channel, is [`crate::channels`].
 
 use holdfast_core::model::frames::LocalFrame;
 use mavlink::dialects::ardupilotmega::*;
@@ -60,85 +61,6 @@ impl Stream {
 
     pub fn from_id(id: u32) -> Option<Stream> {
         Stream::ALL.into_iter().find(|s| s.id() == id)
-    }
-
-    /// The legacy REQUEST_DATA_STREAM group (ArduPilot's stream layout for Rover).
-    pub fn group(self) -> Option<MavDataStream> {
-        use MavDataStream::*;
-        Some(match self {
-            Stream::SysStatus | Stream::GpsRawInt => MAV_DATA_STREAM_EXTENDED_STATUS,
-            Stream::ServoOutputRaw | Stream::RcChannels => MAV_DATA_STREAM_RC_CHANNELS,
-            Stream::GlobalPositionInt | Stream::LocalPositionNed => MAV_DATA_STREAM_POSITION,
-            Stream::Attitude => MAV_DATA_STREAM_EXTRA1,
-            Stream::VfrHud => MAV_DATA_STREAM_EXTRA2,
-            _ => return None,
-        })
-    }
-
-    /// Default interval (us) for a peer; `None` = not streamed (HOME_POSITION and
-    /// GPS_GLOBAL_ORIGIN are sent once when a peer appears and on request).
-    pub fn default_interval_us(self, default_hz: f64) -> Option<u64> {
-        match self {
-            Stream::Heartbeat => Some(1_000_000),
-            Stream::GpsGlobalOrigin | Stream::HomePosition => None,
-            _ => Some((1e6 / default_hz).round().max(1000.0) as u64),
-        }
-    }
-}
-
-/// Per-peer stream schedule (ArduPilot keeps one per channel).
-#[derive(Debug, Clone)]
-pub struct Schedule {
-    /// `(interval_us, next_due_us)` per [`Stream::ALL`] entry.
-    slots: [(Option<u64>, u64); 11],
-    default_hz: f64,
-}
-
-impl Schedule {
-    pub fn new(now_us: u64, default_hz: f64) -> Self {
-        let mut slots = [(None, now_us); 11];
-        for (i, s) in Stream::ALL.iter().enumerate() {
-            slots[i] = (s.default_interval_us(default_hz), now_us);
-        }
-        Schedule { slots, default_hz }
-    }
-
-    fn idx(s: Stream) -> usize {
-        Stream::ALL.iter().position(|x| *x == s).unwrap_or(0)
-    }
-
-    /// Set a stream's interval: `None` stops it; the next message is due one interval on.
-    pub fn set_interval(&mut self, s: Stream, interval_us: Option<u64>, now_us: u64) {
-        let slot = &mut self.slots[Self::idx(s)];
-        slot.0 = interval_us;
-        slot.1 = now_us + interval_us.unwrap_or(0);
-    }
-
-    pub fn reset_default(&mut self, s: Stream, now_us: u64) {
-        self.set_interval(s, s.default_interval_us(self.default_hz), now_us);
-    }
-
-    pub fn interval(&self, s: Stream) -> Option<u64> {
-        self.slots[Self::idx(s)].0
-    }
-
-    /// Streams due at `now_us` (advancing their schedule). With `stalled`, only HEARTBEAT.
-    pub fn due(&mut self, now_us: u64, stalled: bool, out: &mut Vec<Stream>) {
-        for (i, slot) in self.slots.iter_mut().enumerate() {
-            if let Some(iv) = slot.0 {
-                if now_us >= slot.1 {
-                    slot.1 = if now_us - slot.1 >= iv {
-                        now_us + iv
-                    } else {
-                        slot.1 + iv
-                    };
-                    let s = Stream::ALL[i];
-                    if !stalled || s == Stream::Heartbeat {
-                        out.push(s);
-                    }
-                }
-            }
-        }
     }
 }
 
@@ -318,27 +240,6 @@ pub fn build(s: Stream, snap: &Snapshot) -> MavMessage {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn schedule_rates() {
-        let mut s = Schedule::new(0, 1.0);
-        let mut out = vec![];
-        for t in (0..=10_000_000u64).step_by(10_000) {
-            s.due(t, false, &mut out);
-        }
-        let hb = out.iter().filter(|x| **x == Stream::Heartbeat).count();
-        assert_eq!(hb, 11);
-        assert!(!out.contains(&Stream::HomePosition));
-        out.clear();
-        s.set_interval(Stream::Attitude, Some(100_000), 10_000_000);
-        for t in (10_010_000..=11_000_000u64).step_by(10_000) {
-            s.due(t, false, &mut out);
-        }
-        assert_eq!(out.iter().filter(|x| **x == Stream::Attitude).count(), 10);
-        out.clear();
-        s.due(20_000_000, true, &mut out);
-        assert_eq!(out, vec![Stream::Heartbeat]);
-    }
 
     /// GLOBAL_POSITION_INT goes through the shared WGS84 frame: a known NED offset comes back
     /// within degE7 quantisation (~1 cm), and NED velocity / heading keep their signs.

@@ -3,20 +3,21 @@
 //! [`Vehicle::handle`] with the id of the peer that sent them; everything to send goes into
 //! an output list of [`Outgoing`], addressed to one peer or to all.
 
-use std::collections::BTreeMap;
-
 use holdfast_core::model::frames::LocalFrame;
 use holdfast_mav::param::ParamRequest;
 use holdfast_mav::{msg, Address};
 use mavlink::dialects::ardupilotmega::*;
-use mavlink::{MavHeader, Message};
+use mavlink::{MavHeader, Message, MessageData};
 
 use crate::autopilot::{Autopilot, ModeRefusal, Nav};
+use crate::channels::Channels;
 use crate::config::SitlConfig;
 pub use crate::links::PeerId;
+use crate::mission::Missions;
 use crate::params::{self, Faults, Settings, TABLE};
 use crate::physics::{Physics, Truth};
-use crate::telemetry::{self, Schedule, Snapshot, Stream};
+use crate::telemetry::{self, Snapshot, Stream};
+use crate::version;
 
 /// Where an outgoing message goes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -40,9 +41,11 @@ pub struct Vehicle {
     pub(crate) stall_until: f64,
     frame: LocalFrame,
     nav: Nav,
-    peers: BTreeMap<PeerId, Schedule>,
-    default_hz: f64,
-    due: Vec<Stream>,
+    /// Stream rates per channel (`channels.rs`).
+    channels: Channels,
+    /// Missions, fence and rally points (`mission.rs`).
+    missions: Missions,
+    due: Vec<(crate::channels::ChannelId, Stream)>,
 }
 
 fn finite_f32(x: f32) -> Option<f64> {
@@ -60,8 +63,8 @@ impl Vehicle {
             stall_until: 0.0,
             frame: LocalFrame::new(c.home()),
             nav,
-            peers: BTreeMap::new(),
-            default_hz: c.links.default_stream_hz,
+            channels: Channels::new(c.links.shared_channel, c.links.default_stream_hz),
+            missions: Missions::default(),
             due: Vec::new(),
         }
     }
@@ -94,11 +97,11 @@ impl Vehicle {
         (self.stall_until - self.physics.time()).max(0.0)
     }
 
-    /// A new peer: it gets its own stream schedule (HEARTBEAT at the next step), plus
-    /// HOME_POSITION and GPS_GLOBAL_ORIGIN at once.
+    /// A new peer: it joins its channel (its own stream schedule, or the shared one;
+    /// HEARTBEAT at the next step), and gets HOME_POSITION and GPS_GLOBAL_ORIGIN at once.
     pub fn add_peer(&mut self, id: PeerId, out: &mut Vec<Outgoing>) {
         let now = self.time_us();
-        self.peers.insert(id, Schedule::new(now, self.default_hz));
+        self.channels.add_peer(id, now);
         for s in [
             Stream::Heartbeat,
             Stream::HomePosition,
@@ -112,7 +115,13 @@ impl Vehicle {
     }
 
     pub fn remove_peer(&mut self, id: PeerId) {
-        self.peers.remove(&id);
+        self.channels.remove_peer(id);
+        self.missions.remove_peer(id);
+    }
+
+    /// Number of telemetry channels (one per peer, or one shared).
+    pub fn channel_count(&self) -> usize {
+        self.channels.len()
     }
 
     fn build(&self, s: Stream) -> MavMessage {
@@ -147,22 +156,20 @@ impl Vehicle {
         let o = self.autopilot.update(t, dt, &self.nav);
         self.physics.set_pwm(o.steering as f64, o.throttle as f64);
         self.physics.step();
-        if self.peers.is_empty() {
+        if self.channels.is_empty() {
             return;
         }
         let now = self.time_us();
         let stalled = self.physics.time() < self.stall_until;
         let mut due = std::mem::take(&mut self.due);
-        let ids: Vec<PeerId> = self.peers.keys().copied().collect();
-        for id in ids {
-            due.clear();
-            if let Some(s) = self.peers.get_mut(&id) {
-                s.due(now, stalled, &mut due);
-            }
-            for s in due.iter() {
+        due.clear();
+        self.channels.due(now, stalled, &mut due);
+        for (ch, s) in due.iter() {
+            let msg = self.build(*s);
+            for id in self.channels.members(*ch) {
                 out.push(Outgoing {
                     dest: Dest::Peer(id),
-                    msg: self.build(*s),
+                    msg: msg.clone(),
                 });
             }
         }
@@ -249,8 +256,34 @@ impl Vehicle {
                 self.autopilot
                     .manual_control(sender.system, m.target, m.y, m.z, t);
             }
-            MavMessage::REQUEST_DATA_STREAM(r) => self.request_data_stream(peer, r),
-            _ => {}
+            MavMessage::REQUEST_DATA_STREAM(r) => {
+                let now = self.time_us();
+                if let Some(s) = self.channels.schedule_mut(peer) {
+                    s.request_data_stream(r, now);
+                }
+            }
+            MavMessage::TIMESYNC(ts) => {
+                if let Some(m) = version::timesync_reply(ts, self.time_us(), sender) {
+                    out.push(Outgoing {
+                        dest: Dest::Peer(peer),
+                        msg: m,
+                    });
+                }
+            }
+            MavMessage::AUTOPILOT_VERSION_REQUEST(_) => out.push(Outgoing {
+                dest: Dest::Peer(peer),
+                msg: version::autopilot_version(self.sysid() as u64),
+            }),
+            _ => {
+                let mut replies = Vec::new();
+                let home = self.frame.home();
+                if self.missions.handle(peer, sender, msg, &home, &mut replies) {
+                    out.extend(replies.into_iter().map(|(p, msg)| Outgoing {
+                        dest: Dest::Peer(p),
+                        msg,
+                    }));
+                }
+            }
         }
     }
 
@@ -335,24 +368,25 @@ impl Vehicle {
                     MAV_RESULT_UNSUPPORTED
                 }
             }
-            MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL => {
-                let (Some(id), Some(us)) = (finite_f32(p[0]), finite_f32(p[1])) else {
+            MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL => match self.channels.schedule_mut(peer) {
+                Some(s) => s.set_message_interval(p[0], p[1], now),
+                None => MAV_RESULT_FAILED,
+            },
+            MavCmd::MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES => {
+                if !version::capabilities_request_ok(p[0]) {
                     return MAV_RESULT_FAILED;
-                };
-                let Some(s) = (id >= 0.0).then(|| Stream::from_id(id as u32)).flatten() else {
-                    return MAV_RESULT_FAILED;
-                };
-                let Some(sched) = self.peers.get_mut(&peer) else {
-                    return MAV_RESULT_FAILED;
-                };
-                let us = us.round() as i64;
-                match us {
-                    0 => sched.reset_default(s, now),
-                    -1 => sched.set_interval(s, None, now),
-                    x if x < -1 => return MAV_RESULT_FAILED,
-                    // GCS_MAVLINK::set_message_interval: sub-ms -> 1 ms, cap at 60 s.
-                    x => sched.set_interval(s, Some((x as u64).clamp(1000, 60_000_000)), now),
                 }
+                out.push(Outgoing {
+                    dest: Dest::Peer(peer),
+                    msg: version::autopilot_version(self.sysid() as u64),
+                });
+                MAV_RESULT_ACCEPTED
+            }
+            MavCmd::MAV_CMD_REQUEST_MESSAGE if p[0] == AUTOPILOT_VERSION_DATA::ID as f32 => {
+                out.push(Outgoing {
+                    dest: Dest::Peer(peer),
+                    msg: version::autopilot_version(self.sysid() as u64),
+                });
                 MAV_RESULT_ACCEPTED
             }
             MavCmd::MAV_CMD_REQUEST_MESSAGE => {
@@ -369,24 +403,6 @@ impl Vehicle {
                 MAV_RESULT_ACCEPTED
             }
             _ => MAV_RESULT_UNSUPPORTED,
-        }
-    }
-
-    fn request_data_stream(&mut self, peer: PeerId, r: &REQUEST_DATA_STREAM_DATA) {
-        let now = self.time_us();
-        let Some(sched) = self.peers.get_mut(&peer) else {
-            return;
-        };
-        let interval = if r.start_stop == 0 || r.req_message_rate == 0 {
-            None
-        } else {
-            Some((1e6 / r.req_message_rate as f64).round() as u64)
-        };
-        for s in Stream::ALL {
-            let Some(g) = s.group() else { continue };
-            if r.req_stream_id == MavDataStream::MAV_DATA_STREAM_ALL || r.req_stream_id == g {
-                sched.set_interval(s, interval, now);
-            }
         }
     }
 }

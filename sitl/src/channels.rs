@@ -307,10 +307,9 @@ mod tests {
         c.add_peer(7, 0);
         c.add_peer(9, 0);
         assert_eq!(c.len(), 1);
-        c.schedule_mut(9).unwrap().request_data_stream(
-            &rds(MavDataStream::MAV_DATA_STREAM_POSITION, 10, 1),
-            0,
-        );
+        c.schedule_mut(9)
+            .unwrap()
+            .request_data_stream(&rds(MavDataStream::MAV_DATA_STREAM_POSITION, 10, 1), 0);
         assert_eq!(
             c.schedule(7).unwrap().interval(Stream::GlobalPositionInt),
             Some(100_000)
@@ -325,10 +324,9 @@ mod tests {
         c.add_peer(7, 0);
         c.add_peer(9, 0);
         assert_eq!(c.len(), 2);
-        c.schedule_mut(9).unwrap().request_data_stream(
-            &rds(MavDataStream::MAV_DATA_STREAM_POSITION, 10, 1),
-            0,
-        );
+        c.schedule_mut(9)
+            .unwrap()
+            .request_data_stream(&rds(MavDataStream::MAV_DATA_STREAM_POSITION, 10, 1), 0);
         assert_eq!(
             c.schedule(7).unwrap().interval(Stream::GlobalPositionInt),
             Some(1_000_000)

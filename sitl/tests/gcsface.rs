@@ -36,15 +36,19 @@ async fn positions_in(g: &mut Gcs, span_ms: u32) -> usize {
 }
 
 async fn count(g: &mut Gcs, kind: MavMissionType) -> u16 {
-    g.send(&MavMessage::MISSION_REQUEST_LIST(MISSION_REQUEST_LIST_DATA {
-        target_system: 1,
-        target_component: 1,
-        mission_type: kind,
-    }))
+    g.send(&MavMessage::MISSION_REQUEST_LIST(
+        MISSION_REQUEST_LIST_DATA {
+            target_system: 1,
+            target_component: 1,
+            mission_type: kind,
+        },
+    ))
     .await
     .unwrap();
     match g
-        .recv_match("MISSION_COUNT", |_, m| matches!(m, MavMessage::MISSION_COUNT(_)))
+        .recv_match("MISSION_COUNT", |_, m| {
+            matches!(m, MavMessage::MISSION_COUNT(_))
+        })
         .await
         .unwrap()
     {
@@ -77,7 +81,9 @@ async fn shared_channel_rates_are_the_channels() {
         a.wait_heartbeat().await.unwrap();
         b.wait_heartbeat().await.unwrap();
         assert_eq!(
-            a.set_rate(GLOBAL_POSITION_INT_DATA::ID, 10.0).await.unwrap(),
+            a.set_rate(GLOBAL_POSITION_INT_DATA::ID, 10.0)
+                .await
+                .unwrap(),
             MavResult::MAV_RESULT_ACCEPTED
         );
         a.drain();
@@ -89,10 +95,16 @@ async fn shared_channel_rates_are_the_channels() {
         let _ = a.position().await.unwrap();
         let n = positions_in(&mut a, 4000).await;
         if shared {
-            assert!((7..=9).contains(&n), "shared: B's 2 Hz applies to A: {n} in 4 s");
+            assert!(
+                (7..=9).contains(&n),
+                "shared: B's 2 Hz applies to A: {n} in 4 s"
+            );
             assert_eq!(sitl.link_stats().channels, 1);
         } else {
-            assert!((38..=41).contains(&n), "own channel keeps 10 Hz: {n} in 4 s");
+            assert!(
+                (38..=41).contains(&n),
+                "own channel keeps 10 Hz: {n} in 4 s"
+            );
             assert_eq!(sitl.link_stats().channels, 2);
         }
         sitl.shutdown().await;
@@ -155,8 +167,14 @@ async fn connect_sequence_version_missions_timesync() {
     assert!(t.tc1 > 0);
 
     // Empty mission: home at seq 0.
-    assert_eq!(count(&mut g, MavMissionType::MAV_MISSION_TYPE_MISSION).await, 1);
-    assert_eq!(count(&mut g, MavMissionType::MAV_MISSION_TYPE_FENCE).await, 0);
+    assert_eq!(
+        count(&mut g, MavMissionType::MAV_MISSION_TYPE_MISSION).await,
+        1
+    );
+    assert_eq!(
+        count(&mut g, MavMissionType::MAV_MISSION_TYPE_FENCE).await,
+        0
+    );
 
     // Upload 3 fence vertices, then download them.
     let kind = MavMissionType::MAV_MISSION_TYPE_FENCE;

@@ -164,3 +164,46 @@ fn pymavlink_ground_station_flow() {
         "gcs_basic.py failed:\n{stdout}\n{stderr}"
     );
 }
+
+/// MAVSDK (C++ library via the `mavsdk` Python package) over UDP: version, identification,
+/// typed parameters, arm, HOLD. Health "all ok" depends on SYS_STATUS and is reported only.
+#[test]
+fn mavsdk_reads_version_and_typed_parameters_arms_and_holds() {
+    let py = venv_python();
+    let ok = Command::new(&py)
+        .args(["-c", "import mavsdk.asyncio"])
+        .status()
+        .map(|s| s.success())
+        .unwrap_or(false);
+    assert!(ok, "mavsdk is not importable: run scripts/python-env.sh");
+    let mut sitl = Kill(
+        Command::new(env!("CARGO_BIN_EXE_holdfast-sitl"))
+            .args(["--tcp", "", "--udp", "127.0.0.1:0", "--speedup", "5"])
+            .env("RUST_LOG", "warn")
+            .stdout(Stdio::piped())
+            .spawn()
+            .expect("start holdfast-sitl"),
+    );
+    let mut line = String::new();
+    BufReader::new(sitl.0.stdout.take().unwrap())
+        .read_line(&mut line)
+        .expect("ready line");
+    let udp = line
+        .split_whitespace()
+        .find_map(|w| w.strip_prefix("udp="))
+        .unwrap_or_else(|| panic!("no udp address in {line:?}"))
+        .to_string();
+    let script = workspace().join("sitl/tests/interop/mavsdk_connect.py");
+    let out = Command::new(&py)
+        .arg(&script)
+        .args(["--connect", &format!("udpout://{udp}")])
+        .output()
+        .expect("run mavsdk_connect.py");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    println!("{stdout}");
+    assert!(
+        out.status.success() && stdout.contains("PASS"),
+        "mavsdk_connect.py failed:\n{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}

@@ -1,0 +1,101 @@
+#!/usr/bin/env python3
+"""MAVSDK (the C++ library, through the `mavsdk` package's ctypes binding) against
+holdfast-sitl over UDP: connect, read version and identification, read every parameter with
+its type, arm, switch to HOLD.
+
+Usage: mavsdk_connect.py --connect udpout://127.0.0.1:PORT
+Prints PASS on success, "HEALTH:" lines for the health part (which depends on SYS_STATUS,
+owned elsewhere; it is reported, not required), exit 1 with FAIL otherwise.
+"""
+import argparse
+import asyncio
+import sys
+
+from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
+from mavsdk.asyncio.plugins.action import ActionAsync
+from mavsdk.asyncio.plugins.info import InfoAsync
+from mavsdk.asyncio.plugins.param import ParamAsync
+from mavsdk.asyncio.plugins.telemetry import FlightMode, TelemetryAsync
+
+INT_PARAMS = {"FRAME_CLASS", "SYSID_THISMAV", "SYSID_MYGCS", "INITIAL_MODE", "LOIT_TYPE", "CRUISE_THROTTLE"}
+
+
+class Fail(Exception):
+    pass
+
+
+def check(cond, what):
+    if not cond:
+        raise Fail(what)
+    print("ok:", what, flush=True)
+
+
+async def first(get, cond, what, timeout=30.0):
+    """Poll `get()` (a MAVSDK accessor of the latest value) until `cond` holds."""
+    loop = asyncio.get_running_loop()
+    deadline = loop.time() + timeout
+    while loop.time() < deadline:
+        x = await get()
+        if cond(x):
+            return x
+        await asyncio.sleep(0.2)
+    raise Fail("timed out waiting for " + what)
+
+
+async def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--connect", required=True)
+    args = ap.parse_args()
+    config = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
+    async with Mavsdk(config) as mavsdk:
+        await mavsdk.add_any_connection(args.connect)
+        system = await mavsdk.first_autopilot(timeout_s=30.0)
+        check(system is not None, "MAVSDK found the autopilot")
+        check(await system.get_system_id() == 1, "system id 1")
+        print("autopilot type:", await system.autopilot_type(), "vehicle:", await system.vehicle_type(), flush=True)
+
+        info = InfoAsync(system)
+        v = await info.get_version()
+        check((v.flight_sw_major, v.flight_sw_minor) == (4, 5), "version %d.%d.%d" % (v.flight_sw_major, v.flight_sw_minor, v.flight_sw_patch))
+        ident = await info.get_identification()
+        print("identification:", ident, flush=True)
+
+        param = ParamAsync(system)
+        allp = await param.get_all_params()
+        ints = {p.name: p.value for p in allp.int_params}
+        floats = {p.name: p.value for p in allp.float_params}
+        check(len(ints) + len(floats) >= 33, "%d int and %d float parameters" % (len(ints), len(floats)))
+        for n in INT_PARAMS:
+            check(n in ints, "%s read as an integer" % n)
+        check(ints["CRUISE_THROTTLE"] == 50, "CRUISE_THROTTLE = 50 (INT8)")
+        check("LOIT_RADIUS" in floats and abs(floats["LOIT_RADIUS"] - 2.0) < 1e-6, "LOIT_RADIUS = 2.0 (REAL32)")
+        check(await param.get_param_int("SYSID_MYGCS") == 255, "get_param_int SYSID_MYGCS")
+
+        telem = TelemetryAsync(system)
+        try:
+            ok = await first(telem.health_all_ok, lambda x: x, "health all ok", timeout=10.0)
+            print("HEALTH: all ok", ok, flush=True)
+        except Fail as e:
+            print("HEALTH: not all ok (SYS_STATUS health bits):", e, flush=True)
+
+        action = ActionAsync(system)
+        await action.arm()
+        await first(telem.armed, lambda a: a, "armed")
+        check(True, "armed")
+        # action.hold() raises unless the COMMAND_ACK (DO_SET_MODE HOLD) is ACCEPTED.
+        await action.hold()
+        check(True, "HOLD accepted")
+        await asyncio.sleep(1.0)
+        await first(telem.flight_mode, lambda m: m == FlightMode.HOLD, "flight mode HOLD")
+        check(True, "MAVSDK sees flight mode HOLD")
+        await action.disarm()
+        await first(telem.armed, lambda a: not a, "disarmed")
+        print("PASS", flush=True)
+
+
+if __name__ == "__main__":
+    try:
+        asyncio.run(main())
+    except Fail as e:
+        print("FAIL:", e, flush=True)
+        sys.exit(1)

@@ -7,6 +7,8 @@
 //!   failsafes, run by the autopilot each step.
 //! - [`params`]: the parameter table (ArduPilot names, ranges and units) over [`params::Settings`].
 //! - [`vehicle`]: the MAVLink behaviour (commands, parameters, telemetry streams), pure.
+//! - [`channels`] (stream rates per channel), [`mission`] (missions, fence, rally) and
+//!   [`version`] (AUTOPILOT_VERSION, TIMESYNC): what a ground station asks at connect.
 //! - [`links`] and [`runtime`]: TCP/UDP servers, routing, fault injection and the clock;
 //!   [`Sitl::spawn`] runs it all on the caller's tokio runtime.
 //!
@@ -29,9 +31,11 @@
 
 pub mod autopilot;
 pub mod autopilot_params;
+pub mod channels;
 pub mod config;
 pub mod failsafe;
 pub mod links;
+pub mod mission;
 pub mod params;
 pub mod physics;
 pub mod radio;
@@ -40,7 +44,8 @@ pub mod runtime;
 pub mod sensors;
 pub mod telemetry;
 pub mod vehicle;
+pub mod version;
 
 pub use config::SitlConfig;
-pub use runtime::{Sitl, SitlError, SitlHandle};
+pub use runtime::{LinkStats, Sitl, SitlError, SitlHandle};
 pub use vehicle::Vehicle;

@@ -88,12 +88,8 @@ pub struct LoiterState {
     rate_i: f64,
 }
 
-/// PWM outputs: SERVO1 steering and SERVO3 throttle (us).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Outputs {
-    pub steering: u16,
-    pub throttle: u16,
-}
+pub use crate::output::Outputs;
+use crate::output::{OutputChain, Steering};
 
 /// The autopilot state machine.
 #[derive(Debug, Clone)]
@@ -104,7 +100,8 @@ pub struct Autopilot {
     overrides: [Option<Override>; 8],
     loiter: LoiterState,
     outputs: Outputs,
-    trim: u16,
+    /// RC scaling, AP_MotorsUGV and SRV_Channel output (`crate::output`).
+    pub output: OutputChain,
 }
 
 /// The RC input seen by the autopilot with no receiver: every channel at trim.
@@ -123,8 +120,14 @@ impl Autopilot {
                 steering: NO_RECEIVER_PWM,
                 throttle: NO_RECEIVER_PWM,
             },
-            trim: NO_RECEIVER_PWM,
+            output: OutputChain::default(),
         }
+    }
+
+    /// With the output chain's parameters (`[output]`).
+    pub fn with_output(mut self, params: crate::output::OutputParams) -> Self {
+        self.output = OutputChain::new(params);
+        self
     }
 
     pub fn mode(&self) -> RoverMode {
@@ -241,49 +244,38 @@ impl Autopilot {
             Some(o) if timeout != 0.0 && (timeout < 0.0 || t - o.t <= timeout))
     }
 
-    /// Run the current mode for one step of `dt` at time `t`; returns the new outputs.
+    /// Run the current mode for one step of `dt` at time `t`; returns the new outputs. Every
+    /// mode's demand goes through the same output chain (`crate::output`: AP_MotorsUGV slew,
+    /// MOT_THR_MIN, SRV_Channel scaling), as `Rover::set_servos` calls `motors.output` after
+    /// any mode's update.
     pub fn update(&mut self, t: f64, dt: f64, nav: &Nav) -> Outputs {
-        let trim = self.trim;
-        let out = match self.mode {
-            RoverMode::Manual => Outputs {
-                steering: self.rc_input(0, t).clamp(1100, 1900),
-                throttle: self.rc_input(2, t).clamp(1100, 1900),
-            },
-            RoverMode::Loiter | RoverMode::Guided => {
-                if nav.position_ok {
-                    let (s, th) = self.loiter_update(dt, nav);
-                    Outputs {
-                        steering: to_pwm(s),
-                        throttle: to_pwm(th),
-                    }
-                } else {
-                    Outputs {
-                        steering: trim,
-                        throttle: trim,
-                    }
-                }
+        let (steering, throttle, how) = match self.mode {
+            // ModeManual::update: pilot input through RC_Channel scaling.
+            RoverMode::Manual => {
+                let (s, th) = self.output.pilot_steering_and_throttle(
+                    self.rc_input(0, t),
+                    self.rc_input(2, t),
+                    dt,
+                );
+                (s, th, Steering::Manual)
             }
-            // HOLD (and, unreachably, any mode not implemented): zero throttle, centred
-            // steering (Rover/mode_hold.cpp).
-            _ => Outputs {
-                steering: trim,
-                throttle: trim,
-            },
+            RoverMode::Loiter | RoverMode::Guided if nav.position_ok => {
+                let (s, th) = self.loiter_update(dt, nav);
+                (s * 4500.0, th * 100.0, Steering::Autopilot)
+            }
+            // HOLD (and LOITER/GUIDED without a position, and, unreachably, any mode not
+            // implemented): zero throttle, centred steering (Rover/mode_hold.cpp).
+            _ => (0.0, 0.0, Steering::Autopilot),
         };
-        self.outputs = if self.armed {
-            out
+        // Disarmed outside MANUAL: steering centred (the autopilot controllers do not run).
+        let steering = if self.armed || self.mode == RoverMode::Manual {
+            steering
         } else {
-            // Disarmed: throttle at trim (MOT_SAFE_DISARM 0); steering still follows the pilot
-            // in MANUAL like AP_MotorsUGV::output_regular, centred otherwise.
-            Outputs {
-                steering: if self.mode == RoverMode::Manual {
-                    out.steering
-                } else {
-                    trim
-                },
-                throttle: trim,
-            }
+            0.0
         };
+        self.outputs = self
+            .output
+            .output(self.armed, steering, throttle, how, dt);
         self.outputs
     }
 
@@ -339,14 +331,6 @@ impl Autopilot {
     }
 }
 
-/// Fraction in [-1, 1] to PWM around trim 1500 with +-400 us (SERVOn_MIN/MAX 1100/1900).
-fn to_pwm(x: f64) -> u16 {
-    if !x.is_finite() {
-        return NO_RECEIVER_PWM;
-    }
-    (1500.0 + 400.0 * x.clamp(-1.0, 1.0)).round() as u16
-}
-
 /// Stopping point: where the boat stops decelerating at `decel` along its velocity.
 pub fn stopping_point(nav: &Nav, decel: f64) -> (f64, f64) {
     let v = nav.v_north.hypot(nav.v_east);
@@ -376,6 +360,15 @@ mod tests {
         }
     }
 
+    /// An output chain without dead zone or slew: RC PWM comes out unchanged.
+    fn pass_through() -> OutputChain {
+        let mut c = OutputChain::default();
+        c.params.rc1_dz = 0;
+        c.params.rc3_dz = 0;
+        c.params.mot_slewrate = 0.0;
+        c
+    }
+
     #[test]
     fn mode_numbers_and_refusals() {
         let mut a = Autopilot::new(AutopilotParams::default());
@@ -401,6 +394,7 @@ mod tests {
     #[test]
     fn override_rules() {
         let mut a = Autopilot::new(AutopilotParams::default());
+        a.output = pass_through();
         let n = nav_at(0.0, 0.0, 0.0);
         a.set_armed(true);
         let mut ch = [u16::MAX; 8];
@@ -483,6 +477,8 @@ mod tests {
     #[test]
     fn loiter_drifts_inside_radius_and_drives_back_outside() {
         let mut a = Autopilot::new(AutopilotParams::default());
+        // The controller's sign logic, without MOT_SLEWRATE between the steps.
+        a.output = pass_through();
         a.set_armed(true);
         a.set_mode(1, 5, &nav_at(0.0, 0.0, 0.0)).unwrap();
         // Inside the radius: no throttle.

@@ -14,6 +14,7 @@ use holdfast_core::model::{GeoPoint, VesselParams};
 use serde::{Deserialize, Serialize};
 
 use crate::autopilot_params::AutopilotParams;
+use crate::output::OutputParams;
 
 /// The whole SITL configuration.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -27,6 +28,8 @@ pub struct SitlConfig {
     pub sensors: SensorConfig,
     pub autopilot: AutopilotParams,
     pub links: LinkConfig,
+    /// RC input scaling, AP_MotorsUGV and SERVO output parameters (`crate::output`).
+    pub output: OutputParams,
 }
 
 impl Default for SitlConfig {
@@ -39,6 +42,7 @@ impl Default for SitlConfig {
             sensors: SensorConfig::default(),
             autopilot: AutopilotParams::default(),
             links: LinkConfig::default(),
+            output: OutputParams::default(),
         }
     }
 }
@@ -254,6 +258,7 @@ impl SitlConfig {
         non_negative("sensors.gps_vel_noise_m_s", n.gps_vel_noise_m_s)?;
         non_negative("sensors.compass_noise_deg", n.compass_noise_deg)?;
         self.autopilot.validate("autopilot")?;
+        self.output.validate("output")?;
         let l = &self.links;
         address("links.tcp", &l.tcp)?;
         address("links.udp", &l.udp)?;

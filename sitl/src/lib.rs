@@ -29,6 +29,7 @@ pub mod autopilot;
 pub mod autopilot_params;
 pub mod config;
 pub mod links;
+pub mod output;
 pub mod params;
 pub mod physics;
 pub mod rng;

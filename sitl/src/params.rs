@@ -26,6 +26,7 @@ use holdfast_mav::param::{ParamDef, ParamError, ParamTable};
 
 use crate::autopilot_params::{implemented_mode, AutopilotParams};
 use crate::config::{EnvironmentConfig, LinkConfig, SensorConfig};
+use crate::output::OutputParams;
 
 /// Link fault settings, runtime-settable through `SIM_` parameters.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -57,6 +58,8 @@ pub struct Settings {
     pub faults: Faults,
     /// Seconds of telemetry stall left (SIM_TLM_STALL).
     pub tlm_stall_s: f64,
+    /// The output chain (RCn_, PILOT_STEER_TYPE, MOT_, SERVOn_).
+    pub output: OutputParams,
 }
 
 /// Parameters a PARAM_SET may not change here.
@@ -413,6 +416,196 @@ pub static TABLE: ParamTable<Settings> = ParamTable(&[
         |s| s.faults.udp_latency_ms,
         |s, v| s.faults.udp_latency_ms = v
     ),
+    p!(
+        "RC1_MIN",
+        INT16,
+        800.0,
+        2200.0,
+        "PWM",
+        "RC1 (steering) minimum input",
+        |s| s.output.rc1_min as f64,
+        |s, v| s.output.rc1_min = v as u16
+    ),
+    p!(
+        "RC1_TRIM",
+        INT16,
+        800.0,
+        2200.0,
+        "PWM",
+        "RC1 (steering) trim (centre)",
+        |s| s.output.rc1_trim as f64,
+        |s, v| s.output.rc1_trim = v as u16
+    ),
+    p!(
+        "RC1_MAX",
+        INT16,
+        800.0,
+        2200.0,
+        "PWM",
+        "RC1 (steering) maximum input",
+        |s| s.output.rc1_max as f64,
+        |s, v| s.output.rc1_max = v as u16
+    ),
+    p!(
+        "RC1_DZ",
+        INT16,
+        0.0,
+        200.0,
+        "PWM",
+        "RC1 (steering) dead zone around trim",
+        |s| s.output.rc1_dz as f64,
+        |s, v| s.output.rc1_dz = v as u16
+    ),
+    p!(
+        "RC3_MIN",
+        INT16,
+        800.0,
+        2200.0,
+        "PWM",
+        "RC3 (throttle) minimum input",
+        |s| s.output.rc3_min as f64,
+        |s, v| s.output.rc3_min = v as u16
+    ),
+    p!(
+        "RC3_TRIM",
+        INT16,
+        800.0,
+        2200.0,
+        "PWM",
+        "RC3 (throttle) trim (centre)",
+        |s| s.output.rc3_trim as f64,
+        |s, v| s.output.rc3_trim = v as u16
+    ),
+    p!(
+        "RC3_MAX",
+        INT16,
+        800.0,
+        2200.0,
+        "PWM",
+        "RC3 (throttle) maximum input",
+        |s| s.output.rc3_max as f64,
+        |s, v| s.output.rc3_max = v as u16
+    ),
+    p!(
+        "RC3_DZ",
+        INT16,
+        0.0,
+        200.0,
+        "PWM",
+        "RC3 (throttle) dead zone around trim",
+        |s| s.output.rc3_dz as f64,
+        |s, v| s.output.rc3_dz = v as u16
+    ),
+    p!(
+        "PILOT_STEER_TYPE",
+        INT8,
+        0.0,
+        3.0,
+        "",
+        "0 default, 1 two paddles, 2 reversed, 3 unchanged when backing up",
+        |s| s.output.pilot_steer_type as f64,
+        |s, v| s.output.pilot_steer_type = v as u8
+    ),
+    p!(
+        "MOT_THR_MIN",
+        INT16,
+        0.0,
+        20.0,
+        "%",
+        "throttle minimum added to any non-zero throttle",
+        |s| s.output.mot_thr_min as f64,
+        |s, v| s.output.mot_thr_min = v as f64
+    ),
+    p!(
+        "MOT_THR_MAX",
+        INT16,
+        5.0,
+        100.0,
+        "%",
+        "throttle maximum",
+        |s| s.output.mot_thr_max as f64,
+        |s, v| s.output.mot_thr_max = v as f64
+    ),
+    p!(
+        "MOT_SLEWRATE",
+        INT16,
+        0.0,
+        1000.0,
+        "%/s",
+        "throttle slew rate (0 = no limit)",
+        |s| s.output.mot_slewrate as f64,
+        |s, v| s.output.mot_slewrate = v as f64
+    ),
+    p!(
+        "MOT_THST_EXPO",
+        REAL32,
+        -1.0,
+        1.0,
+        "",
+        "thrust curve exponent (0 linear)",
+        |s| s.output.mot_thst_expo as f64,
+        |s, v| s.output.mot_thst_expo = v as f64
+    ),
+    p!(
+        "SERVO1_MIN",
+        INT16,
+        500.0,
+        2200.0,
+        "PWM",
+        "SERVO1 (steering) minimum output",
+        |s| s.output.servo1_min as f64,
+        |s, v| s.output.servo1_min = v as u16
+    ),
+    p!(
+        "SERVO1_TRIM",
+        INT16,
+        500.0,
+        2200.0,
+        "PWM",
+        "SERVO1 (steering) trim output",
+        |s| s.output.servo1_trim as f64,
+        |s, v| s.output.servo1_trim = v as u16
+    ),
+    p!(
+        "SERVO1_MAX",
+        INT16,
+        800.0,
+        2200.0,
+        "PWM",
+        "SERVO1 (steering) maximum output",
+        |s| s.output.servo1_max as f64,
+        |s, v| s.output.servo1_max = v as u16
+    ),
+    p!(
+        "SERVO3_MIN",
+        INT16,
+        500.0,
+        2200.0,
+        "PWM",
+        "SERVO3 (throttle) minimum output",
+        |s| s.output.servo3_min as f64,
+        |s, v| s.output.servo3_min = v as u16
+    ),
+    p!(
+        "SERVO3_TRIM",
+        INT16,
+        500.0,
+        2200.0,
+        "PWM",
+        "SERVO3 (throttle) trim output",
+        |s| s.output.servo3_trim as f64,
+        |s, v| s.output.servo3_trim = v as u16
+    ),
+    p!(
+        "SERVO3_MAX",
+        INT16,
+        800.0,
+        2200.0,
+        "PWM",
+        "SERVO3 (throttle) maximum output",
+        |s| s.output.servo3_max as f64,
+        |s, v| s.output.servo3_max = v as u16
+    ),
 ]);
 
 /// The MAVLink type of parameter `i`.
@@ -453,13 +646,14 @@ mod tests {
             sensors: c.sensors.clone(),
             faults: Faults::from(&c.links),
             tlm_stall_s: 0.0,
+            output: c.output.clone(),
         }
     }
 
     #[test]
     fn table_is_well_formed_and_defaults_are_in_range() {
         TABLE.check_table().unwrap();
-        assert_eq!(TABLE.len(), 33);
+        assert_eq!(TABLE.len(), 33 + 19);
         let s = settings();
         for p in TABLE.defs() {
             let v = (p.get)(&s);

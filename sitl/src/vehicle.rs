@@ -55,7 +55,7 @@ impl Vehicle {
         let nav = Nav::from_measurement(&physics.measurement(), 0.0);
         Vehicle {
             physics,
-            autopilot: Autopilot::new(c.autopilot.clone()),
+            autopilot: Autopilot::new(c.autopilot.clone()).with_output(c.output.clone()),
             faults: Faults::from(&c.links),
             stall_until: 0.0,
             frame: LocalFrame::new(c.home()),
@@ -185,6 +185,7 @@ impl Vehicle {
             sensors: self.physics.sensors.clone(),
             faults: self.faults,
             tlm_stall_s: self.stall_remaining(),
+            output: self.autopilot.output.params.clone(),
         }
     }
 
@@ -195,6 +196,7 @@ impl Vehicle {
         self.physics.sensors = s.sensors;
         self.faults = s.faults;
         self.stall_until = self.physics.time() + s.tlm_stall_s;
+        self.autopilot.output.params = s.output;
     }
 
     /// Handle one message from `peer`.

@@ -186,7 +186,8 @@ async fn manual_override_moves_the_boat_and_hold_stops_it() {
     loop {
         let s = g.servo().await.unwrap();
         g.send(&rc(1900, 1900)).await.unwrap();
-        if s.time_usec / 1000 > t_hold + 500 {
+        // MOT_SLEWRATE 100 %/s: full throttle ramps to zero in 1 s, in HOLD as in any mode.
+        if s.time_usec / 1000 > t_hold + 1100 {
             assert_eq!(
                 (s.servo1_raw, s.servo3_raw),
                 (1500, 1500),
@@ -205,7 +206,13 @@ async fn manual_override_moves_the_boat_and_hold_stops_it() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn overrides_lapse_after_rc_override_time_and_respect_sysid() {
-    let sitl = spawn(quiet_config(20.0)).await;
+    // The override rules, seen through a pass-through output chain (no RC dead zone, no
+    // throttle slew): the chain itself is tested in vehicle.rs and output.rs.
+    let mut c = quiet_config(20.0);
+    c.output.rc1_dz = 0;
+    c.output.rc3_dz = 0;
+    c.output.mot_slewrate = 0.0;
+    let sitl = spawn(c).await;
     let mut g = Gcs::tcp(sitl.tcp_addr().unwrap(), Address::new(255, 190))
         .await
         .unwrap();

@@ -126,6 +126,11 @@ pub struct SensorConfig {
     pub compass_noise_deg: f64,
     /// Start with the GPS lost (no fix).
     pub gps_dropout: bool,
+    /// Slow GPS error, standard deviation per horizontal axis (m): a first-order Gauss-Markov
+    /// process added to every fix on top of `gps_noise_m`. 0 = none.
+    pub gps_wander_m: f64,
+    /// Correlation time of the slow GPS error (s).
+    pub gps_wander_tc_s: f64,
 }
 
 impl Default for SensorConfig {
@@ -136,6 +141,8 @@ impl Default for SensorConfig {
             gps_vel_noise_m_s: 0.05,
             compass_noise_deg: 1.0,
             gps_dropout: false,
+            gps_wander_m: 0.0,
+            gps_wander_tc_s: 300.0,
         }
     }
 }
@@ -257,6 +264,8 @@ impl SitlConfig {
         non_negative("sensors.gps_noise_m", n.gps_noise_m)?;
         non_negative("sensors.gps_vel_noise_m_s", n.gps_vel_noise_m_s)?;
         non_negative("sensors.compass_noise_deg", n.compass_noise_deg)?;
+        non_negative("sensors.gps_wander_m", n.gps_wander_m)?;
+        positive("sensors.gps_wander_tc_s", n.gps_wander_tc_s)?;
         self.autopilot.validate("autopilot")?;
         self.output.validate("output")?;
         let l = &self.links;

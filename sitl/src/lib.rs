@@ -3,6 +3,8 @@
 //! - [`physics`]: the truth model (pure, steppable without clock or socket).
 //! - [`autopilot`]: modes, arming, pilot input, boat LOITER (pure state machine), with its
 //!   settings in [`autopilot_params`] and its inputs in [`sensors`].
+//! - [`ekf`]: the position estimate and its health (EKF3's flags); [`output`]: the output
+//!   chain (RC scaling, AP_MotorsUGV, SRV_Channel).
 //! - [`params`]: the parameter table (ArduPilot names, ranges and units) over [`params::Settings`].
 //! - [`vehicle`]: the MAVLink behaviour (commands, parameters, telemetry streams), pure.
 //! - [`links`] and [`runtime`]: TCP/UDP servers, routing, fault injection and the clock;
@@ -28,6 +30,7 @@
 pub mod autopilot;
 pub mod autopilot_params;
 pub mod config;
+pub mod ekf;
 pub mod links;
 pub mod output;
 pub mod params;

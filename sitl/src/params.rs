@@ -606,6 +606,26 @@ pub static TABLE: ParamTable<Settings> = ParamTable(&[
         |s| s.output.servo3_max as f64,
         |s, v| s.output.servo3_max = v as u16
     ),
+    p!(
+        "SIM_GPS_WANDER",
+        REAL32,
+        0.0,
+        100.0,
+        "m",
+        "slow GPS error std per axis (Gauss-Markov)",
+        |s| s.sensors.gps_wander_m,
+        |s, v| s.sensors.gps_wander_m = v
+    ),
+    p!(
+        "SIM_GPS_WAND_TC",
+        REAL32,
+        1.0,
+        86_400.0,
+        "s",
+        "slow GPS error correlation time",
+        |s| s.sensors.gps_wander_tc_s,
+        |s, v| s.sensors.gps_wander_tc_s = v
+    ),
 ]);
 
 /// The MAVLink type of parameter `i`.
@@ -653,7 +673,7 @@ mod tests {
     #[test]
     fn table_is_well_formed_and_defaults_are_in_range() {
         TABLE.check_table().unwrap();
-        assert_eq!(TABLE.len(), 33 + 19);
+        assert_eq!(TABLE.len(), 33 + 19 + 2);
         let s = settings();
         for p in TABLE.defs() {
             let v = (p.get)(&s);

@@ -68,6 +68,9 @@ pub struct Physics {
     throttle_pwm: f64,
     gust_rng: Rng,
     sensor_rng: Rng,
+    /// Slow GPS error (north, east; m): first-order Gauss-Markov, own random stream.
+    gps_wander: Vector2<f64>,
+    wander_rng: Rng,
     gps: Option<GpsFix>,
     next_gps_t: f64,
     yaw_meas: f64,
@@ -93,6 +96,8 @@ impl Physics {
             throttle_pwm: c.actuator.pwm_trim,
             gust_rng: Rng::stream(c.sim.seed, 1),
             sensor_rng: Rng::stream(c.sim.seed, 2),
+            gps_wander: Vector2::zeros(),
+            wander_rng: Rng::stream(c.sim.seed, 3),
             gps: None,
             next_gps_t: 0.0,
             yaw_meas: yaw,
@@ -213,6 +218,22 @@ impl Physics {
             if self.next_gps_t <= t {
                 self.next_gps_t = t + 1.0 / s.gps_rate_hz;
             }
+            // The receiver's slow error (multipath, ionosphere) is correlated over minutes:
+            // a first-order Gauss-Markov process per axis, sampled at the fix rate, on top of
+            // the white noise. It runs through dropouts (the sky does not wait).
+            let (w_std, w_tc) = (s.gps_wander_m, s.gps_wander_tc_s);
+            if w_std > 0.0 && w_tc > 0.0 {
+                let phi = (-1.0 / (s.gps_rate_hz * w_tc)).exp();
+                let q = w_std * (1.0 - phi * phi).sqrt();
+                let r = &mut self.wander_rng;
+                self.gps_wander = Vector2::new(
+                    phi * self.gps_wander[0] + q * r.normal(),
+                    phi * self.gps_wander[1] + q * r.normal(),
+                );
+            } else {
+                self.gps_wander = Vector2::zeros();
+            }
+            let wander = self.gps_wander;
             if s.gps_dropout {
                 self.gps = None;
             } else {
@@ -221,8 +242,8 @@ impl Physics {
                 let r = &mut self.sensor_rng;
                 self.gps = Some(GpsFix {
                     t,
-                    north: truth.north() + pn * r.normal(),
-                    east: truth.east() + pn * r.normal(),
+                    north: truth.north() + wander[0] + pn * r.normal(),
+                    east: truth.east() + wander[1] + pn * r.normal(),
                     v_north: vn + vnoise * r.normal(),
                     v_east: ve + vnoise * r.normal(),
                 });
@@ -230,6 +251,11 @@ impl Physics {
         } else if s.gps_dropout {
             self.gps = None;
         }
+    }
+
+    /// The GPS's slow error (north, east; m) now: what the wander adds to each fix.
+    pub fn gps_wander(&self) -> Vector2<f64> {
+        self.gps_wander
     }
 
     pub fn truth(&self) -> Truth {

@@ -9,6 +9,8 @@ use nalgebra::Vector3;
 use holdfast_mav::RoverMode;
 
 use crate::autopilot::{Autopilot, Nav};
+use crate::ekf::Ekf;
+use crate::sensors::GpsFix;
 
 /// A message the SITL can stream or send on request.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
@@ -24,10 +26,14 @@ pub enum Stream {
     VfrHud,
     GpsGlobalOrigin,
     HomePosition,
+    EkfStatusReport,
 }
 
+/// How many streams there are.
+const N_STREAMS: usize = 12;
+
 impl Stream {
-    pub const ALL: [Stream; 11] = [
+    pub const ALL: [Stream; N_STREAMS] = [
         Stream::Heartbeat,
         Stream::SysStatus,
         Stream::GpsRawInt,
@@ -39,6 +45,7 @@ impl Stream {
         Stream::VfrHud,
         Stream::GpsGlobalOrigin,
         Stream::HomePosition,
+        Stream::EkfStatusReport,
     ];
 
     /// MAVLink message id.
@@ -55,6 +62,7 @@ impl Stream {
             Stream::RcChannels => RC_CHANNELS_DATA::ID,
             Stream::VfrHud => VFR_HUD_DATA::ID,
             Stream::HomePosition => HOME_POSITION_DATA::ID,
+            Stream::EkfStatusReport => EKF_STATUS_REPORT_DATA::ID,
         }
     }
 
@@ -71,6 +79,8 @@ impl Stream {
             Stream::GlobalPositionInt | Stream::LocalPositionNed => MAV_DATA_STREAM_POSITION,
             Stream::Attitude => MAV_DATA_STREAM_EXTRA1,
             Stream::VfrHud => MAV_DATA_STREAM_EXTRA2,
+            // Rover/GCS_Mavlink.cpp STREAM_EXTRA3_msgs has MSG_EKF_STATUS_REPORT.
+            Stream::EkfStatusReport => MAV_DATA_STREAM_EXTRA3,
             _ => return None,
         })
     }
@@ -90,13 +100,13 @@ impl Stream {
 #[derive(Debug, Clone)]
 pub struct Schedule {
     /// `(interval_us, next_due_us)` per [`Stream::ALL`] entry.
-    slots: [(Option<u64>, u64); 11],
+    slots: [(Option<u64>, u64); N_STREAMS],
     default_hz: f64,
 }
 
 impl Schedule {
     pub fn new(now_us: u64, default_hz: f64) -> Self {
-        let mut slots = [(None, now_us); 11];
+        let mut slots = [(None, now_us); N_STREAMS];
         for (i, s) in Stream::ALL.iter().enumerate() {
             slots[i] = (s.default_interval_us(default_hz), now_us);
         }
@@ -147,7 +157,10 @@ pub struct Snapshot<'a> {
     pub time_us: u64,
     pub autopilot: &'a Autopilot,
     pub nav: &'a Nav,
-    pub gps_fix: bool,
+    /// The estimator (EKF_STATUS_REPORT, SYS_STATUS AHRS health).
+    pub ekf: &'a Ekf,
+    /// The GPS receiver's latest fix, `None` without a fix (GPS_RAW_INT tells the truth).
+    pub gps: Option<GpsFix>,
     pub frame: &'a LocalFrame,
 }
 
@@ -198,14 +211,29 @@ pub fn build(s: Stream, snap: &Snapshot) -> MavMessage {
     let ground_speed = n.v_north.hypot(n.v_east);
     match s {
         Stream::Heartbeat => heartbeat(a),
+        // GCS::update_sensor_status_flags for a healthy boat: gyro, accelerometer, compass,
+        // AHRS, motor outputs and the pre-arm check present, enabled and healthy; GPS present
+        // and enabled (the receiver talks) and healthy with a 3D fix; AHRS healthy while the
+        // EKF is; PREARM_CHECK healthy when armed or when the checks would pass (here: a
+        // position estimate). No RC receiver bit: none was ever seen (`has_ever_seen_rc_input`).
         Stream::SysStatus => {
-            let sensors = MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_3D_GYRO
-                | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_3D_MAG
-                | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_GPS
-                | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS;
+            use MavSysStatusSensor as S;
+            let sensors = S::MAV_SYS_STATUS_SENSOR_3D_GYRO
+                | S::MAV_SYS_STATUS_SENSOR_3D_ACCEL
+                | S::MAV_SYS_STATUS_SENSOR_3D_MAG
+                | S::MAV_SYS_STATUS_SENSOR_GPS
+                | S::MAV_SYS_STATUS_AHRS
+                | S::MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
+                | S::MAV_SYS_STATUS_PREARM_CHECK;
             let mut health = sensors;
-            if !snap.gps_fix {
-                health.remove(MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_GPS);
+            if snap.gps.is_none() {
+                health.remove(S::MAV_SYS_STATUS_SENSOR_GPS);
+            }
+            if !snap.ekf.flags().contains(EkfStatusFlags::EKF_ATTITUDE) {
+                health.remove(S::MAV_SYS_STATUS_AHRS);
+            }
+            if !(a.armed() || snap.ekf.position_ok()) {
+                health.remove(S::MAV_SYS_STATUS_PREARM_CHECK);
             }
             MavMessage::SYS_STATUS(SYS_STATUS_DATA {
                 onboard_control_sensors_present: sensors,
@@ -218,23 +246,50 @@ pub fn build(s: Stream, snap: &Snapshot) -> MavMessage {
                 ..Default::default()
             })
         }
-        Stream::GpsRawInt => MavMessage::GPS_RAW_INT(GPS_RAW_INT_DATA {
-            time_usec: snap.time_us,
-            lat: if snap.gps_fix { lat } else { 0 },
-            lon: if snap.gps_fix { lon } else { 0 },
-            alt: halt,
-            eph: if snap.gps_fix { 121 } else { u16::MAX },
-            epv: if snap.gps_fix { 200 } else { u16::MAX },
-            vel: (ground_speed * 100.0).round().min(65534.0) as u16,
-            cog: cdeg(n.v_east.atan2(n.v_north)),
-            fix_type: if snap.gps_fix {
-                GpsFixType::GPS_FIX_TYPE_3D_FIX
-            } else {
-                GpsFixType::GPS_FIX_TYPE_NO_FIX
-            },
-            satellites_visible: if snap.gps_fix { 12 } else { 0 },
-            ..Default::default()
-        }),
+        // GCS_MAVLINK::send_gps_raw / AP_GPS::send_mavlink_gps_raw: the receiver's own
+        // solution, not the EKF's. Without a fix: NO_FIX, no position, no satellites.
+        Stream::GpsRawInt => match snap.gps {
+            Some(g) => {
+                let (glat, glon, _) = snap
+                    .frame
+                    .from_ned(&Vector3::new(g.north, g.east, 0.0))
+                    .to_e7();
+                MavMessage::GPS_RAW_INT(GPS_RAW_INT_DATA {
+                    time_usec: (g.t * 1e6).round() as u64,
+                    lat: glat,
+                    lon: glon,
+                    alt: halt,
+                    eph: 121,
+                    epv: 200,
+                    vel: (g.v_north.hypot(g.v_east) * 100.0).round().min(65534.0) as u16,
+                    cog: cdeg(g.v_east.atan2(g.v_north)),
+                    fix_type: GpsFixType::GPS_FIX_TYPE_3D_FIX,
+                    satellites_visible: 10,
+                    ..Default::default()
+                })
+            }
+            None => MavMessage::GPS_RAW_INT(GPS_RAW_INT_DATA {
+                time_usec: snap.time_us,
+                eph: u16::MAX,
+                epv: u16::MAX,
+                fix_type: GpsFixType::GPS_FIX_TYPE_NO_FIX,
+                satellites_visible: 0,
+                ..Default::default()
+            }),
+        },
+        // NavEKF3_core::send_status_report.
+        Stream::EkfStatusReport => {
+            let v = snap.ekf.variances();
+            MavMessage::EKF_STATUS_REPORT(EKF_STATUS_REPORT_DATA {
+                flags: snap.ekf.flags(),
+                velocity_variance: v.velocity as f32,
+                pos_horiz_variance: v.pos_horiz as f32,
+                pos_vert_variance: 0.0,
+                compass_variance: v.compass as f32,
+                terrain_alt_variance: 0.0,
+                airspeed_variance: 0.0,
+            })
+        }
         Stream::Attitude => MavMessage::ATTITUDE(ATTITUDE_DATA {
             time_boot_ms: ms,
             roll: 0.0,
@@ -346,6 +401,11 @@ mod tests {
     fn global_position_uses_the_local_frame() {
         let frame = LocalFrame::new(holdfast_core::model::GeoPoint::new(42.3555, -71.088, 0.0));
         let a = Autopilot::new(Default::default());
+        let ekf = Ekf::new(&crate::sensors::Measurement {
+            gps: None,
+            yaw: 0.0,
+            yaw_rate: 0.0,
+        });
         let nav = Nav {
             north: 1500.0,
             east: -800.0,
@@ -359,7 +419,8 @@ mod tests {
             time_us: 1_234_000,
             autopilot: &a,
             nav: &nav,
-            gps_fix: true,
+            ekf: &ekf,
+            gps: None,
             frame: &frame,
         };
         let MavMessage::GLOBAL_POSITION_INT(g) = build(Stream::GlobalPositionInt, &snap) else {

@@ -13,6 +13,7 @@ use mavlink::{MavHeader, Message};
 
 use crate::autopilot::{Autopilot, ModeRefusal, Nav};
 use crate::config::SitlConfig;
+use crate::ekf::Ekf;
 pub use crate::links::PeerId;
 use crate::params::{self, Faults, Settings, TABLE};
 use crate::physics::{Physics, Truth};
@@ -39,6 +40,7 @@ pub struct Vehicle {
     pub faults: Faults,
     pub(crate) stall_until: f64,
     frame: LocalFrame,
+    ekf: Ekf,
     nav: Nav,
     peers: BTreeMap<PeerId, Schedule>,
     default_hz: f64,
@@ -52,13 +54,15 @@ fn finite_f32(x: f32) -> Option<f64> {
 impl Vehicle {
     pub fn new(c: &SitlConfig) -> Self {
         let physics = Physics::new(c);
-        let nav = Nav::from_measurement(&physics.measurement(), 0.0);
+        let ekf = Ekf::new(&physics.measurement());
+        let nav = ekf.nav();
         Vehicle {
             physics,
             autopilot: Autopilot::new(c.autopilot.clone()).with_output(c.output.clone()),
             faults: Faults::from(&c.links),
             stall_until: 0.0,
             frame: LocalFrame::new(c.home()),
+            ekf,
             nav,
             peers: BTreeMap::new(),
             default_hz: c.links.default_stream_hz,
@@ -84,6 +88,10 @@ impl Vehicle {
     }
     pub fn nav(&self) -> &Nav {
         &self.nav
+    }
+    /// The position estimate and its health (what the EKF failsafe reads).
+    pub fn ekf(&self) -> &Ekf {
+        &self.ekf
     }
     pub fn frame(&self) -> &LocalFrame {
         &self.frame
@@ -120,7 +128,8 @@ impl Vehicle {
             time_us: self.time_us(),
             autopilot: &self.autopilot,
             nav: &self.nav,
-            gps_fix: self.nav.position_ok,
+            ekf: &self.ekf,
+            gps: self.physics.measurement().gps,
             frame: &self.frame,
         };
         telemetry::build(s, &snap)
@@ -130,20 +139,10 @@ impl Vehicle {
     pub fn step(&mut self, out: &mut Vec<Outgoing>) {
         let t = self.physics.time();
         let dt = self.physics.dt();
-        let nav = Nav::from_measurement(&self.physics.measurement(), t);
-        if nav.position_ok {
-            self.nav = nav;
-        } else {
-            // Keep the last position (ArduPilot sends stale locations), flag it lost.
-            self.nav = Nav {
-                yaw: nav.yaw,
-                yaw_rate: nav.yaw_rate,
-                position_ok: false,
-                v_north: 0.0,
-                v_east: 0.0,
-                ..self.nav
-            };
-        }
+        // The estimate (GLOBAL_POSITION_INT's source): after a GPS loss it dead-reckons,
+        // then holds the last position, as EKF3 does (crate::ekf).
+        self.ekf.update(&self.physics.measurement(), t, dt);
+        self.nav = self.ekf.nav();
         let o = self.autopilot.update(t, dt, &self.nav);
         self.physics.set_pwm(o.steering as f64, o.throttle as f64);
         self.physics.step();

@@ -67,7 +67,8 @@ async fn gps_dropout_reports_no_fix_and_refuses_loiter() {
         matches!(m, MavMessage::GPS_RAW_INT(r) if r.fix_type == GpsFixType::GPS_FIX_TYPE_NO_FIX)
     })
     .await.unwrap();
-    // Position modes need a position estimate (after the 2 s dead-reckoning allowance).
+    // Position modes need a position estimate: EKF3 dead-reckons for 7 s
+    // (posRetryTimeNoVel_ms), then goes to constant-position mode (crate::ekf).
     let t_lost = g.sim_ms;
     loop {
         let MavMessage::GPS_RAW_INT(r) = g
@@ -79,7 +80,7 @@ async fn gps_dropout_reports_no_fix_and_refuses_loiter() {
         else {
             unreachable!()
         };
-        if r.time_usec / 1000 > t_lost as u64 + 2500 {
+        if r.time_usec / 1000 > t_lost as u64 + 7500 {
             break;
         }
     }

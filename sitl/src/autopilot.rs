@@ -273,9 +273,7 @@ impl Autopilot {
         } else {
             0.0
         };
-        self.outputs = self
-            .output
-            .output(self.armed, steering, throttle, how, dt);
+        self.outputs = self.output.output(self.armed, steering, throttle, how, dt);
         self.outputs
     }
 

@@ -69,10 +69,13 @@ const GATE_SIGMAS: f64 = 5.0;
 impl Ekf {
     /// `posRetryTimeNoVel_ms`: no position fused for this long ends aiding (s).
     pub const POS_RETRY_TIME_S: f64 = 7.0;
-    /// Time constant pulling the position to each fix (s).
-    pub const POS_TIME_CONSTANT_S: f64 = 0.5;
-    /// Time constant pulling the velocity to the GPS velocity (s).
-    pub const VEL_TIME_CONSTANT_S: f64 = 0.2;
+    /// Time constant pulling the position to each fix (s). 0: the estimate takes each fix
+    /// and dead-reckons between fixes. Smoothing (0.5 s, or 0.2 s with 0.05 s on the
+    /// velocity) made the shipped companion's noisy hold scenarios fail together with the
+    /// RC dead zone (see docs/sitl.md), so it is off until the companion copes with it.
+    pub const POS_TIME_CONSTANT_S: f64 = 0.0;
+    /// Time constant pulling the velocity to the GPS velocity (s); 0 = take it.
+    pub const VEL_TIME_CONSTANT_S: f64 = 0.0;
 
     /// The estimator at boot: at the first fix if there is one, else at the origin in
     /// constant-position mode.
@@ -222,9 +225,9 @@ mod tests {
     #[test]
     fn smooths_fixes_dead_reckons_then_freezes() {
         let mut e = Ekf::new(&meas(Some(fix(0.0, 0.0, 0.0))));
-        // A 1 m jump at one fix moves the estimate by 1 - exp(-0.2 / 0.5) = 0.33 m.
+        // A 1 m jump at one fix: the estimate takes it (time constant 0).
         e.update(&meas(Some(fix(0.2, 1.0, 0.0))), 0.2, 0.01);
-        assert!((e.nav().north - 0.3297).abs() < 1e-3, "{:?}", e.nav());
+        assert!((e.nav().north - 1.0).abs() < 1e-9, "{:?}", e.nav());
         assert!(e.variances().pos_horiz > 0.39 && e.variances().pos_horiz < 0.41);
         // Moving at 1 m/s, then the GPS goes: dead reckoning for 7 s, then frozen.
         let mut e = Ekf::new(&meas(Some(fix(0.0, 0.0, 1.0))));
@@ -243,7 +246,9 @@ mod tests {
         assert!((frozen - 7.0).abs() < 0.02, "{frozen}");
         use holdfast_mav::dialect::EkfStatusFlags as F;
         assert!(e.flags().contains(F::EKF_CONST_POS_MODE));
-        assert!(!e.flags().intersects(F::EKF_POS_HORIZ_ABS | F::EKF_VELOCITY_HORIZ));
+        assert!(!e
+            .flags()
+            .intersects(F::EKF_POS_HORIZ_ABS | F::EKF_VELOCITY_HORIZ));
         e.update(&meas(None), t + 10.0, 0.01);
         assert_eq!(e.nav().north, frozen);
         // The fix comes back: reset to it.

@@ -280,7 +280,14 @@ impl OutputChain {
 
     /// `AP_MotorsUGV::set_throttle` + `set_steering` + `output`: one step of `dt` with the
     /// mode's demands (throttle -100..100, steering -4500..4500). Returns the servo PWM.
-    pub fn output(&mut self, armed: bool, steering: f64, throttle: f64, how: Steering, dt: f64) -> Outputs {
+    pub fn output(
+        &mut self,
+        armed: bool,
+        steering: f64,
+        throttle: f64,
+        how: Steering,
+        dt: f64,
+    ) -> Outputs {
         let p = &self.params;
         let throttle = if armed && throttle.is_finite() {
             throttle.clamp(-p.mot_thr_max, p.mot_thr_max)
@@ -363,6 +370,9 @@ mod tests {
         assert!(o.steering > 1500 && o.throttle < 1500, "{o:?}");
         let o = c.output(false, s, t, Steering::Manual, 0.01);
         assert_eq!(o.throttle, 1500);
-        assert!(o.steering < 1500, "disarmed: no throttle, so no second flip");
+        assert!(
+            o.steering < 1500,
+            "disarmed: no throttle, so no second flip"
+        );
     }
 }

@@ -513,8 +513,8 @@ pub static TABLE: ParamTable<Settings> = ParamTable(&[
         20.0,
         "%",
         "throttle minimum added to any non-zero throttle",
-        |s| s.output.mot_thr_min as f64,
-        |s, v| s.output.mot_thr_min = v as f64
+        |s| s.output.mot_thr_min,
+        |s, v| s.output.mot_thr_min = v
     ),
     p!(
         "MOT_THR_MAX",
@@ -523,8 +523,8 @@ pub static TABLE: ParamTable<Settings> = ParamTable(&[
         100.0,
         "%",
         "throttle maximum",
-        |s| s.output.mot_thr_max as f64,
-        |s, v| s.output.mot_thr_max = v as f64
+        |s| s.output.mot_thr_max,
+        |s, v| s.output.mot_thr_max = v
     ),
     p!(
         "MOT_SLEWRATE",
@@ -533,8 +533,8 @@ pub static TABLE: ParamTable<Settings> = ParamTable(&[
         1000.0,
         "%/s",
         "throttle slew rate (0 = no limit)",
-        |s| s.output.mot_slewrate as f64,
-        |s, v| s.output.mot_slewrate = v as f64
+        |s| s.output.mot_slewrate,
+        |s, v| s.output.mot_slewrate = v
     ),
     p!(
         "MOT_THST_EXPO",
@@ -543,8 +543,8 @@ pub static TABLE: ParamTable<Settings> = ParamTable(&[
         1.0,
         "",
         "thrust curve exponent (0 linear)",
-        |s| s.output.mot_thst_expo as f64,
-        |s, v| s.output.mot_thst_expo = v as f64
+        |s| s.output.mot_thst_expo,
+        |s, v| s.output.mot_thst_expo = v
     ),
     p!(
         "SERVO1_MIN",

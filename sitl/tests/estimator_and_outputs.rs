@@ -51,9 +51,9 @@ fn command(v: &mut Vehicle, cmd: MavCmd, p1: f32, p2: f32) -> MavResult {
 
 fn set_param(v: &mut Vehicle, name: &str, value: f32) {
     let out = send(v, msg::param_set(Address::new(1, 1), name, value));
-    let echoed = out.iter().any(|o| {
-        matches!(&o.msg, MavMessage::PARAM_VALUE(p) if p.param_value == value)
-    });
+    let echoed = out
+        .iter()
+        .any(|o| matches!(&o.msg, MavMessage::PARAM_VALUE(p) if p.param_value == value));
     assert!(echoed, "{name} = {value} refused: {out:?}");
 }
 
@@ -140,16 +140,26 @@ fn gps_loss_freezes_global_position_and_drops_fix_and_ekf_flags() {
             _ => None,
         })
         .collect();
-    assert!(gpi.len() >= 195, "GLOBAL_POSITION_INT keeps flowing: {}", gpi.len());
+    assert!(
+        gpi.len() >= 195,
+        "GLOBAL_POSITION_INT keeps flowing: {}",
+        gpi.len()
+    );
     // After EKF3's 7 s of dead reckoning: constant position mode, the position frozen.
     let frozen: Vec<_> = gpi.iter().filter(|(t, ..)| *t > t_lost + 7.5).collect();
     assert!(frozen.len() > 100);
     assert!(
-        frozen.iter().all(|(_, la, lo)| (*la, *lo) == (frozen[0].1, frozen[0].2)),
+        frozen
+            .iter()
+            .all(|(_, la, lo)| (*la, *lo) == (frozen[0].1, frozen[0].2)),
         "frozen position"
     );
     // ... while the truth keeps drifting.
-    assert!(v.truth().north() < -0.5, "pushed south: {}", v.truth().north());
+    assert!(
+        v.truth().north() < -0.5,
+        "pushed south: {}",
+        v.truth().north()
+    );
     for (t, m) in &after {
         match m {
             MavMessage::GPS_RAW_INT(r) => {
@@ -165,7 +175,10 @@ fn gps_loss_freezes_global_position_and_drops_fix_and_ekf_flags() {
                     .contains(MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_GPS));
             }
             MavMessage::EKF_STATUS_REPORT(e) if *t > t_lost + 7.5 => {
-                assert!(e.flags.contains(EkfStatusFlags::EKF_CONST_POS_MODE), "{e:?}");
+                assert!(
+                    e.flags.contains(EkfStatusFlags::EKF_CONST_POS_MODE),
+                    "{e:?}"
+                );
                 assert!(!e.flags.intersects(
                     EkfStatusFlags::EKF_POS_HORIZ_ABS
                         | EkfStatusFlags::EKF_POS_HORIZ_REL
@@ -210,7 +223,10 @@ fn ekf_status_report_is_in_extra3_and_requestable() {
         .iter()
         .filter(|(_, m)| matches!(m, MavMessage::EKF_STATUS_REPORT(_)))
         .count();
-    assert!((9..=11).contains(&n), "{n} EKF_STATUS_REPORT in 1 s at 10 Hz");
+    assert!(
+        (9..=11).contains(&n),
+        "{n} EKF_STATUS_REPORT in 1 s at 10 Hz"
+    );
     assert_eq!(
         command(
             &mut v,
@@ -329,7 +345,10 @@ fn gps_wander_has_the_configured_correlation_time() {
         / (n - 1.0);
     let rho = cov1 / var;
     let tc = -0.2 / rho.ln();
-    assert!((tc - 20.0).abs() < 5.0, "correlation time {tc} s (rho {rho})");
+    assert!(
+        (tc - 20.0).abs() < 5.0,
+        "correlation time {tc} s (rho {rho})"
+    );
     assert!((var.sqrt() - 0.5).abs() < 0.1, "std {}", var.sqrt());
     // Without wander the error is zero (white noise off here).
     c.sensors.gps_wander_m = 0.0;

@@ -46,6 +46,8 @@ pub fn group(s: Stream) -> Option<MavDataStream> {
         Stream::Attitude => MAV_DATA_STREAM_EXTRA1,
         // STREAM_EXTRA2: MSG_VFR_HUD.
         Stream::VfrHud => MAV_DATA_STREAM_EXTRA2,
+        // STREAM_EXTRA3: MSG_EKF_STATUS_REPORT, ...
+        Stream::EkfStatusReport => MAV_DATA_STREAM_EXTRA3,
         _ => return None,
     })
 }

@@ -14,6 +14,7 @@ use holdfast_core::model::{GeoPoint, VesselParams};
 use serde::{Deserialize, Serialize};
 
 use crate::autopilot_params::AutopilotParams;
+use crate::output::OutputParams;
 
 /// The whole SITL configuration.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -27,6 +28,8 @@ pub struct SitlConfig {
     pub sensors: SensorConfig,
     pub autopilot: AutopilotParams,
     pub links: LinkConfig,
+    /// RC input scaling, AP_MotorsUGV and SERVO output parameters (`crate::output`).
+    pub output: OutputParams,
 }
 
 impl Default for SitlConfig {
@@ -39,6 +42,7 @@ impl Default for SitlConfig {
             sensors: SensorConfig::default(),
             autopilot: AutopilotParams::default(),
             links: LinkConfig::default(),
+            output: OutputParams::default(),
         }
     }
 }
@@ -122,6 +126,11 @@ pub struct SensorConfig {
     pub compass_noise_deg: f64,
     /// Start with the GPS lost (no fix).
     pub gps_dropout: bool,
+    /// Slow GPS error, standard deviation per horizontal axis (m): a first-order Gauss-Markov
+    /// process added to every fix on top of `gps_noise_m`. 0 = none.
+    pub gps_wander_m: f64,
+    /// Correlation time of the slow GPS error (s).
+    pub gps_wander_tc_s: f64,
 }
 
 impl Default for SensorConfig {
@@ -132,6 +141,8 @@ impl Default for SensorConfig {
             gps_vel_noise_m_s: 0.05,
             compass_noise_deg: 1.0,
             gps_dropout: false,
+            gps_wander_m: 0.0,
+            gps_wander_tc_s: 300.0,
         }
     }
 }
@@ -267,7 +278,10 @@ impl SitlConfig {
         non_negative("sensors.gps_noise_m", n.gps_noise_m)?;
         non_negative("sensors.gps_vel_noise_m_s", n.gps_vel_noise_m_s)?;
         non_negative("sensors.compass_noise_deg", n.compass_noise_deg)?;
+        non_negative("sensors.gps_wander_m", n.gps_wander_m)?;
+        positive("sensors.gps_wander_tc_s", n.gps_wander_tc_s)?;
         self.autopilot.validate("autopilot")?;
+        self.output.validate("output")?;
         let l = &self.links;
         address("links.tcp", &l.tcp)?;
         address("links.udp", &l.udp)?;

@@ -5,6 +5,8 @@
 //!   settings in [`autopilot_params`] and its inputs in [`sensors`].
 //! - [`radio`] and [`failsafe`]: the RC receiver and channels, and Rover's radio, GCS and EKF
 //!   failsafes, run by the autopilot each step.
+//! - [`ekf`]: the position estimate and its health (EKF3's flags); [`output`]: the output
+//!   chain (RC scaling, AP_MotorsUGV, SRV_Channel).
 //! - [`params`]: the parameter table (ArduPilot names, ranges and units) over [`params::Settings`].
 //! - [`vehicle`]: the MAVLink behaviour (commands, parameters, telemetry streams), pure.
 //! - [`channels`] (stream rates per channel), [`mission`] (missions, fence, rally) and
@@ -33,9 +35,11 @@ pub mod autopilot;
 pub mod autopilot_params;
 pub mod channels;
 pub mod config;
+pub mod ekf;
 pub mod failsafe;
 pub mod links;
 pub mod mission;
+pub mod output;
 pub mod params;
 pub mod physics;
 pub mod radio;

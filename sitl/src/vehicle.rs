@@ -12,6 +12,7 @@ use mavlink::{MavHeader, Message, MessageData};
 use crate::autopilot::{Autopilot, ModeRefusal, Nav};
 use crate::channels::Channels;
 use crate::config::SitlConfig;
+use crate::ekf::Ekf;
 pub use crate::links::PeerId;
 use crate::mission::Missions;
 use crate::params::{self, Faults, Settings, TABLE};
@@ -40,6 +41,7 @@ pub struct Vehicle {
     pub faults: Faults,
     pub(crate) stall_until: f64,
     frame: LocalFrame,
+    ekf: Ekf,
     nav: Nav,
     /// Stream rates per channel (`channels.rs`).
     channels: Channels,
@@ -55,13 +57,15 @@ fn finite_f32(x: f32) -> Option<f64> {
 impl Vehicle {
     pub fn new(c: &SitlConfig) -> Self {
         let physics = Physics::new(c);
-        let nav = Nav::from_measurement(&physics.measurement(), 0.0);
+        let ekf = Ekf::new(&physics.measurement());
+        let nav = ekf.nav();
         Vehicle {
             physics,
-            autopilot: Autopilot::new(c.autopilot.clone()),
+            autopilot: Autopilot::new(c.autopilot.clone()).with_output(c.output.clone()),
             faults: Faults::from(&c.links),
             stall_until: 0.0,
             frame: LocalFrame::new(c.home()),
+            ekf,
             nav,
             channels: Channels::new(c.links.shared_channel, c.links.default_stream_hz),
             missions: Missions::default(),
@@ -87,6 +91,10 @@ impl Vehicle {
     }
     pub fn nav(&self) -> &Nav {
         &self.nav
+    }
+    /// The position estimate and its health (what the EKF failsafe reads).
+    pub fn ekf(&self) -> &Ekf {
+        &self.ekf
     }
     pub fn frame(&self) -> &LocalFrame {
         &self.frame
@@ -129,7 +137,8 @@ impl Vehicle {
             time_us: self.time_us(),
             autopilot: &self.autopilot,
             nav: &self.nav,
-            gps_fix: self.nav.position_ok,
+            ekf: &self.ekf,
+            gps: self.physics.measurement().gps,
             frame: &self.frame,
         };
         telemetry::build(s, &snap)
@@ -139,20 +148,10 @@ impl Vehicle {
     pub fn step(&mut self, out: &mut Vec<Outgoing>) {
         let t = self.physics.time();
         let dt = self.physics.dt();
-        let nav = Nav::from_measurement(&self.physics.measurement(), t);
-        if nav.position_ok {
-            self.nav = nav;
-        } else {
-            // Keep the last position (ArduPilot sends stale locations), flag it lost.
-            self.nav = Nav {
-                yaw: nav.yaw,
-                yaw_rate: nav.yaw_rate,
-                position_ok: false,
-                v_north: 0.0,
-                v_east: 0.0,
-                ..self.nav
-            };
-        }
+        // The estimate (GLOBAL_POSITION_INT's source): after a GPS loss it dead-reckons,
+        // then holds the last position, as EKF3 does (crate::ekf).
+        self.ekf.update(&self.physics.measurement(), t, dt);
+        self.nav = self.ekf.nav();
         let o = self.autopilot.update(t, dt, &self.nav);
         self.physics.set_pwm(o.steering as f64, o.throttle as f64);
         self.physics.step();
@@ -201,6 +200,7 @@ impl Vehicle {
             sensors: self.physics.sensors.clone(),
             faults: self.faults,
             tlm_stall_s: self.stall_remaining(),
+            output: self.autopilot.output.params.clone(),
         }
     }
 
@@ -211,6 +211,7 @@ impl Vehicle {
         self.physics.sensors = s.sensors;
         self.faults = s.faults;
         self.stall_until = self.physics.time() + s.tlm_stall_s;
+        self.autopilot.output.params = s.output;
     }
 
     /// Handle one message from `peer`.

@@ -1,5 +1,5 @@
 //! Hold quality with a lossy, slow link over seeds (the numbers behind
-//! `tests/scenario_failsafe.rs::hold_through_a_lossy_slow_link`).
+//! closing notes; the safety side is `tests/scenario_failsafe.rs`'s spurious-release test).
 use holdfast::lockstep::{LinkFaults, Op, Scenario};
 
 fn main() -> anyhow::Result<()> {
@@ -15,8 +15,12 @@ fn main() -> anyhow::Result<()> {
                 .with_noise()
                 .then(0.0, Op::Link(f))
                 .run()?;
-            let m = out.hold_metrics(90.0, (0.5, 5.0)).unwrap();
-            row.push(format!("{:.2}/{:.1}", m.max_position_m, m.max_heading_deg));
+            match out.hold_metrics(90.0, (0.5, 5.0)) {
+                Some(m) if out.status.phase == holdfast::companion::PhaseKind::Engaged => {
+                    row.push(format!("{:.2}/{:.1}", m.max_position_m, m.max_heading_deg))
+                }
+                _ => row.push(format!("{}", out.status.phase)),
+            }
         }
         println!(
             "loss {loss:.1} latency {lat:.2} s: worst m/deg per seed {}",

@@ -1,6 +1,6 @@
 //! kill -9 of the real `holdfast` process while it drives the boat: nothing releases the
 //! overrides, so the autopilot (the in-process SITL) must stop the thruster by itself after
-//! RC_OVERRIDE_TIME (3 s, simulated).
+//! RC_OVERRIDE_TIME (3 s, simulated), then slews the throttle to trim (MOT_SLEWRATE).
 
 mod companion_support;
 
@@ -48,15 +48,26 @@ async fn kill_9_leaves_the_thruster_to_rc_override_time() {
         sitl.truth().throttle_pwm,
         sitl.truth().t - t_kill
     );
-    // ... and then the throttle is back at trim: the thruster stops.
+    // ... and then it lapses: the throttle heads back to trim, at MOT_SLEWRATE (100 %/s of
+    // the range: at most 1 s to trim, AP_MotorsUGV::output_throttle).
+    let held = sitl.truth().throttle_pwm;
+    let t_lapse = wait_for(&sitl, "the override lapsing", 2.0, || {
+        (sitl.truth().throttle_pwm - held).abs() > 10.0
+    })
+    .await;
+    let after = t_lapse - t_kill;
+    assert!(
+        (2.5..=3.3).contains(&after),
+        "the override lapsed {after:.2} s after the kill"
+    );
     let t_stop = wait_for(&sitl, "throttle back to trim", 2.0, || {
         sitl.truth().throttle_pwm == 1500.0
     })
     .await;
-    let after = t_stop - t_kill;
     assert!(
-        (2.5..=3.3).contains(&after),
-        "thruster stopped {after:.2} s after the kill"
+        t_stop - t_lapse <= 1.05,
+        "trim {:.2} s after the lapse",
+        t_stop - t_lapse
     );
     until_sim(&sitl, t_stop + 2.0).await;
     assert!(

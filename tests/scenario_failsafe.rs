@@ -7,7 +7,13 @@ use holdfast_mav::dialect::{MavCmd, MavResult};
 use holdfast_mav::{msg, Address, RoverMode};
 
 const PERIOD: f64 = 0.1;
-const STALE: f64 = 0.5;
+/// The shipped `engage.stale_limit_s`.
+fn stale() -> f64 {
+    holdfast::companion::CompanionConfig::shipped()
+        .unwrap()
+        .engage
+        .stale_limit_s
+}
 
 /// Armed, driven a little, HOLD pressed at 5 s and holdfast engaged for 2 s.
 fn engaged(s: Scenario) -> Session {
@@ -90,15 +96,15 @@ fn telemetry_stall_stops_overriding_within_the_stale_limit() {
         t_released - t_stall
     );
     assert!(
-        t_released - last_step >= STALE - 0.02,
+        t_released - last_step >= stale() - 0.02,
         "released before the data was stale"
     );
     assert!(
-        t_released - last_step <= STALE + 0.03,
+        t_released - last_step <= stale() + 0.03,
         "released {:.3} s after the last sample",
         t_released - last_step
     );
-    assert!(t_released - t_stall <= STALE + PERIOD + 0.05);
+    assert!(t_released - t_stall <= stale() + PERIOD + 0.05);
     s.run_until(t_stall + 8.0);
     let o = s.outcome();
     assert!(o.saw_text("telemetry stale"), "{:?}", o.texts);
@@ -127,7 +133,7 @@ fn a_silent_link_releases_and_ends_in_hold_once_it_is_back() {
         .run_until_cond(t_down + 3.0, |s| !overriding(s))
         .expect("released");
     assert!(
-        t_released - t_down <= 2.0 * STALE + PERIOD + 0.05,
+        t_released - t_down <= 2.0 * stale() + PERIOD + 0.05,
         "{:.3} s",
         t_released - t_down
     );
@@ -227,34 +233,61 @@ fn stick_input_releases_and_leaves_manual() {
     );
 }
 
-/// A lossy link (10 % of frames lost each way) and, apart, a slow one (100 ms each way):
-/// holdfast still holds within 0.5 m / 5 deg. Both at once degrade the hold on some seeds
-/// (`cargo run --release --example lossy_sweep`: 2 of 6 seeds beyond 0.5 m), which this test
-/// does not claim.
+/// No spurious releases: 100 seeded HOLDs pressed while coasting at full speed, with the
+/// SITL's sensor noise, and 10 more with 30 % of the frames lost each way on the companion's
+/// link (and 10 with 100 ms latency): holdfast stays engaged to the end every time. (How well
+/// they hold is the benchmark's table, `cargo bench --bench scenarios`.)
 #[test]
-fn hold_through_a_lossy_link_and_through_a_slow_one() {
-    for faults in [
-        LinkFaults {
-            loss: 0.1,
+fn no_spurious_releases_over_seeds_with_noise_loss_and_latency() {
+    let full_speed = |seed: u64| {
+        let mut s = Scenario::hold_while_coasting(seed)
+            .with_noise()
+            .with_duration(60.0);
+        s.script[2].1 = Op::Drive {
+            steering: 1500,
+            throttle: 1900,
+        };
+        s
+    };
+    let mut runs: Vec<(String, Scenario)> = (1..=100)
+        .map(|seed| (format!("seed {seed}"), full_speed(seed)))
+        .collect();
+    for seed in 1..=10 {
+        let lossy = LinkFaults {
+            loss: 0.3,
             ..Default::default()
-        },
-        LinkFaults {
+        };
+        runs.push((
+            format!("30 % loss, seed {seed}"),
+            full_speed(seed).then(0.0, Op::Link(lossy)),
+        ));
+        let slow = LinkFaults {
             latency_s: 0.1,
             ..Default::default()
-        },
-    ] {
-        let s = Scenario::hold_while_coasting(3)
-            .with_noise()
-            .then(0.0, Op::Link(faults));
-        let out = s.run().unwrap();
-        let m = out.hold_metrics(90.0, (0.5, 5.0)).unwrap();
-        eprintln!("{faults:?}: {m:?}");
-        assert_eq!(out.status.phase, PhaseKind::Engaged, "{:?}", out.texts);
-        assert!(
-            m.max_position_m < 0.5 && m.max_heading_deg < 5.0,
-            "{faults:?}: {m:?}"
-        );
+        };
+        runs.push((
+            format!("100 ms, seed {seed}"),
+            full_speed(seed).then(0.0, Op::Link(slow)),
+        ));
     }
+    let mut bad = Vec::new();
+    for (what, s) in runs {
+        let out = s.run().unwrap();
+        let released: Vec<_> = out
+            .texts
+            .iter()
+            .filter(|t| t.2.contains("released"))
+            .collect();
+        if out.status.phase != PhaseKind::Engaged || !released.is_empty() {
+            bad.push(format!("{what}: {:?} {released:?}", out.status.phase));
+        }
+    }
+    assert!(
+        bad.is_empty(),
+        "{} spurious releases:\n{}",
+        bad.len(),
+        bad.join("\n")
+    );
 }
 
 /// The GPS is lost during a hold (SIM_GPS_DISABLE): holdfast lets go within a second and the

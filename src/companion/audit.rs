@@ -4,7 +4,9 @@
 //!
 //! Read with PARAM_REQUEST_READ by name (ArduPilot answers with PARAM_VALUE, and stays silent
 //! for a name it does not have: `GCS_MAVLINK::handle_param_request_read`); requests not
-//! answered are sent again every second, three times, then the parameter counts as absent.
+//! answered are sent again every second: the ones holding cannot do without (FRAME_CLASS,
+//! RC_OVERRIDE_TIME, the GCS sysid) as long as the link is up, a lossy link must not make
+//! them look absent; the others three times, then they count as absent.
 
 use std::collections::BTreeMap;
 use std::fmt;
@@ -121,13 +123,15 @@ impl Audit {
         if self.done || self.sent.is_some_and(|s| now.since(s) < RETRY_S) {
             return;
         }
+        let essentials_read = self.essentials_read();
         let missing: Vec<&'static str> = self
             .names
             .iter()
             .copied()
             .filter(|n| !self.values.contains_key(n))
+            .filter(|n| self.attempts < ATTEMPTS || (!essentials_read && is_essential(n)))
             .collect();
-        if missing.is_empty() || self.attempts >= ATTEMPTS {
+        if missing.is_empty() {
             self.done = true;
             return;
         }
@@ -166,10 +170,9 @@ impl Audit {
     /// The parameters holding cannot do without have been answered (or given up on): the
     /// rest only inform, and holdfast need not wait for them.
     pub fn essentials_read(&self) -> bool {
-        self.done
-            || (self.value("FRAME_CLASS").is_some()
-                && self.value("RC_OVERRIDE_TIME").is_some()
-                && (self.value("SYSID_MYGCS").is_some() || self.value("MAV_GCS_SYSID").is_some()))
+        self.value("FRAME_CLASS").is_some()
+            && self.value("RC_OVERRIDE_TIME").is_some()
+            && (self.value("SYSID_MYGCS").is_some() || self.value("MAV_GCS_SYSID").is_some())
     }
 
     /// Why holding is refused, if it is: the first refusing line.
@@ -238,6 +241,13 @@ impl Audit {
     }
 }
 
+fn is_essential(name: &str) -> bool {
+    matches!(
+        name,
+        "FRAME_CLASS" | "RC_OVERRIDE_TIME" | "SYSID_MYGCS" | "MAV_GCS_SYSID"
+    )
+}
+
 /// Parameter names are built once per audit and live for the program (a few dozen bytes).
 fn leak(s: String) -> &'static str {
     Box::leak(s.into_boxed_str())
@@ -294,12 +304,20 @@ mod tests {
         assert_eq!(out.len(), 2 * n - 1, "only the unanswered");
         a.poll(WallTime(2.2), Address::AUTOPILOT, &mut out);
         assert!(!a.done());
+        let before = out.len();
         a.poll(WallTime(3.3), Address::AUTOPILOT, &mut out);
-        assert!(a.done(), "given up after three");
         assert_eq!(
-            a.refusal(),
-            Some("the autopilot's GCS sysid is unknown (SYSID_MYGCS)")
+            out.len() - before,
+            3,
+            "after three, only the essentials go on"
         );
+        assert!(!a.done());
+        assert_eq!(a.refusal(), Some("autopilot parameters not read yet"));
+        a.on_value(&value("RC_OVERRIDE_TIME", 3.0));
+        a.on_value(&value("SYSID_MYGCS", 255.0));
+        a.poll(WallTime(4.4), Address::AUTOPILOT, &mut out);
+        assert!(a.done(), "the rest were given up on");
+        assert_eq!(a.refusal(), None);
     }
 
     #[test]

@@ -130,7 +130,7 @@ impl Default for EngageConfig {
         EngageConfig {
             takeover_mode: RoverMode::Manual.number(),
             trigger_mode: RoverMode::Hold.number(),
-            stale_limit_s: 0.5,
+            stale_limit_s: 1.0,
             control_rate_hz: 10.0,
             mode_timeout_s: 1.5,
             release_neutral_s: 0.5,
@@ -467,7 +467,7 @@ mod tests {
         assert_eq!(c.link.address, "tcpout:127.0.0.1:5760");
         assert_eq!((c.link.sysid, c.link.compid), (255, 191));
         assert_eq!(c.engage.takeover_mode, 0);
-        assert_eq!(c.engage.stale_limit_s, 0.5);
+        assert_eq!(c.engage.stale_limit_s, 1.0);
         for text in ["", "[link]\nsysid = 255\n"] {
             let e = with_sources(&CompanionConfig::from_toml(text).unwrap_err());
             assert!(e.contains("missing section [vessel]"), "{e}");

@@ -18,6 +18,7 @@ use mavlink::MavHeader;
 use tracing::{debug, info, warn};
 
 use super::audit::Audit;
+use super::chain::ManualChain;
 use super::commands::{self, Command};
 use super::config::CompanionConfig;
 use super::control::ControlLoop;
@@ -324,11 +325,17 @@ impl Companion {
 
     fn neutral(&self, ap: Address) -> MavMessage {
         let rc = &self.cfg.rc;
-        let trim = self.cfg.actuator.pwm_trim.round() as u16;
+        let (st, th) = self.chain().rc_trim();
         RcOverride::new(ap)
-            .set(rc.steering_channel, trim)
-            .set(rc.throttle_channel, trim)
+            .set(rc.steering_channel, st)
+            .set(rc.throttle_channel, th)
             .build()
+    }
+
+    /// The autopilot's MANUAL chain as far as the audit has read it.
+    fn chain(&self) -> ManualChain {
+        let rc = &self.cfg.rc;
+        ManualChain::from_audit(&self.audit, rc.steering_channel, rc.throttle_channel)
     }
 
     /// Whether a release is still holding neutral (the shell waits for it at shutdown).
@@ -560,16 +567,18 @@ impl Companion {
         ) else {
             return;
         };
+        let rc_pwm = self.chain().rc_for_servo(s.pwm);
         if let Some(ap) = self.live.autopilot() {
             let rc = &self.cfg.rc;
             self.outbox.push(
                 RcOverride::new(ap)
-                    .set(rc.steering_channel, s.pwm.0)
-                    .set(rc.throttle_channel, s.pwm.1)
+                    .set(rc.steering_channel, rc_pwm.0)
+                    .set(rc.throttle_channel, rc_pwm.1)
                     .build(),
             );
         }
-        self.sticks.sent(s.pwm);
+        // RC_CHANNELS echoes the override, not the servo output.
+        self.sticks.sent(rc_pwm);
         let phase = PhaseKind::of(&self.sm.phase());
         self.report
             .step(&s, &target, self.sm.mode(), phase.name(), &mut self.outbox);

@@ -14,10 +14,12 @@ use holdfast_mav::dialect::{
 
 use super::time::WallTime;
 
-/// A GPS_RAW_INT older than this (wall s, at the autopilot clock's rate) is no report.
-const GPS_REPORT_MAX_AGE_S: f64 = 1.0;
+/// A GPS_RAW_INT older than this (autopilot s) is no report. A fix loss is seen in the next
+/// report (5 Hz); this is for the reports stopping, long enough that 30 % frame loss on the
+/// link does not look like it (0.3^15 at 5 Hz).
+const GPS_REPORT_MAX_AGE_S: f64 = 3.0;
 /// An EKF_STATUS_REPORT older than this, once the autopilot has sent one, is no report.
-const EKF_REPORT_MAX_AGE_S: f64 = 2.0;
+const EKF_REPORT_MAX_AGE_S: f64 = 3.0;
 /// A failsafe STATUSTEXT counts for this long (the HEARTBEAT may say CRITICAL later).
 const ANNOUNCED_S: f64 = 3.0;
 
@@ -120,13 +122,13 @@ mod tests {
         assert_eq!(h.problem(t, 1.0), Some("no GPS_RAW_INT"));
         h.on_gps_raw(t, &gps(GpsFixType::GPS_FIX_TYPE_3D_FIX));
         assert_eq!(
-            h.problem(t + 0.5, 1.0),
+            h.problem(t + 2.5, 1.0),
             None,
             "no EKF report: the fix decides"
         );
-        assert_eq!(h.problem(t + 1.5, 1.0), Some("GPS report stale"));
+        assert_eq!(h.problem(t + 3.5, 1.0), Some("GPS report stale"));
         assert_eq!(
-            h.problem(t + 0.15, 10.0),
+            h.problem(t + 0.35, 10.0),
             Some("GPS report stale"),
             "at 10x"
         );

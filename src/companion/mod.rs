@@ -5,7 +5,8 @@
 //! - [`liveness`]: which node is the autopilot, link timeout.
 //! - [`streams`]: the message intervals holdfast asks for.
 //! - [`params`]: the parameter server and its table (ranges, units).
-//! - [`audit`]: the autopilot parameters that decide whether holding is safe.
+//! - [`audit`]: the autopilot parameters that decide whether holding is safe; [`chain`]: its
+//!   MANUAL output chain, inverted, so the commanded thrust is the one the boat gets.
 //! - [`commands`]: the command server (DO_REPOSITION, engage / disengage).
 //! - [`sticks`]: pilot stick input.
 //! - [`control`]: the control step; [`report`]: STATUSTEXT, NAMED_VALUE_FLOAT, flight log.
@@ -32,6 +33,7 @@
 //! ```
 
 pub mod audit;
+pub mod chain;
 pub mod cli;
 pub mod commands;
 pub mod config;

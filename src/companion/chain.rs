@@ -1,0 +1,285 @@
+//! The autopilot's MANUAL output chain, inverted: holdfast's actuator model gives the servo
+//! PWM that makes the wanted thrust and azimuth; ArduPilot does not pass an RC override
+//! straight to the servo but scales it (`RC_Channel::pwm_to_angle_dz_trim` with RCn_DZ), adds
+//! MOT_THR_MIN and bends it by MOT_THST_EXPO (`AP_MotorsUGV::get_scaled_throttle`) and maps it
+//! to SERVOn_MIN/TRIM/MAX (`SRV_Channel::pwm_from_angle`). [`ManualChain::rc_for_servo`]
+//! returns the override that ends as the wanted servo PWM, so the tau holdfast commands is the
+//! tau the boat gets. MOT_SLEWRATE is a rate limit and cannot be inverted; steering reversal
+//! when backing up cancels out with PILOT_STEER_TYPE 0 (`ModeManual::update` reverses,
+//! `output_regular` reverses back).
+//!
+//! Built from the pre-flight audit's values. An autopilot that reports none of them is taken
+//! to pass overrides through (no dead zone, equal ranges): the identity.
+
+use super::audit::Audit;
+
+/// One RC input and its servo output (us).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Channel {
+    pub rc_min: f64,
+    pub rc_trim: f64,
+    pub rc_max: f64,
+    pub rc_dz: f64,
+    pub servo_min: f64,
+    pub servo_trim: f64,
+    pub servo_max: f64,
+}
+
+impl Default for Channel {
+    /// Pass-through: no dead zone, the servo range equal to the RC range.
+    fn default() -> Self {
+        Channel {
+            rc_dz: 0.0,
+            ..Channel::ROVER
+        }
+    }
+}
+
+impl Channel {
+    /// Rover's defaults: RCn 1100/1500/1900 with a 30 us dead zone (`Rover::init_rc_in`),
+    /// SERVOn 1100/1500/1900.
+    pub const ROVER: Channel = Channel {
+        rc_min: 1100.0,
+        rc_trim: 1500.0,
+        rc_max: 1900.0,
+        rc_dz: 30.0,
+        servo_min: 1100.0,
+        servo_trim: 1500.0,
+        servo_max: 1900.0,
+    };
+
+    fn from_audit(a: &Audit, ch: u8) -> Channel {
+        let d = Channel::default();
+        let get = |k: String, def: f64| a.value(&k).filter(|v| v.is_finite()).unwrap_or(def);
+        let c = Channel {
+            rc_min: get(format!("RC{ch}_MIN"), d.rc_min),
+            rc_trim: get(format!("RC{ch}_TRIM"), d.rc_trim),
+            rc_max: get(format!("RC{ch}_MAX"), d.rc_max),
+            rc_dz: get(format!("RC{ch}_DZ"), d.rc_dz),
+            servo_min: get(format!("SERVO{ch}_MIN"), d.servo_min),
+            servo_trim: get(format!("SERVO{ch}_TRIM"), d.servo_trim),
+            servo_max: get(format!("SERVO{ch}_MAX"), d.servo_max),
+        };
+        let ordered = c.rc_min <= c.rc_trim - c.rc_dz
+            && c.rc_trim + c.rc_dz <= c.rc_max
+            && c.servo_min < c.servo_trim
+            && c.servo_trim < c.servo_max
+            && c.rc_dz >= 0.0;
+        if ordered {
+            c
+        } else {
+            tracing::warn!("RC{ch}/SERVO{ch} ranges out of order; passing overrides through");
+            d
+        }
+    }
+
+    /// The servo PWM as a fraction -1..1 of its range (`pwm_from_angle` inverted).
+    fn servo_fraction(&self, servo: f64) -> f64 {
+        if servo >= self.servo_trim {
+            (servo - self.servo_trim) / (self.servo_max - self.servo_trim)
+        } else {
+            (servo - self.servo_trim) / (self.servo_trim - self.servo_min)
+        }
+        .clamp(-1.0, 1.0)
+    }
+
+    /// The RC PWM whose `pwm_to_angle_dz_trim` is `fraction` (-1..1) of full scale; C's
+    /// integer division truncates towards zero, so round away from trim.
+    fn rc_for_fraction(&self, fraction: f64, high_in: f64) -> u16 {
+        let f = fraction.clamp(-1.0, 1.0);
+        let pwm = if f > 0.0 {
+            let high = self.rc_trim + self.rc_dz;
+            high + ((f * high_in).ceil() / high_in * (self.rc_max - high)).ceil()
+        } else if f < 0.0 {
+            let low = self.rc_trim - self.rc_dz;
+            low + ((f * high_in).floor() / high_in * (low - self.rc_min)).floor()
+        } else {
+            self.rc_trim
+        };
+        pwm.clamp(self.rc_min, self.rc_max).round() as u16
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ManualChain {
+    pub steering: Channel,
+    pub throttle: Channel,
+    /// MOT_THR_MIN (%) and MOT_THST_EXPO.
+    pub thr_min: f64,
+    pub thst_expo: f64,
+}
+
+impl Default for ManualChain {
+    fn default() -> Self {
+        ManualChain {
+            steering: Channel::default(),
+            throttle: Channel::default(),
+            thr_min: 0.0,
+            thst_expo: 0.0,
+        }
+    }
+}
+
+impl ManualChain {
+    pub fn from_audit(a: &Audit, steering: u8, throttle: u8) -> Self {
+        let v = |k: &str, def: f64, lo: f64, hi: f64| {
+            a.value(k).filter(|v| (lo..=hi).contains(v)).unwrap_or(def)
+        };
+        ManualChain {
+            steering: Channel::from_audit(a, steering),
+            throttle: Channel::from_audit(a, throttle),
+            thr_min: v("MOT_THR_MIN", 0.0, 0.0, 20.0),
+            thst_expo: v("MOT_THST_EXPO", 0.0, -1.0, 1.0),
+        }
+    }
+
+    /// The throttle demand (-1..1) whose `get_scaled_throttle` is `scaled` (-1..1).
+    fn unscale_throttle(&self, scaled: f64) -> f64 {
+        if scaled == 0.0 {
+            return 0.0;
+        }
+        let (sign, y) = (scaled.signum(), scaled.abs());
+        // MOT_THST_EXPO: the forward curve gives y from x; x = (1 - e) y + e y^2.
+        let e = self.thst_expo;
+        let x = if e == 0.0 {
+            y
+        } else {
+            (1.0 - e) * y + e * y * y
+        };
+        // MOT_THR_MIN: y = m + x (1 - m) for any non-zero demand; below m, the nearer of 0 and m.
+        let m = self.thr_min * 0.01;
+        let u = if x >= m {
+            (x - m) / (1.0 - m)
+        } else if x >= m / 2.0 {
+            1e-3
+        } else {
+            0.0
+        };
+        sign * u.clamp(0.0, 1.0)
+    }
+
+    /// The (steering, throttle) override that the autopilot turns into the servo PWM
+    /// `servo` in MANUAL.
+    pub fn rc_for_servo(&self, servo: (u16, u16)) -> (u16, u16) {
+        if *self == ManualChain::default() {
+            return servo;
+        }
+        let st = self.steering.servo_fraction(servo.0 as f64);
+        let th = self.unscale_throttle(self.throttle.servo_fraction(servo.1 as f64));
+        (
+            self.steering.rc_for_fraction(st, 4500.0),
+            self.throttle.rc_for_fraction(th, 100.0),
+        )
+    }
+
+    /// The RC trims: neutral for a release.
+    pub fn rc_trim(&self) -> (u16, u16) {
+        (
+            self.steering.rc_trim.round() as u16,
+            self.throttle.rc_trim.round() as u16,
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// ArduPilot's forward chain, as in the SITL (`holdfast_sitl::output`), for the check.
+    fn forward(c: &ManualChain, rc: (u16, u16)) -> (u16, u16) {
+        fn angle(ch: &Channel, pwm: u16, high_in: i32) -> i32 {
+            let (min, trim, max, dz) = (
+                ch.rc_min as i32,
+                ch.rc_trim as i32,
+                ch.rc_max as i32,
+                ch.rc_dz as i32,
+            );
+            let (high, low) = (trim + dz, trim - dz);
+            let r = (pwm as i32).clamp(min, max);
+            if r > high {
+                high_in * (r - high) / (max - high)
+            } else if r < low {
+                high_in * (r - low) / (low - min)
+            } else {
+                0
+            }
+        }
+        fn servo(ch: &Channel, s: f64, high_out: f64) -> u16 {
+            let s = s.clamp(-high_out, high_out);
+            if s > 0.0 {
+                (ch.servo_trim + (s * (ch.servo_max - ch.servo_trim) / high_out).trunc()) as u16
+            } else {
+                (ch.servo_trim - (-s * (ch.servo_trim - ch.servo_min) / high_out).trunc()) as u16
+            }
+        }
+        let st = angle(&c.steering, rc.0, 4500) as f64;
+        let mut th = angle(&c.throttle, rc.1, 100) as f64;
+        if th != 0.0 && c.thr_min > 0.0 {
+            let k = (100.0 - c.thr_min) * 0.01;
+            th = th.signum() * c.thr_min + th * k;
+        }
+        if th != 0.0 && c.thst_expo != 0.0 {
+            let e = c.thst_expo;
+            let x = (th * 0.01).abs();
+            th = 100.0 * th.signum() * ((e - 1.0) + ((1.0 - e).powi(2) + 4.0 * e * x).sqrt())
+                / (2.0 * e);
+        }
+        (
+            servo(&c.steering, st, 4500.0),
+            servo(&c.throttle, th, 100.0),
+        )
+    }
+
+    #[test]
+    fn the_override_ends_as_the_wanted_servo_pwm() {
+        let rover = ManualChain {
+            steering: Channel::ROVER,
+            throttle: Channel::ROVER,
+            ..Default::default()
+        };
+        let chains = [
+            ManualChain::default(),
+            rover,
+            ManualChain {
+                thr_min: 10.0,
+                ..rover
+            },
+            ManualChain {
+                thst_expo: 0.4,
+                ..rover
+            },
+        ];
+        for c in chains {
+            for want in [
+                1100u16, 1250, 1480, 1499, 1500, 1501, 1540, 1620, 1777, 1900,
+            ] {
+                let rc = c.rc_for_servo((want, want));
+                let got = forward(&c, rc);
+                // Steering: exact to the chain's resolution (4500 steps over 400 us).
+                assert!(
+                    got.0.abs_diff(want) <= 1,
+                    "{c:?} steering {want} -> {rc:?} -> {got:?}"
+                );
+                // Throttle: 100 steps over 400 us (4 us each); within MOT_THR_MIN nothing finer.
+                let tol = if c.thr_min > 0.0 && want.abs_diff(1500) < 45 && want != 1500 {
+                    45
+                } else {
+                    5
+                };
+                assert!(
+                    got.1.abs_diff(want) <= tol,
+                    "{c:?} throttle {want} -> {rc:?} -> {got:?}"
+                );
+            }
+        }
+        // The identity for an autopilot that passes overrides through.
+        assert_eq!(
+            ManualChain::default().rc_for_servo((1234, 1777)),
+            (1234, 1777)
+        );
+        // Without the inversion the dead zone eats small commands: 1520 us would give nothing.
+        let c = rover;
+        assert_eq!(forward(&c, (1520, 1520)), (1500, 1500));
+        assert_ne!(forward(&c, c.rc_for_servo((1520, 1520))).1, 1500);
+    }
+}

@@ -409,3 +409,44 @@ fn jumps_and_broken_clocks_release_within_a_second_and_never_resume() {
         assert!(!overriding(&s));
     }
 }
+
+/// A ground station on the same channel as holdfast (behind a router on one port) asks for
+/// the POSITION stream at 2 Hz mid-hold, which resets holdfast's 10 Hz GLOBAL_POSITION_INT
+/// (ArduPilot keeps rates per channel): holdfast notices within its 2 s watchdog window, asks
+/// again, has its rate back within 3 s, and does not let go.
+#[test]
+fn rates_reset_by_a_ground_station_on_a_shared_channel_are_restored() {
+    use holdfast_mav::dialect::{MavDataStream, MavMessage, REQUEST_DATA_STREAM_DATA};
+    let mut sc = Scenario::quiet(1);
+    sc.sitl.links.shared_channel = true;
+    let mut s = engaged(sc);
+    let t0 = s.t();
+    s.op(Op::send(MavMessage::REQUEST_DATA_STREAM(
+        REQUEST_DATA_STREAM_DATA {
+            req_message_rate: 2,
+            target_system: 1,
+            target_component: 1,
+            req_stream_id: MavDataStream::MAV_DATA_STREAM_POSITION,
+            start_stop: 1,
+        },
+    )));
+    let t_warned = s
+        .run_until_cond(t0 + 5.0, |s| s.outcome().saw_text("asking again"))
+        .expect("the watchdog noticed");
+    assert!(t_warned - t0 <= 3.0, "noticed {:.2} s later", t_warned - t0);
+    // Back at 10 Hz: count GLOBAL_POSITION_INT steps over a second, from the controller's
+    // steps (one per fresh sample pair, 10 Hz).
+    s.run_until(t0 + 3.0);
+    let steps0 = s.h.companion.status().steps;
+    s.run_until(t0 + 4.0);
+    let steps = s.h.companion.status().steps - steps0;
+    assert!(steps >= 9, "{steps} steps in the second after");
+    s.run_until(t0 + 10.0);
+    let o = s.outcome();
+    assert_eq!(o.status.phase, PhaseKind::Engaged, "{:?}", o.texts);
+    assert!(
+        !o.texts.iter().any(|t| t.2.contains("released")),
+        "{:?}",
+        o.texts
+    );
+}

@@ -10,6 +10,10 @@ fn hold_while_coasting(s: Scenario) {
     let out = s.run().unwrap();
     let t_press = out.t_press.unwrap();
     assert!(out.saw_text("pressed"), "{:?}", out.texts);
+    // Nothing to complain about on a good link: no rate asked again, nothing refused.
+    for bad in ["asking again", "refused", "not reported"] {
+        assert!(!out.saw_text(bad), "{bad}: {:?}", out.texts);
+    }
     assert!(out.saw_text("engaged"));
     let t_engaged = out.text_time("engaged").unwrap();
     assert!(

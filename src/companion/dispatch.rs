@@ -14,7 +14,7 @@ use holdfast_core::model::frames::{GeoPoint, Pose};
 use holdfast_mav::dialect::{MavCmd, MavMessage, MavModeFlag, MavResult, MavSeverity, MavType};
 use holdfast_mav::msg::{self, RcOverride};
 use holdfast_mav::{mode, Address};
-use mavlink::MavHeader;
+use mavlink::{MavHeader, Message};
 use tracing::{debug, info, warn};
 
 use super::audit::Audit;
@@ -377,6 +377,9 @@ impl Companion {
         self.now = now;
         let from = Address::of_sender(h);
         let from_ap = self.live.is_autopilot(from);
+        if from_ap {
+            self.streams.on_received(m.message_id());
+        }
         match m {
             MavMessage::HEARTBEAT(hb) => {
                 if hb.mavtype == MavType::MAV_TYPE_GCS && from != self.me {
@@ -609,6 +612,9 @@ impl Companion {
             return;
         };
         self.audit.poll(now, ap, &mut self.outbox);
+        if let Some((sev, text)) = self.streams.watch(now, self.clock.rate()) {
+            self.text(sev, &text);
+        }
         if let Some((sev, text)) = self.streams.poll(now, ap, &mut self.outbox) {
             self.text(sev, &text);
             self.streams.poll(now, ap, &mut self.outbox);

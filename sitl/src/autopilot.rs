@@ -14,6 +14,7 @@ use holdfast_mav::RoverMode;
 
 use crate::autopilot_params::AutopilotParams;
 pub use crate::autopilot_params::{implemented, implemented_mode};
+use crate::ekf::Variances;
 use crate::failsafe::Failsafe;
 use crate::radio::{Radio, TRIM_PWM};
 use crate::sensors::Measurement;
@@ -265,9 +266,30 @@ impl Autopilot {
     /// mode's demand goes through the same output chain (`crate::output`: AP_MotorsUGV slew,
     /// MOT_THR_MIN, SRV_Channel scaling), as `Rover::set_servos` calls `motors.output` after
     /// any mode's update.
+    ///
+    /// The EKF failsafe sees only `nav.position_ok` here (test ratios 0); the vehicle calls
+    /// [`Autopilot::update_with_variances`] with its estimator's.
     pub fn update(&mut self, t: f64, dt: f64, nav: &Nav) -> Outputs {
-        // Rover's read_radio and failsafe checks; the estimate is "bad" without a position.
-        crate::failsafe::run(self, t, nav, !nav.position_ok);
+        self.update_with_variances(t, dt, nav, Variances::default())
+    }
+
+    /// [`Autopilot::update`] with the estimator's test ratios (EKF_STATUS_REPORT variances):
+    /// `ekf_check` reads `ekf_over_threshold` of them against FS_EKF_THRESH, and
+    /// `nav.position_ok` (`Ekf::position_ok`, `Rover::ekf_position_ok`).
+    pub fn update_with_variances(
+        &mut self,
+        t: f64,
+        dt: f64,
+        nav: &Nav,
+        variances: Variances,
+    ) -> Outputs {
+        // Rover's read_radio and failsafe checks.
+        let ekf_bad = crate::failsafe::ekf_over_threshold(
+            &variances,
+            nav.position_ok,
+            self.params.fs_ekf_thresh,
+        );
+        crate::failsafe::run(self, t, nav, ekf_bad);
         let (steering, throttle, how) = match self.mode {
             // ModeManual::update: pilot input through RC_Channel scaling.
             RoverMode::Manual => {

@@ -34,6 +34,7 @@ use holdfast_mav::RoverMode;
 
 use crate::autopilot::{Autopilot, Nav};
 use crate::autopilot_params::AutopilotParams;
+use crate::ekf::Variances;
 use crate::radio::THROTTLE_CH;
 use holdfast_core::config::{finite, ConfigError};
 
@@ -212,7 +213,7 @@ impl Failsafe {
     }
 
     /// `Rover::ekf_check`, one 10 Hz iteration, on whether the estimate is bad now
-    /// (`ekf_over_threshold() || !ekf_position_ok()`). Returns `true` when the EKF failsafe
+    /// ([`ekf_over_threshold`], which includes `!ekf_position_ok()`). Returns `true` when the EKF failsafe
     /// asks for HOLD.
     pub fn ekf_check(
         &mut self,
@@ -301,9 +302,33 @@ impl Failsafe {
     }
 }
 
+/// `Rover::ekf_over_threshold` (Rover/ekf_check.cpp): two of the compass, velocity and
+/// position test ratios at or over FS_EKF_THRESH, or no `ekf_position_ok`. As ArduPilot's,
+/// the velocity ratio is counted twice (once with the others, and again, as 2 when it is at
+/// twice the threshold, in the branch for a vehicle without optical flow), so the velocity
+/// ratio alone at the threshold is enough. FS_EKF_THRESH 0 disables the check (false).
+pub fn ekf_over_threshold(v: &Variances, position_ok: bool, fs_ekf_thresh: f64) -> bool {
+    if fs_ekf_thresh <= 0.0 {
+        return false;
+    }
+    let mut over = 0;
+    // mag_variance.length(): the stand-in has one compass ratio.
+    over += u8::from(v.compass >= fs_ekf_thresh);
+    over += u8::from(v.velocity >= fs_ekf_thresh);
+    over += u8::from(v.pos_horiz >= fs_ekf_thresh);
+    // No optical flow on this boat.
+    if v.velocity >= 2.0 * fs_ekf_thresh {
+        over += 2;
+    } else if v.velocity >= fs_ekf_thresh {
+        over += 1;
+    }
+    over >= 2 || !position_ok
+}
+
 /// One autopilot loop of Rover's input and failsafe handling, before the mode runs:
 /// `read_radio` (RC input, radio failsafe) every loop, `gcs_failsafe_check` and `ekf_check`
-/// at 10 Hz. `ekf_bad` is the estimator's verdict (today `!nav.position_ok`).
+/// at 10 Hz. `ekf_bad` is the estimator's verdict, [`ekf_over_threshold`] of its variances
+/// and `ekf_position_ok` (`Autopilot::update_with_variances`).
 pub fn run(a: &mut Autopilot, t: f64, nav: &Nav, ekf_bad: bool) {
     let p = a.params.clone();
     a.radio.read_input(t, &p);
@@ -369,4 +394,32 @@ pub fn validate(p: &AutopilotParams, section: &str) -> Result<(), ConfigError> {
     finite(&k("fs_ekf_thresh"), p.fs_ekf_thresh)?;
     int("fs_ekf_thresh", p.fs_ekf_thresh, 0.0, 1.0)?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ekf_over_threshold_as_rover() {
+        let v = |velocity, pos_horiz, compass| Variances {
+            velocity,
+            pos_horiz,
+            compass,
+        };
+        assert!(!ekf_over_threshold(&v(0.0, 0.0, 0.0), true, 0.8));
+        assert!(
+            ekf_over_threshold(&v(0.0, 0.0, 0.0), false, 0.8),
+            "no position"
+        );
+        // Velocity alone at the threshold counts twice (the optical-flow branch).
+        assert!(ekf_over_threshold(&v(0.8, 0.0, 0.0), true, 0.8));
+        assert!(!ekf_over_threshold(&v(0.79, 0.79, 0.0), true, 0.8));
+        // Position or compass alone is one count; both are two.
+        assert!(!ekf_over_threshold(&v(0.0, 5.0, 0.0), true, 0.8));
+        assert!(!ekf_over_threshold(&v(0.0, 0.0, 5.0), true, 0.8));
+        assert!(ekf_over_threshold(&v(0.0, 0.8, 0.8), true, 0.8));
+        // FS_EKF_THRESH 0: disabled.
+        assert!(!ekf_over_threshold(&v(9.0, 9.0, 9.0), false, 0.0));
+    }
 }

@@ -152,7 +152,11 @@ impl Vehicle {
         // then holds the last position, as EKF3 does (crate::ekf).
         self.ekf.update(&self.physics.measurement(), t, dt);
         self.nav = self.ekf.nav();
-        let o = self.autopilot.update(t, dt, &self.nav);
+        // ekf_check reads the EKF's health: Ekf::position_ok (in nav) and its test ratios.
+        debug_assert_eq!(self.nav.position_ok, self.ekf.position_ok());
+        let o = self
+            .autopilot
+            .update_with_variances(t, dt, &self.nav, self.ekf.variances());
         self.physics.set_pwm(o.steering as f64, o.throttle as f64);
         self.physics.step();
         // Failsafe STATUSTEXTs (crate::failsafe) go to every link, like gcs().send_text.

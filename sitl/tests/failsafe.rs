@@ -1,10 +1,17 @@
 //! Rover's failsafes and a boat with no RC receiver, on the pure `Vehicle` (no sockets): each
 //! failsafe's trigger, action (mode), STATUSTEXT, CRITICAL in HEARTBEAT and recovery.
 //! Times are simulated seconds; the expected delays are ArduPilot's (RC_FS_TIMEOUT 1 s,
-//! FS_TIMEOUT 1.5 s, FS_GCS_TIMEOUT 5 s, ekf_check 10 iterations at 10 Hz).
+//! FS_TIMEOUT 1.5 s, FS_GCS_TIMEOUT 5 s, EKF3 dead reckoning 7 s after a GPS loss before its
+//! position is bad, then ekf_check 10 iterations at 10 Hz).
+//!
+//! The throttle goes through ArduPilot's output chain (`holdfast_sitl::output`): an override
+//! comes out as what RC3 (dead zone 30) and SERVO3 scaling make of it ([`Sim::servo3_for`]),
+//! and every change of throttle, HOLD's zero too, is slewed at MOT_SLEWRATE.
 
 use holdfast_mav::dialect::{MavMessage, MavState, HEARTBEAT_DATA};
 use holdfast_mav::{msg, Address, RoverMode};
+use holdfast_sitl::ekf::Ekf;
+use holdfast_sitl::output::{pwm_from_angle, pwm_to_angle_dz_trim};
 use holdfast_sitl::vehicle::{Outgoing, Vehicle};
 use holdfast_sitl::SitlConfig;
 use mavlink::MavHeader;
@@ -172,6 +179,87 @@ impl Sim {
     fn throttle_pwm(&self) -> f64 {
         self.v.truth().throttle_pwm
     }
+
+    /// The throttle demand (-100..100) that a steady RC3 input of `pwm` settles at:
+    /// `RC_Channel::pwm_to_angle_dz_trim` with RC3_MIN/TRIM/MAX/DZ (MANUAL's control_in).
+    fn throttle_pct_for(&self, pwm: u16) -> f64 {
+        let p = &self.v.autopilot.output.params;
+        pwm_to_angle_dz_trim(pwm, p.rc3_min, p.rc3_trim, p.rc3_max, p.rc3_dz, 100) as f64
+    }
+
+    /// The servo output for a steady RC3 input of `pwm` once the slew has settled: RC3
+    /// scaling, `AP_MotorsUGV::get_scaled_throttle` (MOT_THR_MIN, MOT_THST_EXPO), then
+    /// `SRV_Channel::pwm_from_angle` with SERVO3_MIN/TRIM/MAX. With the defaults,
+    /// 1700 -> (1700 - 1530) * 100 / (1900 - 1530) = 45 -> 1500 + 45 * 4 = 1680.
+    fn servo3_for(&self, pwm: u16) -> f64 {
+        let c = &self.v.autopilot.output;
+        let p = &c.params;
+        let thr = self
+            .throttle_pct_for(pwm)
+            .clamp(-p.mot_thr_max, p.mot_thr_max);
+        let scaled = c.scaled_throttle(thr);
+        pwm_from_angle(scaled, p.servo3_min, p.servo3_trim, p.servo3_max, 100.0) as f64
+    }
+
+    /// Seconds MOT_SLEWRATE takes to move the throttle by `pct` %.
+    fn slew_time(&self, pct: f64) -> f64 {
+        let rate = self.v.autopilot.output.params.mot_slewrate;
+        if rate > 0.0 {
+            pct.abs() / rate
+        } else {
+            0.0
+        }
+    }
+
+    /// Step through the slew of a throttle that was at `from_pct` % and is now demanded 0
+    /// (HOLD): it must only move towards trim, and be at trim once MOT_SLEWRATE allows it.
+    fn slews_to_trim(&mut self, from_pct: f64) {
+        let t_end = self.t() + self.slew_time(from_pct) + 0.02;
+        let trim = self.v.autopilot.output.params.servo3_trim as f64;
+        let mut prev = self.throttle_pwm();
+        while self.t() < t_end {
+            self.step();
+            let now = self.throttle_pwm();
+            assert!(
+                (now - trim).abs() <= (prev - trim).abs() && (now - trim) * (prev - trim) >= 0.0,
+                "t {:.2}: {prev} -> {now}, not towards trim",
+                self.t()
+            );
+            prev = now;
+        }
+        assert_eq!(self.throttle_pwm(), trim, "at trim after the slew");
+    }
+
+    /// Step until the EKF's position goes bad (`Ekf::position_ok` false); its time.
+    fn until_ekf_bad(&mut self, t_max: f64) -> f64 {
+        while self.v.ekf().position_ok() {
+            assert!(self.t() < t_max, "the EKF still has a position at {t_max}");
+            self.step();
+        }
+        self.t()
+    }
+
+    /// Step until the EKF has a position again; its time.
+    fn until_ekf_ok(&mut self, t_max: f64) -> f64 {
+        while !self.v.ekf().position_ok() {
+            assert!(self.t() < t_max, "the EKF has no position at {t_max}");
+            self.step();
+        }
+        self.t()
+    }
+}
+
+/// EKF3 keeps dead-reckoning for `posRetryTimeNoVel_ms` (7 s) after the last fused fix; the
+/// last fix came at most one GPS period (5 Hz) before SIM_GPS_DISABLE, and the EKF sees the
+/// timeout (strictly past 7 s) at the start of a 10 ms step, so up to two steps later.
+fn ekf_bad_after_gps_loss(dt: f64) -> bool {
+    dt > Ekf::POS_RETRY_TIME_S - 0.2 - 1e-6 && dt <= Ekf::POS_RETRY_TIME_S + 0.021
+}
+
+/// ekf_check at 10 Hz: the first bad iteration comes within 0.1 s of the EKF going bad, the
+/// tenth (EKF_CHECK_ITERATIONS_MAX) 0.9 s after it; the same for 10 good ones.
+fn ekf_check_delay(dt: f64) -> bool {
+    near(dt, 0.95, 0.051)
 }
 
 fn near(t: f64, want: f64, tol: f64) -> bool {
@@ -241,7 +329,11 @@ fn an_active_override_is_valid_rc_input() {
     s.set("SIM_RC_FAIL", 1.0);
     s.run_until(20.0);
     assert!(s.texts.is_empty(), "{:?}", s.texts);
-    assert_eq!(s.throttle_pwm(), 1700.0);
+    // The override drives the boat: the servo output for an input of 1700 through RC3 and
+    // SERVO3 scaling (dead zone 30: 1680), not trim.
+    assert_eq!(s.servo3_for(1700), 1680.0);
+    assert_eq!(s.throttle_pwm(), s.servo3_for(1700));
+    assert_eq!(s.current_mode(), RoverMode::Manual);
     // Stop overriding: the failsafe follows.
     s.driving = None;
     let t0 = s.t();
@@ -249,7 +341,10 @@ fn an_active_override_is_valid_rc_input() {
         .until_text("Radio Failsafe", 30.0)
         .expect("radio failsafe");
     assert!(near(t - t0, 2.5, 0.15), "{:.3}", t - t0);
-    assert_eq!(s.throttle_pwm(), 1500.0, "HOLD, overrides cleared");
+    assert_eq!(s.current_mode(), RoverMode::Hold);
+    // HOLD, overrides cleared: the throttle slews from 45 % to trim at MOT_SLEWRATE.
+    let from = s.throttle_pct_for(1700);
+    s.slews_to_trim(from);
 }
 
 #[test]
@@ -368,36 +463,97 @@ fn ekf_failsafe_in_loiter_holds_and_clears() {
     s.run_until(31.0);
     s.set("SIM_GPS_DISABLE", 1.0);
     let t0 = s.t();
-    let t = s.until_text("EKF failsafe", 40.0).expect("ekf failsafe");
-    // SIM_GPS_DISABLE drops the fix at once; then 10 iterations at 10 Hz.
-    assert!(near(t - t0, 1.0, 0.15), "{:.3}", t - t0);
+    // SIM_GPS_DISABLE drops the fix at once, but the EKF dead-reckons for 7 s: LOITER goes
+    // on, no failsafe yet.
+    let t_bad = s.until_ekf_bad(t0 + 10.0);
+    assert!(ekf_bad_after_gps_loss(t_bad - t0), "{:.3}", t_bad - t0);
+    assert!(s.texts_after(t0).is_empty(), "{:?}", s.texts_after(t0));
+    assert_eq!(s.current_mode(), RoverMode::Loiter);
+    assert!(!s.v.autopilot.failsafe.ekf());
+    // Then ekf_check's 10 bad iterations at 10 Hz.
+    let t = s
+        .until_text("EKF failsafe", t_bad + 2.0)
+        .expect("ekf failsafe");
+    assert!(ekf_check_delay(t - t_bad), "{:.3}", t - t_bad);
     assert_eq!(s.texts_after(t0), vec!["EKF variance", "EKF failsafe"]);
     assert_eq!(s.current_mode(), RoverMode::Hold, "FS_EKF_ACTION 1");
     assert_eq!(s.next_status(), MavState::MAV_STATE_CRITICAL);
     s.set("SIM_GPS_DISABLE", 0.0);
     let t1 = s.t();
+    // The next fix (5 Hz) resets the EKF to it; then 10 good iterations clear the failsafe.
+    let t_ok = s.until_ekf_ok(t1 + 1.0);
+    assert!(t_ok - t1 <= 0.2 + 0.011, "{:.3}", t_ok - t1);
     let tc = s
-        .until_text("EKF failsafe cleared", t1 + 5.0)
+        .until_text("EKF failsafe cleared", t_ok + 2.0)
         .expect("cleared");
-    assert!(tc - t1 < 1.5, "{:.3}", tc - t1);
+    assert!(ekf_check_delay(tc - t_ok), "{:.3}", tc - t_ok);
     assert_eq!(s.current_mode(), RoverMode::Hold);
     assert_eq!(s.next_status(), MavState::MAV_STATE_STANDBY);
+}
+
+#[test]
+fn ekf_failsafe_from_the_velocity_test_ratio_with_a_position() {
+    // Rover::ekf_over_threshold reads the EKF's variances against FS_EKF_THRESH (0.8): the
+    // velocity test ratio alone at the threshold counts twice, so GPS velocities that jump by
+    // >= 1.2 m/s (0.8 x 5 sigma x EK3_VELNE_M_NSE 0.3) between fixes trip the EKF failsafe
+    // while the EKF still has a position.
+    let mut s = Sim::new(|_| {});
+    s.run_until(1.0);
+    s.arm();
+    s.mode(RoverMode::Loiter);
+    s.run_until(31.0);
+    assert!(s.v.ekf().variances().velocity < 0.8);
+    s.set("SIM_GPS_VNOISE", 3.0);
+    let t0 = s.t();
+    let t = s
+        .until_text("EKF failsafe", t0 + 5.0)
+        .expect("ekf failsafe");
+    assert!(t - t0 >= 0.9, "10 iterations at least: {:.3}", t - t0);
+    assert!(
+        s.v.ekf().position_ok(),
+        "the position is fine: the variances did it"
+    );
+    assert_eq!(s.texts_after(t0), vec!["EKF variance", "EKF failsafe"]);
+    assert_eq!(s.current_mode(), RoverMode::Hold);
+    // FS_EKF_THRESH 0 disables ekf_check (and clears the failsafe at its next iteration).
+    s.set("FS_EKF_THRESH", 0.0);
+    let t1 = s.t();
+    s.until_text("EKF failsafe cleared", t1 + 0.2)
+        .expect("cleared");
+    s.set("FS_EKF_THRESH", 0.8);
+    s.set("SIM_GPS_VNOISE", 0.0);
+    s.run_until(s.t() + 1.0);
+    assert!(!s.v.autopilot.failsafe.ekf());
 }
 
 #[test]
 fn ekf_failsafe_in_manual_is_critical_without_action_and_disarmed_is_nothing() {
     let mut s = armed_manual(|_| {});
     s.set("SIM_GPS_DISABLE", 1.0);
-    s.run_until(8.0);
+    let t0 = s.t();
+    // The EKF's position goes bad 7 s after the GPS loss...
+    let t_bad = s.until_ekf_bad(t0 + 10.0);
+    assert!(ekf_bad_after_gps_loss(t_bad - t0), "{:.3}", t_bad - t0);
+    assert!(!s.v.autopilot.failsafe.ekf());
+    // ...and ekf_check sets the failsafe on its tenth bad iteration, 0.9-1 s later.
+    s.run_until(t_bad + 0.89);
+    assert!(
+        !s.v.autopilot.failsafe.ekf(),
+        "before ekf_check's 10 iterations"
+    );
+    s.run_until(t_bad + 1.0);
     // failsafe_ekf_event: failsafe.ekf is set, but MANUAL does not require a position.
     assert!(s.v.autopilot.failsafe.ekf());
+    // No "EKF variance" in the first 30 s of boot, no "EKF failsafe" outside position modes.
     assert!(s.texts.is_empty(), "{:?}", s.texts);
     assert_eq!(s.current_mode(), RoverMode::Manual);
     assert_eq!(s.next_status(), MavState::MAV_STATE_CRITICAL);
     // Disarming clears it (ekf_check returns early and calls failsafe_ekf_off_event).
     let m = msg::arm(s.target(), false);
     s.send(m);
-    s.until_text("EKF failsafe cleared", 10.0).expect("cleared");
+    let t_disarm = s.t();
+    s.until_text("EKF failsafe cleared", t_disarm + 0.2)
+        .expect("cleared at the next ekf_check");
     assert_eq!(s.next_status(), MavState::MAV_STATE_ACTIVE);
 }
 
@@ -416,14 +572,19 @@ fn no_receiver_keeps_the_last_override_without_the_radio_failsafe() {
     s.run_until(5.0);
     s.driving = None;
     let t_last = s.t();
-    // Far past RC_OVERRIDE_TIME (3 s): nothing updates the channel.
+    // What the chain makes of the last override (RC3 dead zone, SERVO3 scaling: 1788), and
+    // not trim: the override drives the boat.
+    let last = s.servo3_for(1800);
+    assert!(last > 1500.0, "{last}");
+    assert_eq!(s.throttle_pwm(), last);
+    // Far past RC_OVERRIDE_TIME (3 s): nothing updates the channel, the output stays.
     s.run_until(t_last + 15.0);
-    assert_eq!(s.throttle_pwm(), 1800.0);
+    assert_eq!(s.throttle_pwm(), last);
     // A 0 release hands the channel to a receiver that has nothing to give.
     let m = msg::RcOverride::new(s.target()).release(3).build();
     s.send(m);
     s.run_until(t_last + 20.0);
-    assert_eq!(s.throttle_pwm(), 1800.0);
+    assert_eq!(s.throttle_pwm(), last);
     let rc = s.next_rc();
     assert_eq!((rc.chancount, rc.chan3_raw), (0, 1800));
     assert!(s.texts.is_empty(), "{:?}", s.texts);
@@ -448,19 +609,24 @@ fn no_receiver_with_fs_thr_enable_the_radio_failsafe_stops_the_boat() {
     s.arm();
     s.mode(RoverMode::Manual);
     s.run_until(10.0);
-    assert_eq!(s.throttle_pwm(), 1800.0);
+    // The servo output for an input of 1800 through RC3 and SERVO3 scaling (1788).
+    let last = s.servo3_for(1800);
+    assert!(last > 1500.0, "{last}");
+    assert_eq!(s.throttle_pwm(), last);
     s.driving = None;
     let t_last = s.next_drive - 0.1;
     // Past RC_OVERRIDE_TIME (1 s here) the last override is still in force...
     s.run_until(t_last + 2.0);
-    assert_eq!(s.throttle_pwm(), 1800.0);
-    // ...until RC_FS_TIMEOUT (1 s) + FS_TIMEOUT (1.5 s): HOLD, throttle at trim.
+    assert_eq!(s.throttle_pwm(), last);
+    // ...until RC_FS_TIMEOUT (1 s) + FS_TIMEOUT (1.5 s): HOLD, overrides cleared...
     let t = s
         .until_text("Radio Failsafe", t_last + 5.0)
         .expect("failsafe");
     assert!(near(t - t_last, 2.5, 0.05), "{:.3}", t - t_last);
     assert_eq!(s.current_mode(), RoverMode::Hold);
-    s.step();
-    assert_eq!(s.throttle_pwm(), 1500.0);
+    // ...and the throttle slews from 72 % to trim at MOT_SLEWRATE: the boat stops pushing.
+    let from = s.throttle_pct_for(1800);
+    s.slews_to_trim(from);
+    assert_eq!(s.current_mode(), RoverMode::Hold);
     assert_eq!(s.next_status(), MavState::MAV_STATE_CRITICAL);
 }

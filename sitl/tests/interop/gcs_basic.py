@@ -74,6 +74,42 @@ class Gcs:
                   "PARAM_VALUE %s=%s" % (name, value))
 
 
+def c_div(a, b):
+    """Integer division truncating towards zero, as C's."""
+    q = abs(a) // abs(b)
+    return q if (a >= 0) == (b > 0) else -q
+
+
+def throttle_pct_for(p, pwm):
+    """MANUAL's throttle demand (-100..100) for a steady RC3 input `pwm`:
+    RC_Channel::pwm_to_angle_dz_trim with RC3_MIN/TRIM/MAX/DZ (integer, truncating)."""
+    lo, trim, hi, dz = (int(p[n]) for n in ("RC3_MIN", "RC3_TRIM", "RC3_MAX", "RC3_DZ"))
+    r = min(max(pwm, lo), hi)
+    if r > trim + dz and hi != trim + dz:
+        return c_div(100 * (r - trim - dz), hi - trim - dz)
+    if r < trim - dz and trim - dz != lo:
+        return c_div(100 * (r - trim + dz), trim - dz - lo)
+    return 0
+
+
+def servo3_for(p, pwm):
+    """SERVO3 once the slew has settled for a steady RC3 input `pwm`, through ArduPilot's
+    MANUAL output chain as the SITL runs it: RC3 scaling with its dead zone, MOT_THR_MAX,
+    AP_MotorsUGV::get_scaled_throttle's MOT_THR_MIN (MOT_THST_EXPO must be 0 here), then
+    SRV_Channel::pwm_from_angle with SERVO3_MIN/TRIM/MAX (truncating). With the defaults,
+    1800 -> (1800 - 1530) * 100 / 370 = 72 % -> 1500 + 72 * 4 = 1788."""
+    thr = float(throttle_pct_for(p, pwm))
+    thr = max(-p["MOT_THR_MAX"], min(p["MOT_THR_MAX"], thr))
+    thr_min = p["MOT_THR_MIN"]
+    if thr != 0.0 and thr_min > 0.0:
+        k = (100.0 - thr_min) * 0.01
+        thr = (thr_min if thr > 0 else -thr_min) + thr * k
+    lo, trim, hi = (int(p[n]) for n in ("SERVO3_MIN", "SERVO3_TRIM", "SERVO3_MAX"))
+    if thr > 0:
+        return trim + int(thr * (hi - trim) / 100.0)
+    return trim - int(-thr * (trim - lo) / 100.0)
+
+
 def metres(a, b):
     dn = (b.lat - a.lat) * 1e-7 * 111132.0
     de = (b.lon - a.lon) * 1e-7 * 111320.0 * math.cos(math.radians(a.lat * 1e-7))
@@ -99,10 +135,17 @@ def main():
     while total is None or len(seen) < total:
         p = g.recv(["PARAM_VALUE"], what="PARAM_VALUE")
         total = p.param_count
-        seen[p.param_index] = p.param_id
-    names = set(seen.values())
+        seen[p.param_index] = (p.param_id, p.param_value)
+    params = dict(seen.values())
     for n in ["RC_OVERRIDE_TIME", "SYSID_MYGCS", "LOIT_RADIUS", "LOIT_TYPE", "WP_SPEED"]:
-        check(n in names, "parameter %s listed" % n)
+        check(n in params, "parameter %s listed" % n)
+    # The output chain the expected PWMs below are computed with (see servo3_for).
+    for n in ["RC3_MIN", "RC3_TRIM", "RC3_MAX", "RC3_DZ", "MOT_THR_MIN", "MOT_THR_MAX",
+              "MOT_SLEWRATE", "MOT_THST_EXPO", "SERVO3_MIN", "SERVO3_TRIM", "SERVO3_MAX"]:
+        check(n in params, "parameter %s listed" % n)
+    check(params["MOT_THST_EXPO"] == 0.0, "MOT_THST_EXPO 0 (linear thrust)")
+    # AP_MotorsUGV::slew_limit_throttle: MOT_SLEWRATE %/s in every mode, HOLD's zero too.
+    slew_s = params["MOT_THR_MAX"] / params["MOT_SLEWRATE"] if params["MOT_SLEWRATE"] > 0 else 0.0
 
     check(g.set_interval(33, 10) == ACCEPTED, "GLOBAL_POSITION_INT at 10 Hz")
     check(g.set_interval(36, 10) == ACCEPTED, "SERVO_OUTPUT_RAW at 10 Hz")
@@ -123,26 +166,44 @@ def main():
             raise Fail("the boat did not move under RC override")
     check(dn > 4.5, "the boat moved %.1f m north under RC override" % dn)
 
-    # HOLD: thrust stops, overrides ignored.
+    # HOLD: thrust stops, overrides ignored. Steering is centred at once; the throttle
+    # (at most MOT_THR_MAX) slews to zero at MOT_SLEWRATE, so it may take slew_s to reach
+    # trim, only ever moving down, whatever the overrides ask. 500 ms margin as before for
+    # the simulated time between t_hold and the mode change, and the 10 Hz samples.
     check(g.set_mode(4) == ACCEPTED, "HOLD accepted")
     t_hold = g.sim_ms
+    trim3 = int(params["SERVO3_TRIM"])
+    settled_ms = t_hold + 1000 * slew_s + 500
+    prev3 = None
     while True:
         g.override(1900, 1900)
         s = g.recv(["SERVO_OUTPUT_RAW"])
         t = s.time_usec // 1000
-        if t > t_hold + 500 and (s.servo1_raw, s.servo3_raw) != (1500, 1500):
-            raise Fail("HOLD output %d/%d at %d ms" % (s.servo1_raw, s.servo3_raw, t))
-        if t > t_hold + 3000:
+        out = (s.servo1_raw, s.servo3_raw)
+        ramping = prev3 is not None and trim3 <= s.servo3_raw <= prev3
+        if t > t_hold + 500 and s.servo1_raw != 1500:
+            raise Fail("HOLD steering %d at %d ms" % (s.servo1_raw, t))
+        if t > settled_ms and out != (1500, trim3):
+            raise Fail("HOLD output %d/%d at %d ms" % (out + (t,)))
+        if t > t_hold + 500 and prev3 is not None and not ramping:
+            raise Fail("HOLD throttle %d -> %d at %d ms: not slewing to trim" % (prev3, s.servo3_raw, t))
+        prev3 = s.servo3_raw
+        if t > settled_ms + 2000:
             break
-    check(True, "HOLD outputs 1500/1500 and ignores overrides")
+    check(True, "HOLD outputs 1500/1500 within the %.1f s slew and ignores overrides" % slew_s)
 
     # Lapse: one override, then silence.
     g.param_set("RC_OVERRIDE_TIME", 3.0)
     check(g.set_mode(0) == ACCEPTED, "MANUAL again")
+    # The override of 1800 comes out as the chain makes it (1788 with the defaults); it is
+    # reached after the slew up and left, at the lapse, with the same slew down, so the
+    # time between the two is RC_OVERRIDE_TIME.
+    want3 = servo3_for(params, 1800)
+    check(want3 > trim3, "servo3 for an override of 1800 is %d" % want3)
     g.override(1500, 1800)
-    s = g.recv(["SERVO_OUTPUT_RAW"], lambda s: s.servo3_raw == 1800, "servo3 1800")
+    s = g.recv(["SERVO_OUTPUT_RAW"], lambda s: s.servo3_raw == want3, "servo3 %d" % want3)
     t_on = s.time_usec // 1000
-    s = g.recv(["SERVO_OUTPUT_RAW"], lambda s: s.servo3_raw == 1500, "servo3 back to 1500")
+    s = g.recv(["SERVO_OUTPUT_RAW"], lambda s: s.servo3_raw == trim3, "servo3 back to %d" % trim3)
     lapse = s.time_usec // 1000 - t_on
     check(2800 <= lapse <= 3300, "override lapsed after %d ms of simulated time" % lapse)
 

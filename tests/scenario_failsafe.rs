@@ -415,6 +415,7 @@ fn jumps_and_broken_clocks_release_within_a_second_and_never_resume() {
 /// (ArduPilot keeps rates per channel): holdfast notices within its 2 s watchdog window, asks
 /// again, has its rate back within 3 s, and does not let go.
 #[test]
+#[allow(deprecated)] // REQUEST_DATA_STREAM: deprecated, but what ground stations send.
 fn rates_reset_by_a_ground_station_on_a_shared_channel_are_restored() {
     use holdfast_mav::dialect::{MavDataStream, MavMessage, REQUEST_DATA_STREAM_DATA};
     let mut sc = Scenario::quiet(1);

@@ -96,6 +96,10 @@ pub struct Harness {
     pub faults: LinkFaults,
     /// Corruption of what reaches the companion; `None` = none.
     pub tamper: Option<Tamper>,
+    /// The ground station sends its 1 Hz HEARTBEAT (false: the operator's laptop is gone).
+    pub gcs_heartbeats: bool,
+    /// The companion runs (false: killed, as by kill -9: nothing more from it).
+    pub companion_alive: bool,
     gcs: Address,
     /// Frames in flight to the companion and to the vehicle, with their delivery time.
     to_companion: VecDeque<(f64, Frame)>,
@@ -127,6 +131,8 @@ impl Harness {
             rng: Rng::stream(sitl.sim.seed, 17),
             faults: LinkFaults::default(),
             tamper: None,
+            gcs_heartbeats: true,
+            companion_alive: true,
             gcs: Address::new(255, COMPID_GCS),
             to_companion: VecDeque::new(),
             to_vehicle: VecDeque::new(),
@@ -253,6 +259,16 @@ impl Harness {
         self.out = out;
 
         let now = WallTime(self.t());
+        if !self.companion_alive {
+            self.to_companion.clear();
+            if now.secs() >= self.next_heartbeat {
+                self.next_heartbeat += 1.0;
+                if self.gcs_heartbeats {
+                    self.gcs_send(msg::gcs_heartbeat());
+                }
+            }
+            return;
+        }
         while self
             .to_companion
             .front()
@@ -274,7 +290,9 @@ impl Harness {
         if now.secs() >= self.next_heartbeat {
             self.next_heartbeat += 1.0;
             self.companion.heartbeat();
-            self.gcs_send(msg::gcs_heartbeat());
+            if self.gcs_heartbeats {
+                self.gcs_send(msg::gcs_heartbeat());
+            }
         }
         self.send_companion_outbox();
     }
@@ -315,6 +333,22 @@ impl Harness {
             }
         }
         None
+    }
+
+    /// Kill the companion as kill -9 does: it sends nothing more, not even a release.
+    pub fn kill_companion(&mut self) {
+        self.companion_alive = false;
+        self.to_vehicle.clear();
+    }
+
+    /// A new companion process on the same link (after a crash or a restart).
+    pub fn restart_companion(&mut self, cfg: CompanionConfig) -> anyhow::Result<()> {
+        self.companion = Companion::new(cfg)?;
+        self.companion_alive = true;
+        self.to_companion.clear();
+        self.next_tick = self.t();
+        self.next_heartbeat = self.t();
+        Ok(())
     }
 
     /// The companion lets go as at Ctrl-C; its last frames are delivered.

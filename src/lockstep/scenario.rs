@@ -48,6 +48,12 @@ pub enum Op {
     Link(LinkFaults),
     /// Corrupt what reaches the companion from now on (see [`Tamper`]).
     Tamper(Tamper),
+    /// The ground station stops (true) or resumes (false) its HEARTBEAT.
+    GcsSilent(bool),
+    /// kill -9 of the companion: it sends nothing more.
+    KillCompanion,
+    /// A new companion process with the scenario's configuration.
+    RestartCompanion,
 }
 
 impl Op {
@@ -327,6 +333,14 @@ impl Runner {
             Op::Send(m) => h.gcs_send((**m).clone()),
             Op::SetVehicleParam(name, v) => h.gcs_send(msg::param_set(ap, name, *v)),
             Op::Link(f) => h.faults = *f,
+            Op::GcsSilent(silent) => h.gcs_heartbeats = !silent,
+            Op::KillCompanion => h.kill_companion(),
+            Op::RestartCompanion => {
+                let cfg = h.companion.config().clone();
+                if let Err(e) = h.restart_companion(cfg) {
+                    tracing::error!("restarting the companion: {e:#}");
+                }
+            }
             Op::Tamper(tp) => h.tamper = Some(Tamper { from: h.t(), ..*tp }),
         }
     }

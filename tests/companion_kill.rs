@@ -1,6 +1,7 @@
 //! kill -9 of the real `holdfast` process while it drives the boat: nothing releases the
 //! overrides, so the autopilot (the in-process SITL) must stop the thruster by itself after
-//! RC_OVERRIDE_TIME (3 s, simulated), then slews the throttle to trim (MOT_SLEWRATE).
+//! RC_OVERRIDE_TIME (3 s, simulated), then slews the throttle to trim (MOT_SLEWRATE). The
+//! flight log, written out at every control step, ends within a step or so of the kill.
 
 mod companion_support;
 
@@ -16,8 +17,11 @@ async fn kill_9_leaves_the_thruster_to_rc_override_time() {
     let sitl = spawn_sitl(sitl_config(speedup)).await;
     let port = sitl.tcp_port().unwrap();
     let log = std::env::temp_dir().join(format!("holdfast-kill-{}.log", std::process::id()));
+    let csv = std::env::temp_dir().join(format!("holdfast-kill-{}.csv", std::process::id()));
     let mut child = Command::new(env!("CARGO_BIN_EXE_holdfast"))
         .args(["run", "--address", &format!("tcpout:127.0.0.1:{port}")])
+        .arg("--csv")
+        .arg(&csv)
         .env("RUST_LOG", "info")
         .stdout(Stdio::null())
         .stderr(std::fs::File::create(&log).unwrap())
@@ -36,10 +40,25 @@ async fn kill_9_leaves_the_thruster_to_rc_override_time() {
         (sitl.truth().throttle_pwm - 1500.0).abs() > 60.0
     })
     .await;
+    let t_before = sitl.truth().t;
     child.kill().expect("SIGKILL");
     let t_kill = sitl.truth().t;
-    let pwm_at_kill = sitl.truth().throttle_pwm;
     child.wait().unwrap();
+    // The flight log's last row: a control step of the last 0.1 s before the kill (plus the
+    // scheduling between reading the SITL's time and the signal landing, at 4x).
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let last: f64 = text
+        .lines()
+        .last()
+        .and_then(|l| l.split(',').next())
+        .and_then(|t| t.parse().ok())
+        .expect("a last row");
+    assert!(
+        last >= t_before - 0.1 - 0.1 && last <= t_kill + 0.05,
+        "last row at {last:.2} s, killed between {t_before:.2} and {t_kill:.2} s"
+    );
+    let _ = std::fs::remove_file(&csv);
+    let pwm_at_kill = sitl.truth().throttle_pwm;
     // The last override holds until it lapses...
     until_sim(&sitl, t_kill + 2.5).await;
     assert!(

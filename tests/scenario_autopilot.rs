@@ -92,9 +92,23 @@ fn an_ekf_failsafe_during_a_hold_releases_and_commands_nothing() {
     let mut s = engaged(Scenario::quiet(1));
     let t0 = s.t();
     s.op(Op::SetVehicleParam("SIM_GPS_VNOISE", 3.0));
+    let t_critical = s
+        .run_until_cond(t0 + 10.0, |s| s.h.vehicle.autopilot.failsafe.critical())
+        .expect("the EKF failsafe");
+    assert!(
+        s.h.vehicle.autopilot.failsafe.ekf(),
+        "the EKF failsafe is what fired"
+    );
     let t = s
         .run_until_cond(t0 + 10.0, |s| !overriding(s))
         .expect("released");
+    // The CRITICAL HEARTBEAT comes at 10 Hz on holdfast's link: released within a period of it
+    // and a control step.
+    assert!(
+        t - t_critical <= 0.2 + 0.02,
+        "released {:.2} s after CRITICAL",
+        t - t_critical
+    );
     s.run_until(t + 3.0);
     let o = s.outcome();
     assert!(o.saw_text("autopilot failsafe, released"), "{:?}", o.texts);
@@ -104,9 +118,6 @@ fn an_ekf_failsafe_during_a_hold_releases_and_commands_nothing() {
         "no HOLD commanded over the failsafe"
     );
     assert_eq!(o.status.phase, PhaseKind::Idle);
-    // Released within a control step of the CRITICAL HEARTBEAT (10 Hz on holdfast's link).
-    let critical = s.h.vehicle.autopilot.failsafe.ekf();
-    assert!(critical, "the EKF failsafe is what it saw");
 }
 
 /// The operator's ground station goes silent during a hold with FS_GCS_ENABLE = 1: Rover's GCS

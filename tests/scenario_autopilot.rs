@@ -14,30 +14,9 @@ fn overriding(s: &Session) -> bool {
     s.h.companion.status().pwm.is_some()
 }
 
-/// Armed, driven a little in MANUAL, HOLD pressed at 5 s, engaged for 3 s.
-fn engaged(mut sc: Scenario) -> Session {
-    sc.script = vec![
-        (1.0, Op::Arm),
-        (1.2, Op::Mode(RoverMode::Manual)),
-        (
-            1.5,
-            Op::Drive {
-                steering: 1500,
-                throttle: 1700,
-            },
-        ),
-        (4.5, Op::StopDriving),
-        (5.0, Op::Mode(RoverMode::Hold)),
-    ];
-    let mut s = sc.start().unwrap();
-    s.run_until(8.0);
-    assert_eq!(
-        s.h.companion.status().phase,
-        PhaseKind::Engaged,
-        "{:?}",
-        s.outcome().texts
-    );
-    s
+/// Armed, driven a little, HOLD pressed at 5 s and holdfast engaged for 3 s.
+fn engaged(s: Scenario) -> Session {
+    s.start_engaged().unwrap()
 }
 
 /// The receiver fails (SIM_RC_FAIL 1) while the boat sits in MANUAL: Rover's radio failsafe

@@ -15,34 +15,13 @@ fn stale() -> f64 {
         .stale_limit_s
 }
 
-/// Armed, driven a little, HOLD pressed at 5 s and holdfast engaged for 2 s.
+/// Armed, driven a little, HOLD pressed at 5 s and holdfast engaged for 3 s.
 fn engaged(s: Scenario) -> Session {
-    let mut s = s;
-    s.script = vec![
-        (1.0, Op::Arm),
-        (1.2, Op::Mode(RoverMode::Manual)),
-        (
-            1.5,
-            Op::Drive {
-                steering: 1500,
-                throttle: 1700,
-            },
-        ),
-        (4.5, Op::StopDriving),
-        (5.0, Op::Mode(RoverMode::Hold)),
-    ];
-    let mut sess = s.start().unwrap();
-    sess.run_until(8.0);
-    let o = sess.outcome();
-    assert!(o.saw_text("engaged"), "{:?}", o.texts);
-    assert_eq!(o.status.phase, PhaseKind::Engaged);
-    assert!(o.status.pwm.is_some(), "overriding");
-    assert_eq!(o.last_mode(), Some(RoverMode::Manual.number()));
-    sess
+    s.start_engaged().unwrap()
 }
 
 fn overriding(s: &Session) -> bool {
-    s.h.companion.status().pwm.is_some()
+    s.overriding()
 }
 
 /// An operator's mode change: holdfast releases its overrides within one control step of

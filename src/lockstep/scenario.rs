@@ -136,6 +136,39 @@ impl Scenario {
         s
     }
 
+    /// The operator arms, drives a little in MANUAL (3 s at 1700 us) and presses HOLD at 5 s.
+    pub fn short_drive_then_hold(mut self) -> Scenario {
+        self.script = vec![
+            (1.0, Op::Arm),
+            (1.2, Op::Mode(RoverMode::Manual)),
+            (
+                1.5,
+                Op::Drive {
+                    steering: 1500,
+                    throttle: 1700,
+                },
+            ),
+            (4.5, Op::StopDriving),
+            (5.0, Op::Mode(RoverMode::Hold)),
+        ];
+        self
+    }
+
+    /// [`Scenario::short_drive_then_hold`], run until 8 s: holdfast must be engaged and
+    /// driving in MANUAL by then. The start of the tests that break something mid-hold.
+    pub fn start_engaged(self) -> anyhow::Result<Session> {
+        let mut s = self.short_drive_then_hold().start()?;
+        s.run_until(8.0);
+        let o = s.outcome();
+        if o.status.phase != crate::companion::PhaseKind::Engaged
+            || !s.overriding()
+            || o.last_mode() != Some(RoverMode::Manual.number())
+        {
+            anyhow::bail!("not engaged at 8 s: {:?}, texts {:?}", o.status, o.texts);
+        }
+        Ok(s)
+    }
+
     /// With the SITL's shipped sensor noise (GPS, compass) instead of exact sensors.
     pub fn with_noise(mut self) -> Scenario {
         let d = SitlConfig::from_toml(crate::demo::SITL_TOML).expect("shipped sitl.toml");
@@ -201,6 +234,11 @@ pub struct Session {
 impl Session {
     pub fn t(&self) -> f64 {
         self.h.t()
+    }
+
+    /// holdfast is sending overrides (not releasing).
+    pub fn overriding(&self) -> bool {
+        self.h.companion.status().pwm.is_some()
     }
 
     /// The operator does `op` now.

@@ -206,3 +206,31 @@ fn holds_through_an_output_chain_with_thr_min_dead_zone_and_slew() {
     assert!(m.max_position_m < 0.5 && m.max_heading_deg < 5.0, "{m:?}");
     assert!(m.settled_at.unwrap() - out.t_press.unwrap() <= 90.0);
 }
+
+/// The GPS is lost while the boat sits in LOITER: after the EKF's 7 s of dead reckoning and
+/// `ekf_check`'s second, Rover's EKF failsafe puts it in HOLD (CRITICAL, "EKF failsafe"). That
+/// HOLD is not a press (nor could it be: no fix).
+#[test]
+fn an_ekf_failsafe_hold_is_not_a_press() {
+    let mut sc = Scenario::quiet(1);
+    sc.script = vec![
+        (1.0, Op::Arm),
+        (1.2, Op::Mode(RoverMode::Loiter)),
+        (5.0, Op::SetVehicleParam("SIM_GPS_DISABLE", 1.0)),
+    ];
+    sc.duration = 20.0;
+    let out = sc.run().unwrap();
+    assert!(
+        out.texts.iter().any(|t| t.2.contains("EKF failsafe")),
+        "{:?}",
+        out.texts
+    );
+    assert_eq!(out.last_mode(), Some(HOLD));
+    assert!(
+        out.saw_text("by autopilot failsafe, not holding") || out.saw_text("but GPS fix lost"),
+        "{:?}",
+        out.texts
+    );
+    assert_eq!(out.status.phase, PhaseKind::Idle);
+    assert!(out.status.pwm.is_none());
+}

@@ -138,7 +138,8 @@ fn a_silent_link_releases_and_ends_in_hold_once_it_is_back() {
 #[test]
 fn disengage_command_and_shutdown_leave_the_boat_in_hold() {
     let mut s = engaged(Scenario::quiet(1));
-    let me = Address::new(255, 191);
+    // holdfast is component 191 of the vehicle (system 1).
+    let me = Address::new(1, 191);
     let t0 = s.t();
     s.op(Op::send(msg::command_long(
         me,

@@ -192,9 +192,34 @@ impl Companion {
         &self.cfg
     }
 
-    /// holdfast's own address on the link.
+    /// holdfast's address as a component of the vehicle: the autopilot's system id (once
+    /// heard) with `link.compid`, so ground stations, which show only the vehicle's system,
+    /// show its HEARTBEAT, STATUSTEXT, NAMED_VALUE_FLOAT and parameters.
     pub fn address(&self) -> Address {
-        self.me
+        match self.live.autopilot() {
+            Some(ap) => Address::new(ap.system, self.me.component),
+            None => self.me,
+        }
+    }
+
+    /// The address holdfast sends `m` as: RC_CHANNELS_OVERRIDE as the ground-station sysid
+    /// (`link.sysid`), the only one ArduPilot takes overrides from
+    /// (`GCS_MAVLINK::handle_rc_channels_override`), everything else as [`Self::address`].
+    pub fn sender_of(&self, m: &MavMessage) -> Address {
+        match m {
+            MavMessage::RC_CHANNELS_OVERRIDE(_) => self.me,
+            _ => self.address(),
+        }
+    }
+
+    /// The address a message to holdfast is addressed to: the vehicle's system or the
+    /// ground-station id holdfast overrides with, component `link.compid`.
+    fn addressed_as(&self, m: &MavMessage) -> Address {
+        let ours = self.address();
+        match m.target_system_id() {
+            Some(sys) if sys == ours.system => ours,
+            _ => self.me,
+        }
     }
 
     pub fn status(&self) -> &CompanionStatus {
@@ -211,13 +236,18 @@ impl Companion {
     }
 
     /// Everything to send since the last call, in order.
-    pub fn take_outbox(&mut self) -> Vec<MavMessage> {
-        std::mem::take(&mut self.outbox)
+    /// Everything to send since the last call, in order, each with the address to send it as
+    /// ([`Self::sender_of`]).
+    pub fn take_outbox(&mut self) -> Vec<(Address, MavMessage)> {
+        let mut out = Vec::new();
+        self.drain_outbox(&mut out);
+        out
     }
 
     /// Append the outbox to `out` (no allocation in a lock-step loop).
-    pub fn drain_outbox(&mut self, out: &mut Vec<MavMessage>) {
-        out.append(&mut self.outbox);
+    pub fn drain_outbox(&mut self, out: &mut Vec<(Address, MavMessage)>) {
+        let msgs = std::mem::take(&mut self.outbox);
+        out.extend(msgs.into_iter().map(|m| (self.sender_of(&m), m)));
     }
 
     fn stale_limit(&self) -> f64 {
@@ -382,7 +412,8 @@ impl Companion {
         }
         match m {
             MavMessage::HEARTBEAT(hb) => {
-                if hb.mavtype == MavType::MAV_TYPE_GCS && from != self.me {
+                if hb.mavtype == MavType::MAV_TYPE_GCS && from != self.me && from != self.address()
+                {
                     self.gcs_heard = Some(now);
                 }
                 match self.live.on_heartbeat(now, from, hb) {
@@ -450,20 +481,19 @@ impl Companion {
             }
             MavMessage::COMMAND_ACK(ack) if from_ap => {
                 let for_me = (ack.target_system == 0 && ack.target_component == 0)
-                    || Address::new(ack.target_system, ack.target_component) == self.me;
+                    || Address::new(ack.target_system, ack.target_component) == self.me
+                    || Address::new(ack.target_system, ack.target_component) == self.address();
                 if for_me {
                     self.on_ack(now, ack.command, ack.result);
                 }
             }
             _ => {
-                if let Some(req) = commands::parse(self.me, from, m) {
+                let me = self.addressed_as(m);
+                if let Some(req) = commands::parse(me, from, m) {
                     self.on_command(now, req);
-                } else if let Some(a) = params::serve(
-                    self.me,
-                    m,
-                    &mut self.tunables,
-                    self.control.controller_mut(),
-                ) {
+                } else if let Some(a) =
+                    params::serve(me, m, &mut self.tunables, self.control.controller_mut())
+                {
                     self.outbox.extend(a.values);
                     if let Some((sev, text)) = a.text {
                         self.text(sev, &text);

@@ -64,8 +64,13 @@ impl Link {
         self.rx.recv().await
     }
 
-    pub async fn send(&self, msg: &MavMessage) -> Result<(), LinkError> {
-        match tokio::time::timeout(SEND_TIMEOUT, self.conn.send(&self.header, msg)).await {
+    /// Send `msg` as `from` (the connection numbers the frames).
+    pub async fn send_as(&self, from: Address, msg: &MavMessage) -> Result<(), LinkError> {
+        let header = MavHeader {
+            sequence: self.header.sequence,
+            ..from.header(0)
+        };
+        match tokio::time::timeout(SEND_TIMEOUT, self.conn.send(&header, msg)).await {
             Ok(Ok(_)) => Ok(()),
             Ok(Err(e)) => Err(LinkError::Send(e)),
             Err(_) => Err(LinkError::SendTimeout),

@@ -44,8 +44,8 @@ impl Shell {
     /// Send the outbox; an error means the link is gone.
     async fn flush(&mut self, link: &Link) -> Result<(), LinkError> {
         self.publish();
-        for m in self.c.take_outbox() {
-            link.send(&m).await?;
+        for (from, m) in self.c.take_outbox() {
+            link.send_as(from, &m).await?;
         }
         Ok(())
     }

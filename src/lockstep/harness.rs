@@ -111,7 +111,7 @@ pub struct Harness {
     next_tick: f64,
     next_heartbeat: f64,
     out: Vec<Outgoing>,
-    outbox: Vec<MavMessage>,
+    outbox: Vec<(Address, MavMessage)>,
 }
 
 impl Harness {
@@ -301,8 +301,8 @@ impl Harness {
         let mut outbox = std::mem::take(&mut self.outbox);
         self.companion.drain_outbox(&mut outbox);
         let t = self.t();
-        let h = self.companion.address().header(0);
-        for m in outbox.drain(..) {
+        for (from, m) in outbox.drain(..) {
+            let h = from.header(0);
             if self.link_passes(t) {
                 let at = t + self.faults.latency_s;
                 self.to_vehicle.push_back((at, (h, m)));

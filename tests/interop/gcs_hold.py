@@ -20,7 +20,8 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 
 WALL_TIMEOUT = 120.0
-HOLDFAST = (255, 191)
+# holdfast is a component of the vehicle: the autopilot's system id, component 191.
+HOLDFAST = (1, 191)
 AUTOPILOT = (1, 1)
 MANUAL, HOLD = 0, 4
 

@@ -166,7 +166,8 @@ fn pymavlink_ground_station_flow() {
 }
 
 /// MAVSDK (C++ library via the `mavsdk` Python package) over UDP: version, identification,
-/// typed parameters, arm, HOLD. Health "all ok" depends on SYS_STATUS and is reported only.
+/// typed parameters, health all ok (every field of MAVSDK's `Health`, from the SYS_STATUS
+/// sensor bits of `telemetry::build`, GPS_RAW_INT, HOME_POSITION), arm, HOLD.
 #[test]
 fn mavsdk_reads_version_and_typed_parameters_arms_and_holds() {
     let py = venv_python();

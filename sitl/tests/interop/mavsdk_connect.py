@@ -1,11 +1,10 @@
 #!/usr/bin/env python3
 """MAVSDK (the C++ library, through the `mavsdk` package's ctypes binding) against
 holdfast-sitl over UDP: connect, read version and identification, read every parameter with
-its type, arm, switch to HOLD.
+its type, require MAVSDK's health to be all ok, arm, switch to HOLD.
 
 Usage: mavsdk_connect.py --connect udpout://127.0.0.1:PORT
-Prints PASS on success, "HEALTH:" lines for the health part (which depends on SYS_STATUS,
-owned elsewhere; it is reported, not required), exit 1 with FAIL otherwise.
+Prints PASS on success, exit 1 with FAIL otherwise (naming the health fields not ok).
 """
 import argparse
 import asyncio
@@ -17,6 +16,15 @@ from mavsdk.asyncio.plugins.info import InfoAsync
 from mavsdk.asyncio.plugins.param import ParamAsync
 from mavsdk.asyncio.plugins.telemetry import FlightMode, TelemetryAsync
 
+HEALTH_FIELDS = (
+    "is_gyrometer_calibration_ok",
+    "is_accelerometer_calibration_ok",
+    "is_magnetometer_calibration_ok",
+    "is_local_position_ok",
+    "is_global_position_ok",
+    "is_home_position_ok",
+    "is_armable",
+)
 INT_PARAMS = {"FRAME_CLASS", "SYSID_THISMAV", "SYSID_MYGCS", "INITIAL_MODE", "LOIT_TYPE", "CRUISE_THROTTLE"}
 
 
@@ -72,11 +80,22 @@ async def main():
         check(await param.get_param_int("SYSID_MYGCS") == 255, "get_param_int SYSID_MYGCS")
 
         telem = TelemetryAsync(system)
+        # Every field of MAVSDK's Health must be true: it derives them from SYS_STATUS
+        # (gyro/accel/mag calibration from the sensor bits, is_armable from PREARM_CHECK),
+        # GPS_RAW_INT / the EKF (local and global position) and HOME_POSITION.
+        health = None
+
+        async def all_ok():
+            nonlocal health
+            health = await telem.health()
+            return health
+
         try:
-            ok = await first(telem.health_all_ok, lambda x: x, "health all ok", timeout=10.0)
-            print("HEALTH: all ok", ok, flush=True)
-        except Fail as e:
-            print("HEALTH: not all ok (SYS_STATUS health bits):", e, flush=True)
+            await first(all_ok, lambda h: all(getattr(h, f) for f in HEALTH_FIELDS), "health all ok", timeout=10.0)
+        except Fail:
+            bad = [f for f in HEALTH_FIELDS if health is None or not getattr(health, f)]
+            raise Fail("MAVSDK health not all ok: %s false (%s)" % (", ".join(bad), health))
+        check(await telem.health_all_ok(), "MAVSDK health all ok: %s" % health)
 
         action = ActionAsync(system)
         await action.arm()

@@ -1,6 +1,8 @@
 //! Interoperability with real MAVLink ground-station software against the `holdfast-sitl`
 //! binary over TCP: `interop/gcs_basic.py` (pymavlink, sysid 255) runs the whole acceptance
-//! flow, and MAVProxy connects, detects the Rover, fetches every parameter and arms. Needs the
+//! flow, `interop/qgc_connect.py` does what QGroundControl does at connect, MAVProxy
+//! connects, detects the Rover, fetches every parameter and arms, and MAVSDK (over UDP) reads
+//! version and parameters, requires health all ok, arms and holds. Needs the
 //! venv made by `scripts/python-env.sh`; without it these tests FAIL (they do not skip),
 //! saying what to run.
 
@@ -205,6 +207,32 @@ fn mavsdk_reads_version_and_typed_parameters_arms_and_holds() {
     assert!(
         out.status.success() && stdout.contains("PASS"),
         "mavsdk_connect.py failed:\n{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+/// What QGroundControl does at connect, scripted with pymavlink (`interop/qgc_connect.py`)
+/// over TCP: GCS HEARTBEAT, REQUEST_MESSAGE AUTOPILOT_VERSION and HOME_POSITION, the whole
+/// parameter list by index with the count checked, mission / fence / rally download, a
+/// TIMESYNC round, then a fence and rally upload and download. Each step has a timeout and a
+/// failure names the step.
+#[test]
+fn qgroundcontrol_connect_sequence() {
+    let py = venv_python();
+    let (_sitl, tcp) = start_sitl("10");
+    let script = workspace().join("sitl/tests/interop/qgc_connect.py");
+    let out = Command::new(&py)
+        .arg(&script)
+        .args(["--connect", &format!("tcp:{tcp}")])
+        .args(["--params", &holdfast_sitl::params::TABLE.len().to_string()])
+        .args(["--step-timeout", "10"])
+        .output()
+        .expect("run qgc_connect.py");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    println!("{stdout}");
+    assert!(
+        out.status.success() && stdout.contains("PASS"),
+        "qgc_connect.py failed:\n{stdout}\n{}",
         String::from_utf8_lossy(&out.stderr)
     );
 }

@@ -8,7 +8,7 @@ use std::process::Command;
 fn demo_holds_and_writes_the_plot() {
     let out_dir = std::env::temp_dir().join(format!("holdfast-demo-{}", std::process::id()));
     let out = Command::new(env!("CARGO_BIN_EXE_holdfast"))
-        .args(["demo", "--speedup", "10", "--hold-seconds", "80", "--out"])
+        .args(["demo", "--speedup", "20", "--hold-seconds", "80", "--out"])
         .arg(&out_dir)
         .env("RUST_LOG", "warn")
         .output()

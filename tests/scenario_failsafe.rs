@@ -431,3 +431,42 @@ fn rates_reset_by_a_ground_station_on_a_shared_channel_are_restored() {
         o.texts
     );
 }
+
+/// DO_REPOSITION 150 m away is refused (engage.max_reposition_m, 100 m) and the boat stays
+/// where it is; 50 m is taken.
+#[test]
+fn a_reposition_beyond_the_bound_is_denied() {
+    let mut s = engaged(Scenario::quiet(1));
+    let target0 = s.h.target().unwrap();
+    let t0 = s.t();
+    s.op(Op::RepositionBy {
+        north: 150.0,
+        east: 0.0,
+        yaw_deg: 0.0,
+    });
+    s.run_until(t0 + 1.0);
+    let o = s.outcome();
+    let me = s.h.companion.address();
+    assert_eq!(
+        o.ack(me, MavCmd::MAV_CMD_DO_REPOSITION),
+        Some(MavResult::MAV_RESULT_DENIED)
+    );
+    assert!(o.saw_text("reposition 150 m away refused"), "{:?}", o.texts);
+    assert_eq!(s.h.target().unwrap(), target0, "target unchanged");
+    s.op(Op::RepositionBy {
+        north: 50.0,
+        east: 0.0,
+        yaw_deg: 0.0,
+    });
+    s.run_until(t0 + 2.0);
+    let o = s.outcome();
+    assert_eq!(
+        o.ack(me, MavCmd::MAV_CMD_DO_REPOSITION),
+        Some(MavResult::MAV_RESULT_ACCEPTED)
+    );
+    let t = s.h.target().unwrap();
+    assert!(
+        ((t.y - target0.y) - 50.0).abs() < 2.0,
+        "{t:?} vs {target0:?}"
+    );
+}

@@ -112,6 +112,8 @@ pub struct EngageConfig {
     pub stale_limit_s: f64,
     /// Controller rate (Hz, autopilot time). Steps are taken on telemetry arrival.
     pub control_rate_hz: f64,
+    /// A DO_REPOSITION further than this (m) from the boat is refused.
+    pub max_reposition_m: f64,
     /// Take over the autopilot's GCS failsafe: when the autopilot has FS_GCS_ENABLE set and
     /// the operator's ground-station HEARTBEAT is silent for its FS_GCS_TIMEOUT while holdfast
     /// drives, let go and leave the boat in HOLD (holdfast's own traffic keeps the
@@ -135,6 +137,7 @@ impl Default for EngageConfig {
             mode_timeout_s: 1.5,
             release_neutral_s: 0.5,
             gcs_failsafe: true,
+            max_reposition_m: 100.0,
         }
     }
 }
@@ -351,6 +354,32 @@ impl CompanionConfig {
         rate("engage.control_rate_hz", self.engage.control_rate_hz)?;
         positive("engage.mode_timeout_s", self.engage.mode_timeout_s)?;
         positive("engage.release_neutral_s", self.engage.release_neutral_s)?;
+        positive("engage.max_reposition_m", self.engage.max_reposition_m)?;
+        // A limit beyond what the thruster gives is not an error in a file (the controller then
+        // saturates where the thruster does), but a PARAM_SET beyond it is refused.
+        let reach = super::params::Reach::of(&self.actuator);
+        let l = &self.controller.limits;
+        for (key, beyond, r) in [
+            (
+                "limits.tau_x_max",
+                l.tau_x_max > reach.tau_x_max + 1e-9,
+                reach.tau_x_max,
+            ),
+            (
+                "limits.tau_x_min",
+                l.tau_x_min < reach.tau_x_min - 1e-9,
+                reach.tau_x_min,
+            ),
+            (
+                "limits.tau_y_max",
+                l.tau_y_max > reach.tau_y_max + 1e-9,
+                reach.tau_y_max,
+            ),
+        ] {
+            if beyond {
+                tracing::warn!("{key} is beyond what [actuator] gives ({r:.3})");
+            }
+        }
         if self.engage.release_neutral_s > 5.0 {
             return Err(ConfigError::invalid(
                 "engage.release_neutral_s",

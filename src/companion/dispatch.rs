@@ -145,6 +145,7 @@ impl Companion {
                 controller: cfg.controller,
                 stale_limit_s: cfg.engage.stale_limit_s,
                 rc_deadband_pwm: cfg.rc.deadband_pwm as f64,
+                reach: params::Reach::of(&cfg.actuator),
             },
             control: ControlLoop::new(ctl, cfg.control_period()),
             sm: EngageMachine::new(EngageParams {
@@ -562,6 +563,17 @@ impl Companion {
                     Some(g) => self.tel.pose_of(&g, yaw),
                     None => Some(Pose::from_ned(cur.y, cur.x, yaw)),
                 };
+                let max = self.cfg.engage.max_reposition_m;
+                if let Some(d) = target
+                    .map(|t| (t.x - cur.x).hypot(t.y - cur.y))
+                    .filter(|d| !(*d <= max))
+                {
+                    self.ack(answer, MavResult::MAV_RESULT_DENIED);
+                    let text =
+                        format!("holdfast: reposition {d:.0} m away refused (max {max:.0} m)");
+                    self.text(MavSeverity::MAV_SEVERITY_WARNING, &text);
+                    return;
+                }
                 match target {
                     Some(t) => Event::Reposition(t),
                     None => Event::EngageHere,

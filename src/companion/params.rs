@@ -17,6 +17,27 @@ pub struct Tunables {
     pub stale_limit_s: f64,
     /// `[rc] deadband_pwm`.
     pub rc_deadband_pwm: f64,
+    /// What the thruster can give (from `[actuator]`): a tau limit beyond it is refused.
+    pub reach: Reach,
+}
+
+/// The command the thruster can produce (eq 8 units): `tau_x` from full reverse to full
+/// forward thrust, `|tau_y|` up to full thrust at full azimuth.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Reach {
+    pub tau_x_max: f64,
+    pub tau_x_min: f64,
+    pub tau_y_max: f64,
+}
+
+impl Reach {
+    pub fn of(a: &holdfast_core::actuator::ActuatorParams) -> Reach {
+        Reach {
+            tau_x_max: a.thrust_forward_max,
+            tau_x_min: -a.thrust_reverse_max,
+            tau_y_max: a.thrust_forward_max * a.azimuth_max_deg.to_radians().sin().abs(),
+        }
+    }
 }
 
 const REAL: MavParamType = MavParamType::MAV_PARAM_TYPE_REAL32;
@@ -159,6 +180,19 @@ pub static TABLE: ParamTable<Tunables> = ParamTable(&[
 pub fn with_value(tunables: &Tunables, name: &str, value: f64) -> Result<Tunables, ParamError> {
     let mut next = *tunables;
     let i = TABLE.set(&mut next, name, value)?;
+    let (r, l) = (next.reach, next.controller.limits);
+    let beyond = match name {
+        "HF_TAUX_MAX" => (l.tau_x_max > r.tau_x_max + 1e-9).then_some(r.tau_x_max),
+        "HF_TAUX_MIN" => (l.tau_x_min < r.tau_x_min - 1e-9).then_some(r.tau_x_min),
+        "HF_TAUY_MAX" => (l.tau_y_max > r.tau_y_max + 1e-9).then_some(r.tau_y_max),
+        _ => None,
+    };
+    if let Some(reach) = beyond {
+        return Err(ParamError::Invalid {
+            name: TABLE.defs()[i].name,
+            reason: format!("{value} is beyond what the thruster gives ({reach:.3})"),
+        });
+    }
     next.controller
         .validate()
         .map_err(|e| ParamError::Invalid {
@@ -223,10 +257,14 @@ mod tests {
     use holdfast_mav::msg;
 
     fn t() -> Tunables {
+        let mut controller = ControllerConfig::paper();
+        // Within the default thruster's reach (reverse 0.8).
+        controller.limits.tau_x_min = -0.8;
         Tunables {
-            controller: ControllerConfig::paper(),
+            controller,
             stale_limit_s: 0.5,
             rc_deadband_pwm: 50.0,
+            reach: Reach::of(&holdfast_core::actuator::ActuatorParams::default()),
         }
     }
 

@@ -566,7 +566,7 @@ impl Companion {
                 let max = self.cfg.engage.max_reposition_m;
                 if let Some(d) = target
                     .map(|t| (t.x - cur.x).hypot(t.y - cur.y))
-                    .filter(|d| !(*d <= max))
+                    .filter(|d| d.is_nan() || *d > max)
                 {
                     self.ack(answer, MavResult::MAV_RESULT_DENIED);
                     let text =

@@ -19,6 +19,7 @@ use tracing::{debug, info, warn};
 
 use super::audit::Audit;
 use super::chain::ManualChain;
+use super::commanders::Commanders;
 use super::commands::{self, Command};
 use super::config::CompanionConfig;
 use super::control::ControlLoop;
@@ -111,6 +112,7 @@ pub struct Companion {
     tel: Telemetry,
     clock: ApClock,
     live: Liveness,
+    commanders: Commanders,
     health: Health,
     audit: Audit,
     /// The last operator ground-station HEARTBEAT.
@@ -165,6 +167,7 @@ impl Companion {
                 cfg.link.target_compid,
                 cfg.link.timeout_s,
             ),
+            commanders: Commanders::new(&[], cfg.link.sysid),
             health: Health::default(),
             audit: Audit::new(
                 cfg.link.sysid,
@@ -490,8 +493,24 @@ impl Companion {
             }
             _ => {
                 let me = self.addressed_as(m);
+                let trusted = self.commanders.allows(from, &[self.me, self.address()]);
                 if let Some(req) = commands::parse(me, from, m) {
-                    self.on_command(now, req);
+                    if trusted {
+                        self.on_command(now, req);
+                    } else {
+                        self.ack(Some((from, req.command)), MavResult::MAV_RESULT_DENIED);
+                        self.refuse_stranger(from, "command");
+                    }
+                } else if let (MavMessage::PARAM_SET(p), false) = (m, trusted) {
+                    // Answered with the value it keeps (if it is holdfast's parameter at all).
+                    let name = msg::text(&p.param_id);
+                    let ours = (p.target_system == 0 || p.target_system == me.system)
+                        && p.target_component == me.component;
+                    if let Some(i) = params::TABLE.index_of(&name).filter(|_| ours) {
+                        self.outbox
+                            .extend(params::TABLE.value_msg(&self.tunables, i));
+                        self.refuse_stranger(from, "PARAM_SET");
+                    }
                 } else if let Some(a) =
                     params::serve(me, m, &mut self.tunables, self.control.controller_mut())
                 {
@@ -502,6 +521,17 @@ impl Companion {
                 }
             }
         }
+    }
+
+    /// Something from a sender not in `[security] commanders`: said to the operator, counted.
+    fn refuse_stranger(&mut self, from: Address, what: &str) {
+        self.commanders.refused += 1;
+        warn!(
+            "{what} from {from} refused ({} refused so far)",
+            self.commanders.refused
+        );
+        let text = format!("holdfast: {what} from {from} refused");
+        self.text(MavSeverity::MAV_SEVERITY_WARNING, &text);
     }
 
     /// A `time_boot_ms` heard: a reboot (the clock went back) lets go at once.

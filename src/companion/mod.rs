@@ -35,6 +35,7 @@
 pub mod audit;
 pub mod chain;
 pub mod cli;
+pub mod commanders;
 pub mod commands;
 pub mod config;
 pub mod control;

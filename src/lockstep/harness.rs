@@ -181,6 +181,11 @@ impl Harness {
         self.from_gcs.push((self.gcs.header(0), m));
     }
 
+    /// Another node on the ground station's link sends `m` as `from` (a stranger, say).
+    pub fn send_as(&mut self, from: Address, m: MavMessage) {
+        self.from_gcs.push((from.header(0), m));
+    }
+
     /// Frames that reached the ground station since the last call.
     pub fn gcs_take(&mut self) -> Vec<Frame> {
         std::mem::take(&mut self.gcs_inbox)

@@ -42,6 +42,8 @@ pub enum Op {
     },
     /// Any frame, as the ground station.
     Send(Box<MavMessage>),
+    /// Any frame, as another sender on the ground station's link.
+    SendAs(Address, Box<MavMessage>),
     /// PARAM_SET of the vehicle (e.g. SIM_TLM_STALL, SIM_GPS_DISABLE).
     SetVehicleParam(&'static str, f32),
     /// Faults on the companion's link from now on.
@@ -369,6 +371,7 @@ impl Runner {
                 ));
             }
             Op::Send(m) => h.gcs_send((**m).clone()),
+            Op::SendAs(from, m) => h.send_as(*from, (**m).clone()),
             Op::SetVehicleParam(name, v) => h.gcs_send(msg::param_set(ap, name, *v)),
             Op::Link(f) => h.faults = *f,
             Op::GcsSilent(silent) => h.gcs_heartbeats = !silent,

@@ -1,0 +1,95 @@
+//! Who may command holdfast: COMMAND_LONG, COMMAND_INT and PARAM_SET to its component are
+//! obeyed only from the configured senders (`[security] commanders`: `"sysid"` or
+//! `"sysid/compid"`; empty = the ground-station sysid the autopilot takes overrides from, any
+//! component). holdfast's own addresses never count: a frame "from holdfast" arriving is a
+//! loop or an impostor.
+
+use holdfast_mav::Address;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Pattern {
+    system: u8,
+    component: Option<u8>,
+}
+
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Commanders {
+    allowed: Vec<Pattern>,
+    /// Commands refused so far.
+    pub refused: u64,
+}
+
+/// Why an entry of `[security] commanders` is not one.
+pub fn parse_entry(s: &str) -> Result<(u8, Option<u8>), String> {
+    let num = |p: &str| {
+        p.trim()
+            .parse::<u8>()
+            .ok()
+            .filter(|v| *v != 0)
+            .ok_or_else(|| format!("`{s}`: expected sysid or sysid/compid, each 1..=255"))
+    };
+    match s.split_once('/') {
+        Some((sys, comp)) => Ok((num(sys)?, Some(num(comp)?))),
+        None => Ok((num(s)?, None)),
+    }
+}
+
+impl Commanders {
+    /// From validated `entries` (see [`parse_entry`]); `gcs_sysid` when there are none.
+    pub fn new(entries: &[String], gcs_sysid: u8) -> Commanders {
+        let mut allowed: Vec<Pattern> = entries
+            .iter()
+            .filter_map(|e| parse_entry(e).ok())
+            .map(|(system, component)| Pattern { system, component })
+            .collect();
+        if allowed.is_empty() {
+            allowed.push(Pattern {
+                system: gcs_sysid,
+                component: None,
+            });
+        }
+        Commanders {
+            allowed,
+            refused: 0,
+        }
+    }
+
+    /// Whether `from` may command holdfast, whose own addresses are `own`.
+    pub fn allows(&self, from: Address, own: &[Address]) -> bool {
+        !own.contains(&from)
+            && self
+                .allowed
+                .iter()
+                .any(|p| p.system == from.system && p.component.is_none_or(|c| c == from.component))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn entries_and_the_default() {
+        assert_eq!(parse_entry("255"), Ok((255, None)));
+        assert_eq!(parse_entry("255/190"), Ok((255, Some(190))));
+        for bad in ["", "0", "256", "255/", "a/b", "1/2/3"] {
+            assert!(parse_entry(bad).is_err(), "{bad}");
+        }
+        let own = [Address::new(1, 191), Address::new(255, 191)];
+        let d = Commanders::new(&[], 255);
+        assert!(d.allows(Address::GCS, &own));
+        assert!(
+            d.allows(Address::new(255, 1), &own),
+            "any component of the GCS sysid"
+        );
+        assert!(
+            !d.allows(Address::new(255, 191), &own),
+            "not holdfast itself"
+        );
+        assert!(!d.allows(Address::new(42, 190), &own));
+        assert!(!d.allows(Address::AUTOPILOT, &own));
+        let c = Commanders::new(&["255/190".into(), "7".into()], 255);
+        assert!(c.allows(Address::GCS, &own) && c.allows(Address::new(7, 3), &own));
+        assert!(!c.allows(Address::new(255, 1), &own));
+    }
+}

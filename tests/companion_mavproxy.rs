@@ -1,0 +1,143 @@
+//! MAVProxy (from PyPI) as the ground station, driven through its standard input as a person
+//! types, against the real `holdfast` binary and the in-process SITL: the docs' MAVProxy
+//! instructions (docs/companion.md) are the ones run here. `set target_component 0` (MAVProxy
+//! latches the autopilot's component at connect and prints STATUSTEXT only from it), arm,
+//! drive away in MANUAL, `mode HOLD`: holdfast's "HOLD pressed" shows as `AP: holdfast: ...`;
+//! `status NAMED_VALUE_FLOAT` shows its named values; the disengage command leaves the boat in
+//! HOLD. Needs `./.venv` from `scripts/python-env.sh`.
+
+use std::io::{BufRead, BufReader, Write};
+use std::path::PathBuf;
+use std::process::{Child, ChildStdin, Command, Stdio};
+use std::sync::mpsc::{channel, Receiver};
+use std::time::{Duration, Instant};
+
+struct Kill(Child);
+
+impl Drop for Kill {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+struct Console {
+    stdin: ChildStdin,
+    lines: Receiver<String>,
+    seen: Vec<String>,
+}
+
+impl Console {
+    fn type_line(&mut self, line: &str) {
+        writeln!(self.stdin, "{line}").expect("MAVProxy's stdin");
+        self.stdin.flush().unwrap();
+    }
+
+    /// Wait (at most 60 s) for a line of MAVProxy's output containing `needle`.
+    fn expect(&mut self, needle: &str) -> String {
+        let deadline = Instant::now() + Duration::from_secs(60);
+        if let Some(l) = self.seen.iter().find(|l| l.contains(needle)) {
+            return l.clone();
+        }
+        loop {
+            let left = deadline.saturating_duration_since(Instant::now());
+            match self.lines.recv_timeout(left) {
+                Ok(l) => {
+                    let hit = l.contains(needle);
+                    self.seen.push(l.clone());
+                    if hit {
+                        return l;
+                    }
+                }
+                Err(_) => panic!(
+                    "MAVProxy never printed {needle:?}; its output:\n{}",
+                    self.seen.join("\n")
+                ),
+            }
+        }
+    }
+}
+
+#[test]
+fn mavproxy_typed_by_hand_sees_holdfast_hold_and_disengage() {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let py = root.join(".venv/bin/python");
+    let mavproxy = root.join(".venv/bin/mavproxy.py");
+    assert!(
+        mavproxy.exists(),
+        "{} is missing: run scripts/python-env.sh",
+        mavproxy.display()
+    );
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(1)
+        .enable_all()
+        .build()
+        .unwrap();
+    let mut c = holdfast_sitl::SitlConfig::for_tests();
+    c.links.udp = String::new();
+    c.sim.speedup = 4.0;
+    let sitl = rt
+        .block_on(holdfast_sitl::Sitl::spawn(c))
+        .expect("SITL starts");
+    let tcp = sitl.tcp_addr().unwrap().to_string();
+    let _holdfast = Kill(
+        Command::new(env!("CARGO_BIN_EXE_holdfast"))
+            .args(["run", "--address", &format!("tcpout:{tcp}")])
+            .env("RUST_LOG", "warn")
+            .stdout(Stdio::null())
+            .spawn()
+            .expect("start holdfast"),
+    );
+    // MAVProxy writes mav.tlog and mav.parm to its working directory.
+    let dir = std::env::temp_dir().join(format!("holdfast-mavproxy-hf-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let mut child = Kill(
+        Command::new(&py)
+            .arg(&mavproxy)
+            .arg(format!("--master=tcp:{tcp}"))
+            .current_dir(&dir)
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("start mavproxy"),
+    );
+    let (tx, lines) = channel();
+    let out = child.0.stdout.take().unwrap();
+    std::thread::spawn(move || {
+        for line in BufReader::new(out).lines() {
+            let Ok(line) = line else { break };
+            if tx.send(line).is_err() {
+                break;
+            }
+        }
+    });
+    let mut con = Console {
+        stdin: child.0.stdin.take().unwrap(),
+        lines,
+        seen: Vec::new(),
+    };
+    con.expect("Detected vehicle 1:1");
+    con.expect("Detected vehicle 1:191");
+    con.type_line("set target_component 0");
+    con.type_line("arm throttle");
+    con.expect("ARMED");
+    con.type_line("mode MANUAL");
+    con.type_line("rc 3 1700");
+    std::thread::sleep(Duration::from_secs(2));
+    con.type_line("rc 3 0");
+    con.type_line("mode HOLD");
+    con.expect("AP: holdfast: HOLD pressed");
+    con.expect("AP: holdfast: engaged in MANUAL");
+    std::thread::sleep(Duration::from_secs(1));
+    con.type_line("status NAMED_VALUE_FLOAT");
+    con.expect("NAMED_VALUE_FLOAT {");
+    con.type_line("module load message");
+    std::thread::sleep(Duration::from_millis(500));
+    con.type_line("message COMMAND_LONG 1 191 400 0 0 0 0 0 0 0 0");
+    con.expect("AP: holdfast: disengaged by command");
+    con.expect("Mode HOLD");
+    drop(child);
+    rt.block_on(sitl.shutdown());
+    let _ = std::fs::remove_dir_all(&dir);
+}

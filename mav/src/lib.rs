@@ -10,6 +10,7 @@ pub mod gcs;
 pub mod mode;
 pub mod msg;
 pub mod param;
+pub mod signing;
 
 pub use addr::Address;
 pub use mavlink::dialects::ardupilotmega as dialect;

@@ -175,6 +175,10 @@ pub struct LinkConfig {
     pub udp_max_peers: usize,
     /// A UDP peer silent this long (s, wall time) is dropped; 0 = never.
     pub udp_peer_timeout_s: f64,
+    /// MAVLink 2 signing key file (32 raw bytes or 64 hex digits, mode 600; the last
+    /// timestamp is kept in `<file>.timestamp`). Empty: no key until a SETUP_SIGNING sets
+    /// one. With a key, every link refuses unsigned frames but RADIO_STATUS / RADIO.
+    pub signing_key_file: String,
 }
 
 impl Default for LinkConfig {
@@ -191,6 +195,7 @@ impl Default for LinkConfig {
             max_routes: 20,
             udp_max_peers: 16,
             udp_peer_timeout_s: 10.0,
+            signing_key_file: String::new(),
         }
     }
 }

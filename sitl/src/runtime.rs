@@ -10,6 +10,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use holdfast_core::ConfigError;
+use holdfast_mav::signing::{self, Signer, SigningCounts, SigningError, SigningKey};
 use holdfast_mav::{frames, msg, Address};
 use mavlink::dialects::ardupilotmega::{MavCmd, MavMessage, MavResult, COMMAND_ACK_DATA};
 use mavlink::{MavHeader, Message, MessageData};
@@ -36,6 +37,8 @@ pub enum SitlError {
         addr: String,
         source: std::io::Error,
     },
+    #[error(transparent)]
+    Signing(#[from] SigningError),
     #[error("truth log {path}: {source}")]
     TruthLog {
         path: String,
@@ -106,6 +109,14 @@ impl Sitl {
                     .map_err(|source| SitlError::TruthLog { path, source })?,
             )
         };
+        let signing = if config.links.signing_key_file.is_empty() {
+            None
+        } else {
+            Some(Signer::from_key_file(
+                std::path::Path::new(&config.links.signing_key_file),
+                0,
+            )?)
+        };
         let vehicle = Vehicle::new(&config);
         let (truth_tx, truth_rx) = watch::channel(vehicle.truth());
         let (stop_tx, stop_rx) = oneshot::channel();
@@ -132,6 +143,7 @@ impl Sitl {
                 .max(1.0) as u64,
             steps: 0,
             speedup: config.sim.speedup,
+            signing,
         };
         let task = tokio::spawn(runner.run(ev_rx, stop_rx, speed_rx, servers));
         Ok(SitlHandle {
@@ -166,6 +178,10 @@ pub struct LinkStats {
     pub routes: usize,
     /// Telemetry channels.
     pub channels: usize,
+    /// Whether a signing key is set (from `links.signing_key_file` or SETUP_SIGNING).
+    pub signing: bool,
+    /// Frames refused since the key was set (unsigned, bad signature, replayed).
+    pub refused: SigningCounts,
 }
 
 impl SitlHandle {
@@ -240,6 +256,9 @@ struct Runner {
     steps: u64,
     /// Current speed-up, to turn simulated latency into wall time.
     speedup: f64,
+    /// MAVLink 2 signing, once a key is set: what we send is signed (link id = the peer id's
+    /// low byte), and frames are admitted as ArduPilot's `accept_unsigned_callback` does.
+    signing: Option<Signer>,
 }
 
 impl Runner {
@@ -296,6 +315,11 @@ impl Runner {
         }
         if let Some(l) = self.log.as_mut() {
             let _ = l.flush();
+        }
+        if let Some(s) = &self.signing {
+            if let Err(e) = s.save() {
+                tracing::warn!(%e, "signing timestamp not saved");
+            }
         }
         tracing::info!(t = self.vehicle.physics.time(), "SITL stopped");
     }
@@ -388,18 +412,42 @@ impl Runner {
         Arc::new(b)
     }
 
+    /// Push one of our own frames: signed for that peer's link once a key is set.
+    fn push_own(&mut self, id: PeerId, bytes: &Arc<Vec<u8>>) {
+        match &self.signing {
+            Some(s) => {
+                let signed = Arc::new(s.sign_with(bytes, id as u8));
+                self.push(id, &signed);
+            }
+            None => self.push(id, bytes),
+        }
+    }
+
     fn send_all(&mut self, out: &mut Vec<Outgoing>) {
         for o in out.drain(..) {
             let bytes = self.encode(&o.msg);
             match o.dest {
-                Dest::Peer(id) => self.push(id, &bytes),
+                Dest::Peer(id) => self.push_own(id, &bytes),
                 Dest::All => {
                     let ids: Vec<PeerId> = self.peers.keys().copied().collect();
                     for id in ids {
-                        self.push(id, &bytes);
+                        self.push_own(id, &bytes);
                     }
                 }
             }
+        }
+    }
+
+    /// GCS_MAVLINK::handle_setup_signing: take the key and initial timestamp at once, on
+    /// every link; an all-zero key with a zero timestamp turns signing off.
+    fn setup_signing(&mut self, d: &mavlink::dialects::ardupilotmega::SETUP_SIGNING_DATA) {
+        let key = SigningKey::from_bytes(d.secret_key);
+        if key.is_zero() && d.initial_timestamp == 0 {
+            tracing::info!("SETUP_SIGNING: signing off");
+            self.signing = None;
+        } else {
+            tracing::info!("SETUP_SIGNING: signing on");
+            self.signing = Some(Signer::new(key, 0, d.initial_timestamp));
         }
     }
 
@@ -425,6 +473,17 @@ impl Runner {
                     self.out = out;
                     return;
                 }
+                // Signing on: unsigned, badly signed and replayed frames are dropped before
+                // routing, as the C parser does, but RADIO_STATUS / RADIO (there is no USB
+                // channel here).
+                if let Some(s) = &self.signing {
+                    let exempt =
+                        signing::message_id(&frame.raw).is_some_and(signing::ardupilot_accepts_unsigned);
+                    if !s.admit(&frame.raw, exempt) {
+                        self.out = out;
+                        return;
+                    }
+                }
                 // Our own sysid/compid arriving from outside is a loop or an impostor.
                 if frame.sender() == self.vehicle.address() {
                     self.out = out;
@@ -439,11 +498,13 @@ impl Runner {
                     self.push(p, &frame.raw);
                 }
                 if local {
-                    if let Some(msg) = frame.msg.as_ref() {
+                    if let Some(MavMessage::SETUP_SIGNING(d)) = frame.msg.as_ref() {
+                        self.setup_signing(d);
+                    } else if let Some(msg) = frame.msg.as_ref() {
                         self.vehicle.handle(id, &frame.header, msg, &mut out);
                     } else if let Some(cmd) = frame.unknown_command {
                         let ack = self.unsupported_ack(cmd, &frame.header);
-                        self.push(id, &ack);
+                        self.push_own(id, &ack);
                     }
                 }
             }
@@ -454,6 +515,8 @@ impl Runner {
             peers: self.peers.len(),
             routes: self.router.len(),
             channels: self.vehicle.channel_count(),
+            signing: self.signing.is_some(),
+            refused: self.signing.as_ref().map(|s| s.counts()).unwrap_or_default(),
         };
         self.stats_tx.send_if_modified(|s| {
             let changed = *s != stats;

@@ -46,9 +46,15 @@ fn venv_python() -> PathBuf {
 
 /// Start the binary on a free TCP port; returns the process and `host:port`.
 fn start_sitl(speedup: &str) -> (Kill, String) {
+    start_sitl_with(speedup, &[])
+}
+
+/// [`start_sitl`] with more `--set` overrides.
+fn start_sitl_with(speedup: &str, sets: &[String]) -> (Kill, String) {
     let mut sitl = Kill(
         Command::new(env!("CARGO_BIN_EXE_holdfast-sitl"))
             .args(["--tcp", "127.0.0.1:0", "--udp", "", "--speedup", speedup])
+            .args(sets.iter().flat_map(|s| ["--set", s.as_str()]))
             .args([
                 "--set",
                 "sensors.gps_noise_m=0",
@@ -235,4 +241,40 @@ fn qgroundcontrol_connect_sequence() {
         "qgc_connect.py failed:\n{stdout}\n{}",
         String::from_utf8_lossy(&out.stderr)
     );
+}
+
+/// MAVLink 2 signing against a real peer: `interop/signing.py` (pymavlink
+/// `setup_signing(key, sign_outgoing=True)`) arms the SITL with the key, and without the
+/// key, with a wrong key or replaying a captured signed frame it obeys nothing.
+#[test]
+fn pymavlink_signing_key_obeyed_others_not() {
+    let py = venv_python();
+    let dir = std::env::temp_dir().join(format!("holdfast-sitl-signing-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let key_file = dir.join("signing.key");
+    let hex = "00112233445566778899aabbccddeeff0123456789abcdeffedcba9876543210";
+    std::fs::write(&key_file, hex).unwrap();
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        std::fs::set_permissions(&key_file, std::fs::Permissions::from_mode(0o600)).unwrap();
+    }
+    let (_sitl, tcp) = start_sitl_with(
+        "5",
+        &[format!("links.signing_key_file={}", key_file.display())],
+    );
+    let script = workspace().join("sitl/tests/interop/signing.py");
+    let out = Command::new(&py)
+        .arg(&script)
+        .args(["--connect", &format!("tcp:{tcp}"), "--key", hex])
+        .output()
+        .expect("run signing.py");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success() && stdout.contains("PASS"),
+        "signing.py failed:\n{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(dir.join("signing.key.timestamp").exists(), "timestamp state kept");
+    let _ = std::fs::remove_dir_all(&dir);
 }

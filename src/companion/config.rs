@@ -1,6 +1,7 @@
 //! `holdfast.toml`: the controller sections shared with `holdfast simulate` (`[vessel]`,
 //! `[lqr]`, `[mcc]`, `[limits]`, `[predictor]`, `[disturbance]`), the `[actuator]` section
-//! shared with the SITL, and the companion's own `[link]`, `[rc]`, `[engage]` and `[log]`.
+//! shared with the SITL, and the companion's own `[link]`, `[rc]`, `[engage]`, `[log]` and
+//! `[security]`.
 //!
 //! The file is parsed once, by [`holdfast_core::control::parse_with_controller`], the same
 //! function `holdfast simulate` uses: the controller sections go to [`ControllerConfig`] (with
@@ -172,6 +173,82 @@ pub struct LogConfig {
     pub named_value_hz: f64,
 }
 
+/// `[security]`: MAVLink 2 signing on the link, and who may command holdfast.
+#[derive(Debug, Clone, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SecurityConfig {
+    /// The signing key: a file of 32 raw bytes or 64 hex digits, not readable by group or
+    /// others. With a key every frame sent is signed; the last timestamp used is kept in
+    /// `<file>.timestamp`. None: nothing is signed.
+    pub signing_key_file: Option<PathBuf>,
+    /// The link id put in our signatures (MAVLink's per-link stream id).
+    pub link_id: u8,
+    /// Ignore unsigned frames (but RADIO_STATUS / RADIO, as ArduPilot) and frames with a bad
+    /// signature or a replayed timestamp, counting them. Needs `signing_key_file`.
+    pub require_signed: bool,
+    /// Who may command holdfast: `"sysid"` or `"sysid/compid"` entries. Empty: the
+    /// ground-station sysid the autopilot accepts.
+    pub commanders: Vec<String>,
+}
+
+/// One `[security] commanders` entry: a system, and a component (`None` = any).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Commander {
+    pub sysid: u8,
+    pub compid: Option<u8>,
+}
+
+impl Commander {
+    /// Parse `"sysid"` or `"sysid/compid"` (each 1..=255).
+    pub fn parse(text: &str) -> Result<Commander, ConfigError> {
+        let bad = || {
+            ConfigError::invalid(
+                "security.commanders",
+                format!("{text:?}: expected \"sysid\" or \"sysid/compid\", each 1..=255"),
+            )
+        };
+        let id = |t: &str| match t.trim().parse::<u8>() {
+            Ok(v) if v != 0 => Ok(v),
+            _ => Err(bad()),
+        };
+        match text.split_once('/') {
+            None => Ok(Commander {
+                sysid: id(text)?,
+                compid: None,
+            }),
+            Some((s, c)) => Ok(Commander {
+                sysid: id(s)?,
+                compid: Some(id(c)?),
+            }),
+        }
+    }
+}
+
+impl SecurityConfig {
+    /// The parsed `commanders` (validated by the config's constructor).
+    pub fn commanders(&self) -> Result<Vec<Commander>, ConfigError> {
+        self.commanders.iter().map(|c| Commander::parse(c)).collect()
+    }
+
+    fn validate(&self) -> Result<(), ConfigError> {
+        if self.require_signed && self.signing_key_file.is_none() {
+            return Err(ConfigError::invalid(
+                "security.require_signed",
+                "needs security.signing_key_file",
+            ));
+        }
+        if let Some(p) = &self.signing_key_file {
+            if p.as_os_str().is_empty() {
+                return Err(ConfigError::invalid(
+                    "security.signing_key_file",
+                    "empty path (leave the key out for no signing)",
+                ));
+            }
+        }
+        self.commanders().map(|_| ())
+    }
+}
+
 /// The companion's own sections of the file (the controller's are taken out first).
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -188,6 +265,8 @@ struct OwnSections {
     estimator: EstimatorConfig,
     #[serde(default)]
     log: LogConfig,
+    #[serde(default)]
+    security: SecurityConfig,
 }
 
 /// Everything `holdfast run` needs.
@@ -203,6 +282,7 @@ pub struct CompanionConfig {
     pub engage: EngageConfig,
     pub estimator: EstimatorConfig,
     pub log: LogConfig,
+    pub security: SecurityConfig,
 }
 
 impl Default for CompanionConfig {
@@ -218,6 +298,7 @@ impl Default for CompanionConfig {
                 csv: None,
                 named_value_hz: 2.0,
             },
+            security: SecurityConfig::default(),
         }
     }
 }
@@ -250,6 +331,7 @@ impl CompanionConfig {
             engage: own.engage,
             estimator: own.estimator,
             log: own.log,
+            security: own.security,
         };
         // The controller sections were validated when they were taken out of the file.
         cfg.validate_own()?;
@@ -280,6 +362,7 @@ impl CompanionConfig {
     /// `[estimator]`, `[log]`.
     fn validate_own(&self) -> Result<(), ConfigError> {
         self.actuator.validate("actuator")?;
+        self.security.validate()?;
         validate_address(&self.link.address)?;
         if self.link.sysid == 0 {
             return Err(ConfigError::invalid("link.sysid", "must be 1..=255"));
@@ -458,6 +541,33 @@ mod tests {
 
     fn err(text: &str) -> String {
         with_sources(&CompanionConfig::from_toml(&with_paper(text)).unwrap_err())
+    }
+
+    #[test]
+    fn security_section() {
+        let c = CompanionConfig::from_toml(PAPER).unwrap();
+        assert_eq!(c.security, SecurityConfig::default());
+        let c = CompanionConfig::from_toml(&with_paper(
+            "[security]\nsigning_key_file = \"/etc/holdfast/key\"\nlink_id = 3\nrequire_signed = true\ncommanders = [\"255\", \"254/190\"]\n",
+        ))
+        .unwrap();
+        assert_eq!(c.security.link_id, 3);
+        assert!(c.security.require_signed);
+        assert_eq!(
+            c.security.commanders().unwrap(),
+            vec![
+                Commander { sysid: 255, compid: None },
+                Commander { sysid: 254, compid: Some(190) }
+            ]
+        );
+        let e = err("[security]\nrequire_signed = true\n");
+        assert!(e.contains("security.require_signed"), "{e}");
+        for bad in ["0", "256", "1/0", "x", "1/2/3", ""] {
+            let e = err(&format!("[security]\ncommanders = [\"{bad}\"]\n"));
+            assert!(e.contains("security.commanders"), "{bad}: {e}");
+        }
+        let e = err("[security]\nkey = 1\n");
+        assert!(e.contains("key"), "{e}");
     }
 
     #[test]

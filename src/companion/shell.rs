@@ -101,6 +101,7 @@ pub async fn run(
     tokio::pin!(stop);
     let address = s.c.config().link.address.clone();
     let me = s.c.address();
+    let security = s.c.config().security.clone();
     let reconnect = Duration::from_secs_f64(s.c.config().link.reconnect_s);
     let mut connected_once = false;
     let mut failures = 0u32;
@@ -111,7 +112,7 @@ pub async fn run(
                 s.shutdown();
                 return Ok(());
             }
-            r = Link::open(&address, me) => r,
+            r = Link::open(&address, me, &security) => r,
         };
         let mut link = match link {
             Ok(l) => {
@@ -202,13 +203,14 @@ pub async fn check(
 ) -> anyhow::Result<Vec<super::audit::Line>> {
     use anyhow::Context as _;
     let address = cfg.link.address.clone();
+    let security = cfg.security.clone();
     let mut s = Shell {
         c: Companion::new(cfg)?,
         epoch: Instant::now(),
         status: None,
     };
     let deadline = Instant::now() + timeout;
-    let mut link = tokio::time::timeout_at(deadline, Link::open(&address, s.c.address()))
+    let mut link = tokio::time::timeout_at(deadline, Link::open(&address, s.c.address(), &security))
         .await
         .with_context(|| format!("no connection to {address} within {timeout:?}"))??;
     s.c.heartbeat();

@@ -42,6 +42,11 @@ fn venv_python() -> PathBuf {
 
 /// Start the SITL binary if it is there; returns it and its TCP address.
 fn sitl_binary() -> Option<(Kill, String)> {
+    sitl_binary_with(&[])
+}
+
+/// [`sitl_binary`] with more `--set` overrides.
+fn sitl_binary_with(sets: &[String]) -> Option<(Kill, String)> {
     let bin = PathBuf::from(env!("CARGO_BIN_EXE_holdfast"))
         .parent()?
         .join("holdfast-sitl");
@@ -58,6 +63,7 @@ fn sitl_binary() -> Option<(Kill, String)> {
                 "sensors.gps_vel_noise_m_s=0",
             ])
             .args(["--set", "sensors.compass_noise_deg=0"])
+            .args(sets.iter().flat_map(|s| ["--set", s.as_str()]))
             .env("RUST_LOG", "warn")
             .stdout(Stdio::piped())
             .spawn()
@@ -135,4 +141,79 @@ fn pymavlink_ground_station_presses_hold_and_tunes_holdfast() {
     if let Some(s) = in_process {
         rt.block_on(s.shutdown());
     }
+}
+
+/// MAVLink 2 signing end to end: the SITL and holdfast (`[security] require_signed = true`)
+/// hold the same key; `sitl/tests/interop/signing.py` (pymavlink `setup_signing`) sends
+/// COMMAND_LONG to holdfast's component (1/191): answered with the key; without it, with a
+/// wrong key or replayed, nothing answers.
+#[test]
+fn pymavlink_signed_commands_to_holdfast() {
+    let py = venv_python();
+    let hex = "00112233445566778899aabbccddeeff0123456789abcdeffedcba9876543210";
+    let dir = std::env::temp_dir().join(format!("holdfast-interop-signing-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let key = |name: &str| {
+        let p = dir.join(name);
+        std::fs::write(&p, hex).unwrap();
+        #[cfg(unix)]
+        {
+            use std::os::unix::fs::PermissionsExt;
+            std::fs::set_permissions(&p, std::fs::Permissions::from_mode(0o600)).unwrap();
+        }
+        p
+    };
+    let (sitl_key, holdfast_key) = (key("sitl.key"), key("holdfast.key"));
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .unwrap();
+    let mut in_process = None;
+    let (_sitl_bin, tcp) =
+        match sitl_binary_with(&[format!("links.signing_key_file={}", sitl_key.display())]) {
+            Some((k, tcp)) => (Some(k), tcp),
+            None => {
+                let mut c = holdfast_sitl::SitlConfig::for_tests();
+                c.links.udp = String::new();
+                c.sim.speedup = 5.0;
+                c.links.signing_key_file = sitl_key.display().to_string();
+                let sitl = rt
+                    .block_on(holdfast_sitl::Sitl::spawn(c))
+                    .expect("SITL starts");
+                let tcp = sitl.tcp_addr().unwrap().to_string();
+                in_process = Some(sitl);
+                (None, tcp)
+            }
+        };
+    let _holdfast = Kill(
+        Command::new(env!("CARGO_BIN_EXE_holdfast"))
+            .args(["run", "--address", &format!("tcpout:{tcp}")])
+            .args([
+                "--set",
+                &format!("security.signing_key_file=\"{}\"", holdfast_key.display()),
+                "--set",
+                "security.require_signed=true",
+            ])
+            .env("RUST_LOG", "warn")
+            .stdout(Stdio::null())
+            .spawn()
+            .expect("start holdfast"),
+    );
+    let out = Command::new(&py)
+        .arg(root().join("sitl/tests/interop/signing.py"))
+        .args(["--connect", &format!("tcp:{tcp}"), "--key", hex])
+        .args(["--target", "1/191", "--command", "version"])
+        .output()
+        .expect("run signing.py");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success() && stdout.contains("PASS"),
+        "signing.py failed:\n{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    if let Some(s) = in_process {
+        rt.block_on(s.shutdown());
+    }
+    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -55,8 +55,13 @@ def command_msg(m, target, cmd, p1):
     return m.mav.command_long_encode(target[0], target[1], cmd, 0, p1, 0, 0, 0, 0, 0, 0)
 
 
-def ack_for(m, cmd, seconds):
-    return wait(m, ["COMMAND_ACK"], lambda a: a.command == cmd, seconds)
+def ack_for(m, cmd, seconds, comp=None):
+    return wait(
+        m,
+        ["COMMAND_ACK"],
+        lambda a: a.command == cmd and (comp is None or a.get_srcComponent() == comp),
+        seconds,
+    )
 
 
 def main():
@@ -70,10 +75,19 @@ def main():
     wrong = bytes([key[0] ^ 1]) + key[1:]
     target = tuple(int(x) for x in a.target.split("/"))
     cmd, p1 = (ARM, 1) if a.command == "arm" else (VERSION, 1)
+    comp = target[1]
+    # arm: the autopilot must accept; version: any answer of the target (holdfast says
+    # UNSUPPORTED) shows it obeyed.
+    answered = (lambda r: r == ACCEPTED) if a.command == "arm" else (lambda r: True)
 
     observer = connect(a.connect, key, sysid=254)
-    hb = wait(observer, ["HEARTBEAT"], lambda h: h.get_srcSystem() == 1, 20)
-    check(hb is not None, "signed HEARTBEAT verified with the key")
+    hb = wait(
+        observer,
+        ["HEARTBEAT"],
+        lambda h: h.get_srcSystem() == 1 and h.get_srcComponent() == comp,
+        30,
+    )
+    check(hb is not None, "signed HEARTBEAT of %d/%d verified with the key" % target)
     check(observer.mav.signing.sig_count > 0, "the target signs what it sends")
 
     def armed():
@@ -93,7 +107,7 @@ def main():
         for _ in range(3):
             m.mav.send(command_msg(m, target, cmd, p1))
             time.sleep(0.2)
-        check(ack_for(m, cmd, 3) is None, "%s: no COMMAND_ACK" % what)
+        check(ack_for(m, cmd, 3, comp) is None, "%s: no COMMAND_ACK" % what)
         if a.command == "arm":
             check(not armed(), "%s: still disarmed" % what)
         m.close()
@@ -106,11 +120,11 @@ def main():
         msg = command_msg(good, target, cmd, p1)
         buf = msg.pack(good.mav)
         good.write(buf)
-        ack = ack_for(good, cmd, 2)
-        if ack is not None and ack.result == ACCEPTED:
+        ack = ack_for(good, cmd, 2, comp)
+        if ack is not None and answered(ack.result):
             captured = buf
             break
-    check(captured is not None, "with the key: COMMAND_ACK ACCEPTED")
+    check(captured is not None, "with the key: COMMAND_ACK from %d/%d" % target)
     check(captured[2] & 1 == 1, "the command was signed")
     if a.command == "arm":
         check(armed(), "with the key: armed")
@@ -129,7 +143,7 @@ def main():
     if a.command == "arm":
         check(not armed(), "replayed signed arm: still disarmed")
     # The replay's ACK would go to the replaying link.
-    check(ack_for(r, cmd, 3) is None, "replayed signed frame: no COMMAND_ACK")
+    check(ack_for(r, cmd, 3, comp) is None, "replayed signed frame: no COMMAND_ACK")
     print("PASS", flush=True)
 
 

@@ -366,7 +366,8 @@ impl Signer {
             None if ts + ONE_MINUTE < st.timestamp => return Check::Replayed,
             None => {
                 if st.streams.len() >= MAX_STREAMS {
-                    if let Some(oldest) = st.streams.iter().min_by_key(|(_, v)| v.1).map(|(k, _)| *k)
+                    if let Some(oldest) =
+                        st.streams.iter().min_by_key(|(_, v)| v.1).map(|(k, _)| *k)
                     {
                         st.streams.remove(&oldest);
                     }
@@ -584,8 +585,14 @@ mod tests {
         let path = dir.join("key");
         let hex: String = KEY.iter().map(|b| format!("{b:02x}")).collect();
         write_private(&path, format!("{hex}\n").as_bytes()).unwrap();
-        assert_eq!(SigningKey::load(&path).unwrap(), SigningKey::from_bytes(KEY));
-        assert_eq!(format!("{:?}", SigningKey::from_bytes(KEY)), "SigningKey(<redacted>)");
+        assert_eq!(
+            SigningKey::load(&path).unwrap(),
+            SigningKey::from_bytes(KEY)
+        );
+        assert_eq!(
+            format!("{:?}", SigningKey::from_bytes(KEY)),
+            "SigningKey(<redacted>)"
+        );
         #[cfg(unix)]
         {
             use std::os::unix::fs::PermissionsExt;

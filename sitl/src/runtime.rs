@@ -477,8 +477,8 @@ impl Runner {
                 // routing, as the C parser does, but RADIO_STATUS / RADIO (there is no USB
                 // channel here).
                 if let Some(s) = &self.signing {
-                    let exempt =
-                        signing::message_id(&frame.raw).is_some_and(signing::ardupilot_accepts_unsigned);
+                    let exempt = signing::message_id(&frame.raw)
+                        .is_some_and(signing::ardupilot_accepts_unsigned);
                     if !s.admit(&frame.raw, exempt) {
                         self.out = out;
                         return;
@@ -516,7 +516,11 @@ impl Runner {
             routes: self.router.len(),
             channels: self.vehicle.channel_count(),
             signing: self.signing.is_some(),
-            refused: self.signing.as_ref().map(|s| s.counts()).unwrap_or_default(),
+            refused: self
+                .signing
+                .as_ref()
+                .map(|s| s.counts())
+                .unwrap_or_default(),
         };
         self.stats_tx.send_if_modified(|s| {
             let changed = *s != stats;

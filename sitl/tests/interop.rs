@@ -275,6 +275,9 @@ fn pymavlink_signing_key_obeyed_others_not() {
         "signing.py failed:\n{stdout}\n{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    assert!(dir.join("signing.key.timestamp").exists(), "timestamp state kept");
+    assert!(
+        dir.join("signing.key.timestamp").exists(),
+        "timestamp state kept"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }

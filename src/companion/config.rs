@@ -227,7 +227,10 @@ impl Commander {
 impl SecurityConfig {
     /// The parsed `commanders` (validated by the config's constructor).
     pub fn commanders(&self) -> Result<Vec<Commander>, ConfigError> {
-        self.commanders.iter().map(|c| Commander::parse(c)).collect()
+        self.commanders
+            .iter()
+            .map(|c| Commander::parse(c))
+            .collect()
     }
 
     fn validate(&self) -> Result<(), ConfigError> {
@@ -556,8 +559,14 @@ mod tests {
         assert_eq!(
             c.security.commanders().unwrap(),
             vec![
-                Commander { sysid: 255, compid: None },
-                Commander { sysid: 254, compid: Some(190) }
+                Commander {
+                    sysid: 255,
+                    compid: None
+                },
+                Commander {
+                    sysid: 254,
+                    compid: Some(190)
+                }
             ]
         );
         let e = err("[security]\nrequire_signed = true\n");

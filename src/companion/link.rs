@@ -20,9 +20,7 @@ use holdfast_mav::signing::{self, Signer, SigningCounts, SigningError};
 use holdfast_mav::Address;
 use mavlink::dialects::ardupilotmega::MavMessage;
 use mavlink::error::MessageReadError;
-use mavlink::{
-    AsyncConnection, AsyncMavConnection, MAVLinkMessageRaw, MavHeader, MavlinkVersion,
-};
+use mavlink::{AsyncConnection, AsyncMavConnection, MAVLinkMessageRaw, MavHeader, MavlinkVersion};
 use tokio::sync::mpsc;
 use tokio::task::JoinHandle;
 use tokio::time::Instant;
@@ -184,10 +182,7 @@ impl Link {
 
     /// Frames refused by signing so far (zero without `require_signed`).
     pub fn refused(&self) -> SigningCounts {
-        self.signer
-            .as_ref()
-            .map(|s| s.counts())
-            .unwrap_or_default()
+        self.signer.as_ref().map(|s| s.counts()).unwrap_or_default()
     }
 
     /// The next frame; `None` once the connection is gone.

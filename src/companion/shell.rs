@@ -210,9 +210,10 @@ pub async fn check(
         status: None,
     };
     let deadline = Instant::now() + timeout;
-    let mut link = tokio::time::timeout_at(deadline, Link::open(&address, s.c.address(), &security))
-        .await
-        .with_context(|| format!("no connection to {address} within {timeout:?}"))??;
+    let mut link =
+        tokio::time::timeout_at(deadline, Link::open(&address, s.c.address(), &security))
+            .await
+            .with_context(|| format!("no connection to {address} within {timeout:?}"))??;
     s.c.heartbeat();
     let mut tick = tokio::time::interval(TICK);
     while !s.c.audit().done() {

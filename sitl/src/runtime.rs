@@ -451,6 +451,25 @@ impl Runner {
         }
     }
 
+    fn publish_stats(&self) {
+        let stats = LinkStats {
+            peers: self.peers.len(),
+            routes: self.router.len(),
+            channels: self.vehicle.channel_count(),
+            signing: self.signing.is_some(),
+            refused: self
+                .signing
+                .as_ref()
+                .map(|s| s.counts())
+                .unwrap_or_default(),
+        };
+        self.stats_tx.send_if_modified(|s| {
+            let changed = *s != stats;
+            *s = stats;
+            changed
+        });
+    }
+
     fn on_event(&mut self, ev: Event) {
         let mut out = std::mem::take(&mut self.out);
         match ev {
@@ -481,6 +500,7 @@ impl Runner {
                         .is_some_and(signing::ardupilot_accepts_unsigned);
                     if !s.admit(&frame.raw, exempt) {
                         self.out = out;
+                        self.publish_stats();
                         return;
                     }
                 }
@@ -511,22 +531,7 @@ impl Runner {
         }
         self.send_all(&mut out);
         self.out = out;
-        let stats = LinkStats {
-            peers: self.peers.len(),
-            routes: self.router.len(),
-            channels: self.vehicle.channel_count(),
-            signing: self.signing.is_some(),
-            refused: self
-                .signing
-                .as_ref()
-                .map(|s| s.counts())
-                .unwrap_or_default(),
-        };
-        self.stats_tx.send_if_modified(|s| {
-            let changed = *s != stats;
-            *s = stats;
-            changed
-        });
+        self.publish_stats();
     }
 }
 

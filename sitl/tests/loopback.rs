@@ -776,7 +776,11 @@ async fn random_crc_valid_frames_do_not_crash() {
     for round in 0..4 {
         let mut bytes = Vec::new();
         for id in 0u32..400 {
-            if MavMessage::default_message_from_id(id).is_none() {
+            // A CRC-valid SETUP_SIGNING sets a random key, as it would on ArduPilot, and
+            // locks the clean ground station out: not fuzzed here (see docs/sitl.md, Signing).
+            if MavMessage::default_message_from_id(id).is_none()
+                || id == mavlink::dialects::ardupilotmega::SETUP_SIGNING_DATA::ID
+            {
                 continue;
             }
             let len = (rnd() % 256) as usize;

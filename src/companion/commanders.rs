@@ -6,6 +6,8 @@
 
 use holdfast_mav::Address;
 
+use super::config::Commander;
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 struct Pattern {
     system: u8,
@@ -19,28 +21,16 @@ pub struct Commanders {
     pub refused: u64,
 }
 
-/// Why an entry of `[security] commanders` is not one.
-pub fn parse_entry(s: &str) -> Result<(u8, Option<u8>), String> {
-    let num = |p: &str| {
-        p.trim()
-            .parse::<u8>()
-            .ok()
-            .filter(|v| *v != 0)
-            .ok_or_else(|| format!("`{s}`: expected sysid or sysid/compid, each 1..=255"))
-    };
-    match s.split_once('/') {
-        Some((sys, comp)) => Ok((num(sys)?, Some(num(comp)?))),
-        None => Ok((num(s)?, None)),
-    }
-}
-
 impl Commanders {
-    /// From validated `entries` (see [`parse_entry`]); `gcs_sysid` when there are none.
-    pub fn new(entries: &[String], gcs_sysid: u8) -> Commanders {
+    /// From `[security] commanders` (parsed by [`Commander::parse`]); `gcs_sysid`, any
+    /// component, when there are none.
+    pub fn new(entries: &[Commander], gcs_sysid: u8) -> Commanders {
         let mut allowed: Vec<Pattern> = entries
             .iter()
-            .filter_map(|e| parse_entry(e).ok())
-            .map(|(system, component)| Pattern { system, component })
+            .map(|c| Pattern {
+                system: c.sysid,
+                component: c.compid,
+            })
             .collect();
         if allowed.is_empty() {
             allowed.push(Pattern {
@@ -70,10 +60,8 @@ mod tests {
 
     #[test]
     fn entries_and_the_default() {
-        assert_eq!(parse_entry("255"), Ok((255, None)));
-        assert_eq!(parse_entry("255/190"), Ok((255, Some(190))));
         for bad in ["", "0", "256", "255/", "a/b", "1/2/3"] {
-            assert!(parse_entry(bad).is_err(), "{bad}");
+            assert!(Commander::parse(bad).is_err(), "{bad}");
         }
         let own = [Address::new(1, 191), Address::new(255, 191)];
         let d = Commanders::new(&[], 255);
@@ -88,7 +76,11 @@ mod tests {
         );
         assert!(!d.allows(Address::new(42, 190), &own));
         assert!(!d.allows(Address::AUTOPILOT, &own));
-        let c = Commanders::new(&["255/190".into(), "7".into()], 255);
+        let entries = [
+            Commander::parse("255/190").unwrap(),
+            Commander::parse("7").unwrap(),
+        ];
+        let c = Commanders::new(&entries, 255);
         assert!(c.allows(Address::GCS, &own) && c.allows(Address::new(7, 3), &own));
         assert!(!c.allows(Address::new(255, 1), &own));
     }

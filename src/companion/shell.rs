@@ -93,6 +93,12 @@ pub async fn run(
     stop: impl Future<Output = ()>,
     status: Option<watch::Sender<CompanionStatus>>,
 ) -> anyhow::Result<()> {
+    // An unusable signing key stops holdfast at start, not at every reconnect.
+    if let Some(path) = &c.config().security.signing_key_file {
+        use anyhow::Context as _;
+        holdfast_mav::signing::SigningKey::load(path)
+            .with_context(|| format!("security.signing_key_file {}", path.display()))?;
+    }
     let mut s = Shell {
         c,
         epoch: Instant::now(),

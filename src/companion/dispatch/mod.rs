@@ -107,7 +107,10 @@ impl Companion {
                 cfg.link.target_compid,
                 cfg.link.timeout_s,
             ),
-            commanders: Commanders::new(&[], cfg.link.sysid),
+            commanders: Commanders::new(
+                &cfg.security.commanders().context("security.commanders")?,
+                cfg.link.sysid,
+            ),
             health: Health::default(),
             audit: Audit::new(
                 cfg.link.sysid,

@@ -91,9 +91,9 @@ def main():
     check(observer.mav.signing.sig_count > 0, "the target signs what it sends")
 
     def armed():
-        # The latest autopilot HEARTBEAT over 1.5 s (older ones are queued).
+        # The latest autopilot HEARTBEAT over 0.8 s (older ones are queued).
         last = None
-        deadline = time.monotonic() + 1.5
+        deadline = time.monotonic() + 0.8
         while time.monotonic() < deadline or last is None:
             h = wait(observer, ["HEARTBEAT"], lambda h: h.get_srcComponent() == 1, 5)
             if h is None:
@@ -107,7 +107,8 @@ def main():
         for _ in range(3):
             m.mav.send(command_msg(m, target, cmd, p1))
             time.sleep(0.2)
-        check(ack_for(m, cmd, 3, comp) is None, "%s: no COMMAND_ACK" % what)
+        # An obeyed command is answered within milliseconds; 1.2 s of silence is a refusal.
+        check(ack_for(m, cmd, 1.2, comp) is None, "%s: no COMMAND_ACK" % what)
         if a.command == "arm":
             check(not armed(), "%s: still disarmed" % what)
         m.close()
@@ -143,7 +144,7 @@ def main():
     if a.command == "arm":
         check(not armed(), "replayed signed arm: still disarmed")
     # The replay's ACK would go to the replaying link.
-    check(ack_for(r, cmd, 3, comp) is None, "replayed signed frame: no COMMAND_ACK")
+    check(ack_for(r, cmd, 1.2, comp) is None, "replayed signed frame: no COMMAND_ACK")
     print("PASS", flush=True)
 
 

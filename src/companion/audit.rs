@@ -62,6 +62,10 @@ pub struct Audit {
     sent: Option<WallTime>,
     attempts: u32,
     done: bool,
+    /// [`Audit::refusal`], kept up to date on every change (it is asked at every event).
+    refusal: Option<&'static str>,
+    /// Bumped on every change, for what is derived from the values.
+    stamp: u64,
 }
 
 impl Audit {
@@ -98,7 +102,19 @@ impl Audit {
             sent: None,
             attempts: 0,
             done: false,
+            refusal: Some("autopilot parameters not read yet"),
+            stamp: 0,
         }
+    }
+
+    /// Changes with every value read and when the audit is done.
+    pub fn stamp(&self) -> u64 {
+        self.stamp
+    }
+
+    fn changed(&mut self) {
+        self.stamp += 1;
+        self.refusal = self.compute_refusal();
     }
 
     /// Start over (a new link).
@@ -107,6 +123,7 @@ impl Audit {
         self.sent = None;
         self.attempts = 0;
         self.done = false;
+        self.changed();
     }
 
     /// Every parameter answered, or asked for three times.
@@ -133,6 +150,7 @@ impl Audit {
             .collect();
         if missing.is_empty() {
             self.done = true;
+            self.changed();
             return;
         }
         self.attempts += 1;
@@ -158,6 +176,7 @@ impl Audit {
         if self.names.iter().all(|n| self.values.contains_key(n)) {
             self.done = true;
         }
+        self.changed();
     }
 
     /// The operator's GCS failsafe holdfast takes over: FS_GCS_TIMEOUT when FS_GCS_ENABLE is
@@ -177,6 +196,10 @@ impl Audit {
 
     /// Why holding is refused, if it is: the first refusing line.
     pub fn refusal(&self) -> Option<&'static str> {
+        self.refusal
+    }
+
+    fn compute_refusal(&self) -> Option<&'static str> {
         if !self.essentials_read() {
             return Some("autopilot parameters not read yet");
         }

@@ -17,6 +17,7 @@ use mavlink::Message;
 use tracing::{info, warn};
 
 use super::audit::Audit;
+use super::chain::ManualChain;
 use super::commanders::Commanders;
 use super::config::CompanionConfig;
 use super::control::ControlLoop;
@@ -55,6 +56,8 @@ pub struct Companion {
     commanders: Commanders,
     health: Health,
     audit: Audit,
+    /// The MANUAL chain as of the audit's stamp.
+    chain: (u64, ManualChain),
     /// The last operator ground-station HEARTBEAT.
     gcs_heard: Option<WallTime>,
     streams: Streams,
@@ -118,6 +121,7 @@ impl Companion {
                 cfg.rc.throttle_channel,
             ),
             gcs_heard: None,
+            chain: (u64::MAX, ManualChain::default()),
             streams: Streams::default(),
             sticks: StickWatch::new(
                 cfg.rc.watch_channels.clone(),

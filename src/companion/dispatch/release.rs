@@ -20,15 +20,16 @@ impl Companion {
         let Some(ap) = self.live.autopilot() else {
             return;
         };
-        self.outbox.push(self.neutral(ap));
+        let m = self.neutral(ap);
+        self.outbox.push(m);
         self.neutral_sent = self.now;
         let hold = self.clock.wall_duration(self.cfg.engage.release_neutral_s);
         self.neutral_until = Some(self.now + hold);
     }
 
-    pub(super) fn neutral(&self, ap: Address) -> MavMessage {
-        let rc = &self.cfg.rc;
+    pub(super) fn neutral(&mut self, ap: Address) -> MavMessage {
         let (st, th) = self.chain().rc_trim();
+        let rc = &self.cfg.rc;
         RcOverride::new(ap)
             .set(rc.steering_channel, st)
             .set(rc.throttle_channel, th)
@@ -36,9 +37,13 @@ impl Companion {
     }
 
     /// The autopilot's MANUAL chain as far as the audit has read it.
-    pub(super) fn chain(&self) -> ManualChain {
-        let rc = &self.cfg.rc;
-        ManualChain::from_audit(&self.audit, rc.steering_channel, rc.throttle_channel)
+    pub(super) fn chain(&mut self) -> ManualChain {
+        if self.chain.0 != self.audit.stamp() {
+            let rc = &self.cfg.rc;
+            let c = ManualChain::from_audit(&self.audit, rc.steering_channel, rc.throttle_channel);
+            self.chain = (self.audit.stamp(), c);
+        }
+        self.chain.1
     }
 
     /// Whether a release is still holding neutral (the shell waits for it at shutdown).
@@ -54,7 +59,8 @@ impl Companion {
         if now >= until {
             self.finish_release();
         } else if now.since(self.neutral_sent) >= self.clock.wall_duration(0.1) {
-            self.outbox.push(self.neutral(ap));
+            let m = self.neutral(ap);
+            self.outbox.push(m);
             self.neutral_sent = now;
         }
     }

@@ -7,38 +7,11 @@
 
 use std::io::{BufRead, BufReader};
 use std::path::PathBuf;
-use std::process::{Child, Command, Stdio};
+mod companion_support;
+
+use companion_support::{root, venv_python, Kill};
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
-
-struct Kill(Child);
-
-impl Drop for Kill {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
-
-fn venv_python() -> PathBuf {
-    let py = root().join(".venv/bin/python");
-    let hint = "run scripts/python-env.sh (creates ./.venv with requirements-test.txt)";
-    assert!(py.exists(), "{} is missing: {hint}", py.display());
-    let ok = Command::new(&py)
-        .args(["-c", "import pymavlink"])
-        .status()
-        .map(|s| s.success())
-        .unwrap_or(false);
-    assert!(
-        ok,
-        "pymavlink is not importable from {}: {hint}",
-        py.display()
-    );
-    py
-}
 
 /// Start the SITL binary if it is there; returns it and its TCP address.
 fn sitl_binary() -> Option<(Kill, String)> {

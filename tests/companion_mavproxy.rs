@@ -6,20 +6,13 @@
 //! `status NAMED_VALUE_FLOAT` shows its named values; the disengage command leaves the boat in
 //! HOLD. Needs `./.venv` from `scripts/python-env.sh`.
 
+mod companion_support;
+
+use companion_support::{venv_python, Kill};
 use std::io::{BufRead, BufReader, Write};
-use std::path::PathBuf;
-use std::process::{Child, ChildStdin, Command, Stdio};
+use std::process::{ChildStdin, Command, Stdio};
 use std::sync::mpsc::{channel, Receiver};
 use std::time::{Duration, Instant};
-
-struct Kill(Child);
-
-impl Drop for Kill {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
 
 struct Console {
     stdin: ChildStdin,
@@ -60,9 +53,8 @@ impl Console {
 
 #[test]
 fn mavproxy_typed_by_hand_sees_holdfast_hold_and_disengage() {
-    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
-    let py = root.join(".venv/bin/python");
-    let mavproxy = root.join(".venv/bin/mavproxy.py");
+    let py = venv_python();
+    let mavproxy = py.with_file_name("mavproxy.py");
     assert!(
         mavproxy.exists(),
         "{} is missing: run scripts/python-env.sh",

@@ -82,7 +82,12 @@ fn a_stranger_cannot_disengage_or_retune_a_hold() {
     s.run_until(t0 + 3.0);
     assert_eq!(s.h.companion.status().phase, PhaseKind::Engaged);
     assert!(s.overriding());
-    // The refused PARAM_SET was answered with the value kept.
     let o = s.outcome();
     assert!(o.saw_text("PARAM_SET from 42/190 refused"), "{:?}", o.texts);
+    let shipped = holdfast::companion::CompanionConfig::shipped().unwrap();
+    assert_eq!(
+        s.h.companion.tunables().stale_limit_s,
+        shipped.engage.stale_limit_s,
+        "HF_STALE_S kept"
+    );
 }

@@ -17,7 +17,6 @@ pub use crate::autopilot_params::{implemented, implemented_mode};
 use crate::ekf::Variances;
 use crate::failsafe::Failsafe;
 use crate::radio::{Radio, TRIM_PWM};
-use crate::sensors::Measurement;
 
 /// Why a mode change was refused, mapped to a MAV_RESULT by the MAVLink face.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -41,33 +40,6 @@ pub struct Nav {
 }
 
 impl Nav {
-    /// The estimate at time `t`. A fix older than 2 s counts as no position.
-    pub fn from_measurement(m: &Measurement, t: f64) -> Nav {
-        match m.gps {
-            Some(g) if t - g.t < 2.0 => {
-                let age = (t - g.t).max(0.0);
-                Nav {
-                    north: g.north + g.v_north * age,
-                    east: g.east + g.v_east * age,
-                    v_north: g.v_north,
-                    v_east: g.v_east,
-                    yaw: m.yaw,
-                    yaw_rate: m.yaw_rate,
-                    position_ok: true,
-                }
-            }
-            _ => Nav {
-                north: 0.0,
-                east: 0.0,
-                v_north: 0.0,
-                v_east: 0.0,
-                yaw: m.yaw,
-                yaw_rate: m.yaw_rate,
-                position_ok: false,
-            },
-        }
-    }
-
     /// Forward speed (m/s), signed.
     pub fn forward_speed(&self) -> f64 {
         self.v_north * self.yaw.cos() + self.v_east * self.yaw.sin()
@@ -104,9 +76,6 @@ pub struct Autopilot {
     pub output: OutputChain,
 }
 
-/// Trim of every output, and the pilot input of a channel that never had any.
-const NO_RECEIVER_PWM: u16 = TRIM_PWM;
-
 impl Autopilot {
     pub fn new(params: AutopilotParams) -> Self {
         let mode = implemented_mode(params.initial_mode).unwrap_or(RoverMode::Manual);
@@ -118,8 +87,9 @@ impl Autopilot {
             failsafe: Failsafe::default(),
             loiter: LoiterState::default(),
             outputs: Outputs {
-                steering: NO_RECEIVER_PWM,
-                throttle: NO_RECEIVER_PWM,
+                // Every output at trim until the first step.
+                steering: TRIM_PWM,
+                throttle: TRIM_PWM,
             },
             output: OutputChain::default(),
         }
@@ -253,12 +223,15 @@ impl Autopilot {
         Radio::chancount(&self.params)
     }
 
-    /// The pilot's input for MANUAL: a channel that never had input is centred
-    /// (ArduPilot's `control_in` stays 0 until `RC_Channel::update` runs).
+    /// The pilot's input for MANUAL: a channel that never had input reads as its RCn_TRIM
+    /// (ArduPilot's `control_in` stays 0 until `RC_Channel::update` runs); anything else goes
+    /// to the chain, which clamps it to RCn_MIN..RCn_MAX (`pwm_to_angle_dz_trim`).
     fn pilot_pwm(&self, ch: usize, t: f64) -> u16 {
-        match self.rc_input(ch, t) {
-            0 => NO_RECEIVER_PWM,
-            pwm => pwm.clamp(1100, 1900),
+        let p = &self.output.params;
+        match (self.rc_input(ch, t), ch) {
+            (0, 0) => p.rc1_trim,
+            (0, _) => p.rc3_trim,
+            (pwm, _) => pwm,
         }
     }
 

@@ -33,7 +33,7 @@ pub enum Verdict {
 /// One line of the audit.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Line {
-    pub name: &'static str,
+    pub name: String,
     pub value: Option<f64>,
     pub verdict: Verdict,
 }
@@ -57,8 +57,8 @@ impl fmt::Display for Line {
 pub struct Audit {
     /// holdfast's own system id (the one the autopilot must take overrides from).
     sysid: u8,
-    names: Vec<&'static str>,
-    values: BTreeMap<&'static str, f64>,
+    names: Vec<String>,
+    values: BTreeMap<String, f64>,
     sent: Option<WallTime>,
     attempts: u32,
     done: bool,
@@ -71,7 +71,7 @@ pub struct Audit {
 impl Audit {
     /// The parameters read for holdfast driving `steering` and `throttle` channels.
     pub fn new(sysid: u8, steering: u8, throttle: u8) -> Self {
-        let mut names = vec![
+        let mut names: Vec<String> = [
             "FRAME_CLASS",
             "SYSID_MYGCS",
             "MAV_GCS_SYSID",
@@ -86,13 +86,15 @@ impl Audit {
             "MOT_THST_EXPO",
             "PILOT_STEER_TYPE",
             "MANUAL_OPTIONS",
-        ];
+        ]
+        .map(String::from)
+        .to_vec();
         for ch in [steering, throttle] {
             for k in ["MIN", "TRIM", "MAX", "DZ"] {
-                names.push(leak(format!("RC{ch}_{k}")));
+                names.push(format!("RC{ch}_{k}"));
             }
             for k in ["MIN", "TRIM", "MAX"] {
-                names.push(leak(format!("SERVO{ch}_{k}")));
+                names.push(format!("SERVO{ch}_{k}"));
             }
         }
         Audit {
@@ -141,11 +143,10 @@ impl Audit {
             return;
         }
         let essentials_read = self.essentials_read();
-        let missing: Vec<&'static str> = self
+        let missing: Vec<&String> = self
             .names
             .iter()
-            .copied()
-            .filter(|n| !self.values.contains_key(n))
+            .filter(|n| !self.values.contains_key(*n))
             .filter(|n| self.attempts < ATTEMPTS || (!essentials_read && is_essential(n)))
             .collect();
         if missing.is_empty() {
@@ -160,7 +161,7 @@ impl Audit {
                 param_index: -1,
                 target_system: ap.system,
                 target_component: ap.component,
-                param_id: n.into(),
+                param_id: n.as_str().into(),
             }));
         }
     }
@@ -168,10 +169,8 @@ impl Audit {
     /// A PARAM_VALUE from the autopilot.
     pub fn on_value(&mut self, m: &holdfast_mav::dialect::PARAM_VALUE_DATA) {
         let name = msg::text(&m.param_id);
-        if let Some(n) = self.names.iter().copied().find(|n| *n == name) {
-            if m.param_value.is_finite() {
-                self.values.insert(n, m.param_value as f64);
-            }
+        if self.names.contains(&name) && m.param_value.is_finite() {
+            self.values.insert(name, m.param_value as f64);
         }
         if self.names.iter().all(|n| self.values.contains_key(n)) {
             self.done = true;
@@ -213,9 +212,9 @@ impl Audit {
     pub fn lines(&self) -> Vec<Line> {
         let mut out = Vec::new();
         let gcs_id = self.value("MAV_GCS_SYSID").or(self.value("SYSID_MYGCS"));
-        for &name in &self.names {
+        for name in &self.names {
             let value = self.value(name);
-            let verdict = match (name, value) {
+            let verdict = match (name.as_str(), value) {
                 ("SYSID_MYGCS" | "MAV_GCS_SYSID", None) if gcs_id.is_some() => {
                     Verdict::Ok("(the other name is used)".into())
                 }
@@ -255,7 +254,7 @@ impl Audit {
                 (_, Some(_)) => Verdict::Ok(String::new()),
             };
             out.push(Line {
-                name,
+                name: name.clone(),
                 value,
                 verdict,
             });
@@ -269,11 +268,6 @@ fn is_essential(name: &str) -> bool {
         name,
         "FRAME_CLASS" | "RC_OVERRIDE_TIME" | "SYSID_MYGCS" | "MAV_GCS_SYSID"
     )
-}
-
-/// Parameter names are built once per audit and live for the program (a few dozen bytes).
-fn leak(s: String) -> &'static str {
-    Box::leak(s.into_boxed_str())
 }
 
 #[cfg(test)]

@@ -185,52 +185,56 @@ impl ManualChain {
 mod tests {
     use super::*;
 
-    /// ArduPilot's forward chain, as in the SITL (`holdfast_sitl::output`), for the check.
+    /// ArduPilot's forward chain: the SITL's own functions (`holdfast_sitl::output`), with
+    /// `c`'s parameters.
+    #[cfg(feature = "sim")]
     fn forward(c: &ManualChain, rc: (u16, u16)) -> (u16, u16) {
-        fn angle(ch: &Channel, pwm: u16, high_in: i32) -> i32 {
-            let (min, trim, max, dz) = (
-                ch.rc_min as i32,
-                ch.rc_trim as i32,
-                ch.rc_max as i32,
-                ch.rc_dz as i32,
-            );
-            let (high, low) = (trim + dz, trim - dz);
-            let r = (pwm as i32).clamp(min, max);
-            if r > high {
-                high_in * (r - high) / (max - high)
-            } else if r < low {
-                high_in * (r - low) / (low - min)
-            } else {
-                0
-            }
-        }
-        fn servo(ch: &Channel, s: f64, high_out: f64) -> u16 {
-            let s = s.clamp(-high_out, high_out);
-            if s > 0.0 {
-                (ch.servo_trim + (s * (ch.servo_max - ch.servo_trim) / high_out).trunc()) as u16
-            } else {
-                (ch.servo_trim - (-s * (ch.servo_trim - ch.servo_min) / high_out).trunc()) as u16
-            }
-        }
-        let st = angle(&c.steering, rc.0, 4500) as f64;
-        let mut th = angle(&c.throttle, rc.1, 100) as f64;
-        if th != 0.0 && c.thr_min > 0.0 {
-            let k = (100.0 - c.thr_min) * 0.01;
-            th = th.signum() * c.thr_min + th * k;
-        }
-        if th != 0.0 && c.thst_expo != 0.0 {
-            let e = c.thst_expo;
-            let x = (th * 0.01).abs();
-            th = 100.0 * th.signum() * ((e - 1.0) + ((1.0 - e).powi(2) + 4.0 * e * x).sqrt())
-                / (2.0 * e);
-        }
+        use holdfast_sitl::output::{
+            pwm_from_angle, pwm_to_angle_dz_trim, OutputChain, OutputParams,
+        };
+        let us = |v: f64| v.round() as u16;
+        let (st, th) = (&c.steering, &c.throttle);
+        let chain = OutputChain::new(OutputParams {
+            mot_thr_min: c.thr_min,
+            mot_thst_expo: c.thst_expo,
+            ..OutputParams::default()
+        });
+        let steer = pwm_to_angle_dz_trim(
+            rc.0,
+            us(st.rc_min),
+            us(st.rc_trim),
+            us(st.rc_max),
+            us(st.rc_dz),
+            4500,
+        );
+        let thr = pwm_to_angle_dz_trim(
+            rc.1,
+            us(th.rc_min),
+            us(th.rc_trim),
+            us(th.rc_max),
+            us(th.rc_dz),
+            100,
+        );
         (
-            servo(&c.steering, st, 4500.0),
-            servo(&c.throttle, th, 100.0),
+            pwm_from_angle(
+                steer as f64,
+                us(st.servo_min),
+                us(st.servo_trim),
+                us(st.servo_max),
+                4500.0,
+            ),
+            pwm_from_angle(
+                chain.scaled_throttle(thr as f64),
+                us(th.servo_min),
+                us(th.servo_trim),
+                us(th.servo_max),
+                100.0,
+            ),
         )
     }
 
     #[test]
+    #[cfg(feature = "sim")]
     fn the_override_ends_as_the_wanted_servo_pwm() {
         let rover = ManualChain {
             steering: Channel::ROVER,

@@ -8,15 +8,9 @@ use holdfast_mav::Address;
 
 use super::config::Commander;
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-struct Pattern {
-    system: u8,
-    component: Option<u8>,
-}
-
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Commanders {
-    allowed: Vec<Pattern>,
+    allowed: Vec<Commander>,
     /// Commands refused so far.
     pub refused: u64,
 }
@@ -25,17 +19,11 @@ impl Commanders {
     /// From `[security] commanders` (parsed by [`Commander::parse`]); `gcs_sysid`, any
     /// component, when there are none.
     pub fn new(entries: &[Commander], gcs_sysid: u8) -> Commanders {
-        let mut allowed: Vec<Pattern> = entries
-            .iter()
-            .map(|c| Pattern {
-                system: c.sysid,
-                component: c.compid,
-            })
-            .collect();
+        let mut allowed = entries.to_vec();
         if allowed.is_empty() {
-            allowed.push(Pattern {
-                system: gcs_sysid,
-                component: None,
+            allowed.push(Commander {
+                sysid: gcs_sysid,
+                compid: None,
             });
         }
         Commanders {
@@ -50,7 +38,7 @@ impl Commanders {
             && self
                 .allowed
                 .iter()
-                .any(|p| p.system == from.system && p.component.is_none_or(|c| c == from.component))
+                .any(|c| c.sysid == from.system && c.compid.is_none_or(|id| id == from.component))
     }
 }
 

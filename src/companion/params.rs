@@ -207,12 +207,16 @@ pub fn with_value(tunables: &Tunables, name: &str, value: f64) -> Result<Tunable
 pub struct Answer {
     pub values: Vec<MavMessage>,
     pub text: Option<(MavSeverity, String)>,
+    /// A PARAM_SET from a sender who may not set: answered with the value kept.
+    pub refused_set: bool,
 }
 
-/// Handle `m` if it is a parameter request for `me`; `None` if it is not one. A PARAM_SET is
+/// Handle `m` if it is a parameter request for `me`; `None` if it is not one. Without
+/// `may_set` a PARAM_SET is answered with the value kept. A PARAM_SET is
 /// applied to `tunables` and `ctl` only when both accept it.
 pub fn serve(
     me: Address,
+    may_set: bool,
     m: &MavMessage,
     tunables: &mut Tunables,
     ctl: &mut DpController,
@@ -223,6 +227,10 @@ pub fn serve(
     match req {
         ParamRequest::List => a.values = TABLE.all_msgs(tunables),
         ParamRequest::Read(i) => a.values.extend(TABLE.value_msg(tunables, i)),
+        ParamRequest::Set { index, .. } if !may_set => {
+            a.refused_set = true;
+            a.values.extend(TABLE.value_msg(tunables, index));
+        }
         ParamRequest::Set { index, value } => {
             let name = TABLE.defs()[index].name;
             a.text = Some(match with_value(tunables, name, value) {
@@ -316,6 +324,7 @@ mod tests {
         let k_before = ctl.gain().k5;
         let a = serve(
             me,
+            true,
             &msg::param_set(me, "HF_Q_PSI", 20.0),
             &mut tun,
             &mut ctl,
@@ -324,16 +333,37 @@ mod tests {
         assert_eq!(a.values.len(), 1);
         assert_ne!(ctl.gain().k5, k_before, "the LQR was solved again");
         assert_eq!(ctl.config().lqr.q[4], 20.0);
-        let a = serve(me, &msg::param_set(me, "HF_R_X", -1.0), &mut tun, &mut ctl).unwrap();
+        let a = serve(
+            me,
+            true,
+            &msg::param_set(me, "HF_R_X", -1.0),
+            &mut tun,
+            &mut ctl,
+        )
+        .unwrap();
         let MavMessage::PARAM_VALUE(v) = &a.values[0] else {
             panic!()
         };
         assert_eq!(v.param_value, 10.0, "the old value");
         assert!(a.text.is_some());
         assert_eq!(ctl.config().lqr.r[0], 10.0);
+        // From a sender who may not set: the value kept, nothing changed.
+        let a = serve(
+            me,
+            false,
+            &msg::param_set(me, "HF_T_V", 9.0),
+            &mut tun,
+            &mut ctl,
+        )
+        .unwrap();
+        assert!(a.refused_set && a.text.is_none());
+        let MavMessage::PARAM_VALUE(v) = &a.values[0] else {
+            panic!()
+        };
+        assert_eq!((v.param_value, ctl.config().mcc.t_v), (5.0, 5.0));
         let other = msg::param_set(Address::new(255, 1), "HF_T_V", 9.0);
         assert!(
-            serve(me, &other, &mut tun, &mut ctl).is_none(),
+            serve(me, true, &other, &mut tun, &mut ctl).is_none(),
             "not our component"
         );
         let list = MavMessage::PARAM_REQUEST_LIST(holdfast_mav::dialect::PARAM_REQUEST_LIST_DATA {
@@ -341,7 +371,10 @@ mod tests {
             target_component: 191,
         });
         assert_eq!(
-            serve(me, &list, &mut tun, &mut ctl).unwrap().values.len(),
+            serve(me, true, &list, &mut tun, &mut ctl)
+                .unwrap()
+                .values
+                .len(),
             TABLE.len()
         );
     }

@@ -191,8 +191,10 @@ impl Harness {
         std::mem::take(&mut self.gcs_inbox)
     }
 
-    fn link_passes(&mut self, t: f64) -> bool {
-        t >= self.faults.down_until && !self.rng.chance(self.faults.loss)
+    /// When a frame put on the companion's link at `t` arrives; `None`: lost or link down.
+    fn link_delivery(&mut self, t: f64) -> Option<f64> {
+        let passes = t >= self.faults.down_until && !self.rng.chance(self.faults.loss);
+        passes.then_some(t + self.faults.latency_s)
     }
 
     /// Route the vehicle's output: to the companion's link (through the faults) and the
@@ -206,8 +208,7 @@ impl Harness {
             if to_gcs {
                 self.gcs_inbox.push((ap, o.msg.clone()));
             }
-            if to_comp && self.link_passes(t) {
-                let at = t + self.faults.latency_s;
+            if let Some(at) = to_comp.then(|| self.link_delivery(t)).flatten() {
                 self.to_companion.push_back((at, (ap, o.msg)));
             }
         }
@@ -235,9 +236,10 @@ impl Harness {
         for p in fwd {
             match p {
                 GCS_PEER => self.gcs_inbox.push((h, m.clone())),
-                COMPANION_PEER if self.link_passes(t) => {
-                    let at = t + self.faults.latency_s;
-                    self.to_companion.push_back((at, (h, m.clone())));
+                COMPANION_PEER => {
+                    if let Some(at) = self.link_delivery(t) {
+                        self.to_companion.push_back((at, (h, m.clone())));
+                    }
                 }
                 _ => {}
             }
@@ -264,14 +266,15 @@ impl Harness {
         self.out = out;
 
         let now = WallTime(self.t());
+        let heartbeats_due = now.secs() >= self.next_heartbeat;
+        if heartbeats_due {
+            self.next_heartbeat += 1.0;
+            if self.gcs_heartbeats {
+                self.gcs_send(msg::gcs_heartbeat());
+            }
+        }
         if !self.companion_alive {
             self.to_companion.clear();
-            if now.secs() >= self.next_heartbeat {
-                self.next_heartbeat += 1.0;
-                if self.gcs_heartbeats {
-                    self.gcs_send(msg::gcs_heartbeat());
-                }
-            }
             return;
         }
         while self
@@ -285,19 +288,15 @@ impl Harness {
             }
             self.companion.on_message(now, &h, &m);
         }
-        let stale_due = self.companion.stale_deadline().is_some_and(|d| d <= now);
-        if now.secs() >= self.next_tick || stale_due {
-            if now.secs() >= self.next_tick {
-                self.next_tick += TICK_S;
-            }
+        let tick_due = now.secs() >= self.next_tick;
+        if tick_due {
+            self.next_tick += TICK_S;
+        }
+        if tick_due || self.companion.stale_deadline().is_some_and(|d| d <= now) {
             self.companion.on_tick(now);
         }
-        if now.secs() >= self.next_heartbeat {
-            self.next_heartbeat += 1.0;
+        if heartbeats_due {
             self.companion.heartbeat();
-            if self.gcs_heartbeats {
-                self.gcs_send(msg::gcs_heartbeat());
-            }
         }
         self.send_companion_outbox();
     }
@@ -307,37 +306,11 @@ impl Harness {
         self.companion.drain_outbox(&mut outbox);
         let t = self.t();
         for (from, m) in outbox.drain(..) {
-            let h = from.header(0);
-            if self.link_passes(t) {
-                let at = t + self.faults.latency_s;
-                self.to_vehicle.push_back((at, (h, m)));
+            if let Some(at) = self.link_delivery(t) {
+                self.to_vehicle.push_back((at, (from.header(0), m)));
             }
         }
         self.outbox = outbox;
-    }
-
-    /// Step until simulated time `t`.
-    pub fn run_until(&mut self, t: f64) {
-        let dt = self.vehicle.physics.dt();
-        while self.t() + 0.5 * dt < t {
-            self.step();
-        }
-    }
-
-    /// Step until `done` holds (returns the time) or until `t_max` (returns `None`).
-    pub fn run_until_cond(
-        &mut self,
-        t_max: f64,
-        mut done: impl FnMut(&mut Harness) -> bool,
-    ) -> Option<f64> {
-        let dt = self.vehicle.physics.dt();
-        while self.t() + 0.5 * dt < t_max {
-            self.step();
-            if done(self) {
-                return Some(self.t());
-            }
-        }
-        None
     }
 
     /// Kill the companion as kill -9 does: it sends nothing more, not even a release.

@@ -2,8 +2,10 @@
 //! worst heading error over a window, and the settle time (from when the boat stays within a
 //! tolerance to the end).
 
-use holdfast_core::model::frames::{wrap_pi, Pose};
+use holdfast_core::model::frames::Pose;
 use holdfast_sitl::physics::Truth;
+
+use crate::companion::report::errors;
 
 /// Statistics of a hold, over `[from, to]` of simulated time.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -21,10 +23,11 @@ pub struct HoldMetrics {
     pub settled_at: Option<f64>,
 }
 
-/// Distance (m) and heading error (deg, absolute) of `t` from `target`.
+/// Distance (m) and heading error (deg, absolute) of `t` from `target`, as the companion
+/// reports them (`report::errors`).
 pub fn error(t: &Truth, target: &Pose) -> (f64, f64) {
-    let d = (t.eta[0] - target.x).hypot(t.eta[1] - target.y);
-    (d, wrap_pi(t.eta[2] - target.psi).abs().to_degrees())
+    let (d, h) = errors(&Pose::new(t.eta[0], t.eta[1], t.eta[2]), target);
+    (d, h.abs().to_degrees())
 }
 
 /// The `q` quantile (0..1) of `v` by the nearest-rank method; NaN for an empty slice.

@@ -288,38 +288,18 @@ impl Session {
 
     /// What was recorded so far (the session can go on).
     pub fn outcome(&self) -> Outcome {
-        let mut named: Vec<(String, usize)> = self.r.named.clone().into_iter().collect();
-        named.sort();
-        Outcome {
-            truth: self.r.truth.clone(),
-            t_press: self.r.t_press,
-            targets: self.r.targets.clone(),
-            texts: self.r.texts.clone(),
-            named,
-            modes: self.r.modes.clone(),
-            acks: self.r.acks.clone(),
-            status: self.h.companion.status().clone(),
-        }
+        self.r
+            .clone()
+            .into_outcome(self.h.companion.status().clone())
     }
 
     pub fn finish(self) -> Outcome {
-        let mut named: Vec<(String, usize)> = self.r.named.into_iter().collect();
-        named.sort();
-        Outcome {
-            truth: self.r.truth,
-            t_press: self.r.t_press,
-            targets: self.r.targets,
-            texts: self.r.texts,
-            named,
-            modes: self.r.modes,
-            acks: self.r.acks,
-            status: self.h.companion.status().clone(),
-        }
+        self.r.into_outcome(self.h.companion.status().clone())
     }
 }
 
 /// The operator's side of a run.
-#[derive(Default)]
+#[derive(Default, Clone)]
 struct Runner {
     truth: Vec<Truth>,
     t_press: Option<f64>,
@@ -333,6 +313,20 @@ struct Runner {
 }
 
 impl Runner {
+    fn into_outcome(self, status: CompanionStatus) -> Outcome {
+        Outcome {
+            truth: self.truth,
+            t_press: self.t_press,
+            targets: self.targets,
+            texts: self.texts,
+            // A BTreeMap: in name order.
+            named: self.named.into_iter().collect(),
+            modes: self.modes,
+            acks: self.acks,
+            status,
+        }
+    }
+
     fn apply(&mut self, h: &mut Harness, op: &Op) {
         let ap = Address::AUTOPILOT;
         match op {

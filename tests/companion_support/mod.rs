@@ -3,6 +3,8 @@
 //! simulated time.
 #![allow(dead_code)]
 
+use std::path::PathBuf;
+use std::process::{Child, Command};
 use std::time::Duration;
 
 use holdfast::companion::CompanionConfig;
@@ -192,4 +194,36 @@ pub async fn arm_and_drive(
         MavResult::MAV_RESULT_ACCEPTED
     );
     drive(g, sitl, steering, throttle, secs).await;
+}
+
+/// A child process killed when dropped.
+pub struct Kill(pub Child);
+
+impl Drop for Kill {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+pub fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// `./.venv`'s Python, with pymavlink importable (made by `scripts/python-env.sh`).
+pub fn venv_python() -> PathBuf {
+    let py = root().join(".venv/bin/python");
+    let hint = "run scripts/python-env.sh (creates ./.venv with requirements-test.txt)";
+    assert!(py.exists(), "{} is missing: {hint}", py.display());
+    let ok = Command::new(&py)
+        .args(["-c", "import pymavlink"])
+        .status()
+        .map(|s| s.success())
+        .unwrap_or(false);
+    assert!(
+        ok,
+        "pymavlink is not importable from {}: {hint}",
+        py.display()
+    );
+    py
 }

@@ -111,22 +111,19 @@ impl Companion {
                         self.ack(Some((from, req.command)), MavResult::MAV_RESULT_DENIED);
                         self.refuse_stranger(from, "command");
                     }
-                } else if let (MavMessage::PARAM_SET(p), false) = (m, trusted) {
-                    // Answered with the value it keeps (if it is holdfast's parameter at all).
-                    let name = msg::text(&p.param_id);
-                    let ours = (p.target_system == 0 || p.target_system == me.system)
-                        && p.target_component == me.component;
-                    if let Some(i) = params::TABLE.index_of(&name).filter(|_| ours) {
-                        self.outbox
-                            .extend(params::TABLE.value_msg(&self.tunables, i));
-                        self.refuse_stranger(from, "PARAM_SET");
-                    }
-                } else if let Some(a) =
-                    params::serve(me, m, &mut self.tunables, self.control.controller_mut())
-                {
+                } else if let Some(a) = params::serve(
+                    me,
+                    trusted,
+                    m,
+                    &mut self.tunables,
+                    self.control.controller_mut(),
+                ) {
                     self.outbox.extend(a.values);
                     if let Some((sev, text)) = a.text {
                         self.text(sev, &text);
+                    }
+                    if a.refused_set {
+                        self.refuse_stranger(from, "PARAM_SET");
                     }
                 }
             }

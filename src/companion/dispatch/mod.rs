@@ -10,9 +10,9 @@
 //! autopilot's `time_boot_ms`, so the behaviour does not depend on how fast its clock runs.
 
 use holdfast_core::control::DpController;
-use holdfast_mav::dialect::{MavCmd, MavMessage, MavModeFlag, MavResult, MavSeverity};
+use holdfast_mav::dialect::{MavCmd, MavMessage, MavResult, MavSeverity};
 use holdfast_mav::msg::{self, RcOverride};
-use holdfast_mav::{mode, Address};
+use holdfast_mav::{Address, RoverMode};
 use mavlink::Message;
 use tracing::{info, warn};
 
@@ -182,6 +182,11 @@ impl Companion {
         &self.audit
     }
 
+    /// The values of holdfast's parameters now.
+    pub fn tunables(&self) -> &Tunables {
+        &self.tunables
+    }
+
     pub fn controller(&self) -> &DpController {
         self.control.controller()
     }
@@ -262,10 +267,13 @@ impl Companion {
                     }
                 }
                 Action::Release => self.release(),
+                // The engage modes are Rover modes (checked by the config's constructor).
                 Action::SetMode(m) => {
-                    if let Some(ap) = self.live.autopilot() {
-                        info!("commanding {}", mode::name_of(m));
-                        self.outbox.push(set_mode(ap, m));
+                    if let (Some(ap), Some(mode)) =
+                        (self.live.autopilot(), RoverMode::from_number(m))
+                    {
+                        info!("commanding {mode}");
+                        self.outbox.push(msg::set_mode(ap, mode));
                     }
                 }
                 Action::Status(sev, text) => self.text(sev, &text),
@@ -419,14 +427,4 @@ impl Companion {
         let active = self.sm.controlling().is_some();
         self.outbox.push(msg::companion_heartbeat(active));
     }
-}
-
-/// DO_SET_MODE for a mode number (the engage machine's configured modes).
-fn set_mode(ap: Address, m: u32) -> MavMessage {
-    let custom = MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED.bits() as f32;
-    msg::command_long(
-        ap,
-        MavCmd::MAV_CMD_DO_SET_MODE,
-        [custom, m as f32, 0.0, 0.0, 0.0, 0.0, 0.0],
-    )
 }

@@ -1,6 +1,7 @@
 //! holdfast: dynamic positioning for underactuated boats, as a MAVLink companion.
 //!
 //! - [`companion`]: the MAVLink companion (`holdfast run`).
+//! - [`identify`]: the vessel model fitted from a drive's log (`holdfast identify`).
 //! - [`simulate`]: offline runs of the paper's controller (`holdfast simulate`, `holdfast lqr`).
 //! - `demo`: SITL + companion + scripted operator (`holdfast demo`), with `plots` and the
 //!   lock-step harness `lockstep`: only with the default-on feature `sim`, which a deployed
@@ -9,6 +10,7 @@
 //! The control math lives in the pure crate `holdfast-core`, the simulator in `holdfast-sitl`.
 
 pub mod companion;
+pub mod identify;
 pub mod logging;
 pub mod simulate;
 

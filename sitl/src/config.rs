@@ -67,6 +67,9 @@ pub struct SimConfig {
     pub truth_log: String,
     /// Truth log rate (Hz, simulated time).
     pub truth_log_hz: f64,
+    /// DataFlash log (`.bin`, as ArduPilot writes on its SD card, `crate::dataflash`); empty
+    /// for none.
+    pub dataflash_log: String,
 }
 
 impl Default for SimConfig {
@@ -81,6 +84,7 @@ impl Default for SimConfig {
             initial_yaw_deg: 0.0,
             truth_log: String::new(),
             truth_log_hz: 10.0,
+            dataflash_log: String::new(),
         }
     }
 }

@@ -7,6 +7,8 @@
 //!   failsafes, run by the autopilot each step.
 //! - [`ekf`]: the position estimate and its health (EKF3's flags); [`output`]: the output
 //!   chain (RC scaling, AP_MotorsUGV, SRV_Channel).
+//! - [`dataflash`]: the DataFlash log (`.bin`) ArduPilot writes, in a buffer the runtime
+//!   drains to a file.
 //! - [`params`]: the parameter table (ArduPilot names, ranges and units) over [`params::Settings`].
 //! - [`vehicle`]: the MAVLink behaviour (commands, parameters, telemetry streams), pure.
 //! - [`channels`] (stream rates per channel), [`mission`] (missions, fence, rally) and
@@ -35,6 +37,7 @@ pub mod autopilot;
 pub mod autopilot_params;
 pub mod channels;
 pub mod config;
+pub mod dataflash;
 pub mod ekf;
 pub mod failsafe;
 pub mod links;

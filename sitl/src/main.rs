@@ -32,6 +32,9 @@ struct Args {
     /// Truth log CSV path.
     #[arg(long)]
     truth_log: Option<PathBuf>,
+    /// DataFlash log (.bin) path, as ArduPilot's SITL writes.
+    #[arg(long)]
+    dataflash: Option<PathBuf>,
     /// Any config key: --set section.key=value (repeatable), e.g. --set environment.force_n=20.
     #[arg(long = "set", value_name = "SECTION.KEY=VALUE")]
     sets: Vec<String>,
@@ -66,6 +69,12 @@ fn load(args: &Args) -> anyhow::Result<SitlConfig> {
     }
     if let Some(p) = &args.truth_log {
         sets.push(format!("sim.truth_log={}", quote(&p.display().to_string())));
+    }
+    if let Some(p) = &args.dataflash {
+        sets.push(format!(
+            "sim.dataflash_log={}",
+            quote(&p.display().to_string())
+        ));
     }
     if let Some(h) = &args.home {
         let (lat, lon) = h.split_once(',').context("--home must be LAT,LON")?;

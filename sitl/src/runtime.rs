@@ -44,7 +44,15 @@ pub enum SitlError {
         path: String,
         source: std::io::Error,
     },
+    #[error("DataFlash log {path}: {source}")]
+    Dataflash {
+        path: String,
+        source: std::io::Error,
+    },
 }
+
+/// Bytes of DataFlash records buffered before they go to the file in one write.
+const DATAFLASH_CHUNK: usize = 64 * 1024;
 
 /// Entry point of the in-process SITL.
 pub struct Sitl;
@@ -117,7 +125,16 @@ impl Sitl {
                 0,
             )?)
         };
-        let vehicle = Vehicle::new(&config);
+        let mut vehicle = Vehicle::new(&config);
+        let dataflash = if config.sim.dataflash_log.is_empty() {
+            None
+        } else {
+            let path = config.sim.dataflash_log.clone();
+            let f = std::fs::File::create(&path)
+                .map_err(|source| SitlError::Dataflash { path, source })?;
+            vehicle.start_dataflash();
+            Some(f)
+        };
         let (truth_tx, truth_rx) = watch::channel(vehicle.truth());
         let (stop_tx, stop_rx) = oneshot::channel();
         let (speed_tx, speed_rx) = watch::channel(config.sim.speedup);
@@ -138,6 +155,7 @@ impl Sitl {
             seq: 0,
             truth_tx,
             log,
+            dataflash,
             log_every: (config.sim.rate_hz / config.sim.truth_log_hz)
                 .round()
                 .max(1.0) as u64,
@@ -252,6 +270,8 @@ struct Runner {
     seq: u8,
     truth_tx: watch::Sender<Truth>,
     log: Option<TruthLog<std::io::BufWriter<std::fs::File>>>,
+    /// The DataFlash file; the vehicle buffers its records, drained here in large chunks.
+    dataflash: Option<std::fs::File>,
     log_every: u64,
     steps: u64,
     /// Current speed-up, to turn simulated latency into wall time.
@@ -316,6 +336,7 @@ impl Runner {
         if let Some(l) = self.log.as_mut() {
             let _ = l.flush();
         }
+        self.drain_dataflash(0);
         if let Some(s) = &self.signing {
             if let Err(e) = s.save() {
                 tracing::warn!(%e, "signing timestamp not saved");
@@ -330,6 +351,7 @@ impl Runner {
         self.steps += 1;
         self.send_all(&mut out);
         self.out = out;
+        self.drain_dataflash(DATAFLASH_CHUNK);
         if self.steps % self.log_every == 0 {
             let truth = self.vehicle.truth();
             let _ = self.truth_tx.send(truth);
@@ -339,6 +361,25 @@ impl Runner {
                     self.log = None;
                 }
             }
+        }
+    }
+
+    /// Write the vehicle's DataFlash records to the file once `at_least` bytes are buffered;
+    /// on an error (disk full, file gone) log it and stop logging, never the simulation.
+    fn drain_dataflash(&mut self, at_least: usize) {
+        let Some(f) = self.dataflash.as_mut() else {
+            return;
+        };
+        let Some(df) = self.vehicle.dataflash() else {
+            return;
+        };
+        if df.pending() < at_least.max(1) {
+            return;
+        }
+        if let Err(e) = df.drain_into(f) {
+            tracing::error!(%e, "DataFlash log write failed; logging stopped");
+            self.vehicle.stop_dataflash();
+            self.dataflash = None;
         }
     }
 

@@ -12,6 +12,7 @@ use mavlink::{MavHeader, Message, MessageData};
 use crate::autopilot::{Autopilot, ModeRefusal, Nav};
 use crate::channels::Channels;
 use crate::config::SitlConfig;
+use crate::dataflash::Dataflash;
 use crate::ekf::Ekf;
 pub use crate::links::PeerId;
 use crate::mission::Missions;
@@ -48,6 +49,8 @@ pub struct Vehicle {
     /// Missions, fence and rally points (`mission.rs`).
     missions: Missions,
     due: Vec<(crate::channels::ChannelId, Stream)>,
+    /// The DataFlash log being written, once started (`crate::dataflash`).
+    dataflash: Option<Dataflash>,
 }
 
 fn finite_f32(x: f32) -> Option<f64> {
@@ -70,7 +73,26 @@ impl Vehicle {
             channels: Channels::new(c.links.shared_channel, c.links.default_stream_hz),
             missions: Missions::default(),
             due: Vec::new(),
+            dataflash: None,
         }
+    }
+
+    /// Start a DataFlash log: the FMT records and every parameter (PARM), as AP_Logger does
+    /// when a log opens; from then on each step adds its records.
+    pub fn start_dataflash(&mut self) {
+        let mut df = Dataflash::new(self.frame);
+        df.params(self.time_us(), &self.settings());
+        self.dataflash = Some(df);
+    }
+
+    /// The DataFlash log, if started (drain it with [`Dataflash::drain_into`] or `take`).
+    pub fn dataflash(&mut self) -> Option<&mut Dataflash> {
+        self.dataflash.as_mut()
+    }
+
+    /// Stop logging and hand back what is buffered.
+    pub fn stop_dataflash(&mut self) -> Option<Dataflash> {
+        self.dataflash.take()
     }
 
     pub fn sysid(&self) -> u8 {
@@ -160,7 +182,19 @@ impl Vehicle {
         self.physics.set_pwm(o.steering as f64, o.throttle as f64);
         self.physics.step();
         // Failsafe STATUSTEXTs (crate::failsafe) go to every link, like gcs().send_text.
-        for (severity, text) in self.autopilot.failsafe.take_texts() {
+        let texts = self.autopilot.failsafe.take_texts();
+        if let Some(df) = self.dataflash.as_mut() {
+            df.texts(self.physics.time_us(), &texts);
+            df.step(&Snapshot {
+                time_us: self.physics.time_us(),
+                autopilot: &self.autopilot,
+                nav: &self.nav,
+                ekf: &self.ekf,
+                gps: self.physics.measurement().gps,
+                frame: &self.frame,
+            });
+        }
+        for (severity, text) in texts {
             for m in msg::statustext(severity, &text, 0) {
                 out.push(Outgoing {
                     dest: Dest::All,
@@ -322,6 +356,9 @@ impl Vehicle {
                 let dest = match params::set(&mut s, name, value) {
                     Ok(_) => {
                         tracing::info!(%name, value, "parameter set");
+                        if let Some(df) = self.dataflash.as_mut() {
+                            df.param_changed(self.physics.time_us(), index, &s);
+                        }
                         self.apply_settings(s);
                         Dest::All
                     }

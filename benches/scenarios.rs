@@ -1,12 +1,14 @@
 //! Lock-step scenario benchmark: how fast a 180 s HOLD with the SITL's sensor noise runs on
-//! one core (simulated seconds per wall second), and the control quality table over seeds
-//! (p95 position error, RMS heading error, settle time) judged on the simulator's truth.
+//! one core (simulated seconds per wall second), without and with the SITL's DataFlash log
+//! (drained in 64 KiB chunks, as `holdfast_sitl::runtime` does, here to a sink), and the
+//! control quality table over seeds (p95 position error, RMS heading error, settle time)
+//! judged on the simulator's truth.
 //!
 //! Run: `cargo bench --bench scenarios` (env: HOLDFAST_SEEDS=5, HOLDFAST_REPS=10).
 
 use std::time::Instant;
 
-use holdfast::lockstep::Scenario;
+use holdfast::lockstep::{Outcome, Scenario};
 
 fn env<T: std::str::FromStr>(name: &str, default: T) -> T {
     std::env::var(name)
@@ -28,23 +30,26 @@ fn main() -> anyhow::Result<()> {
             .with_duration(190.0)
     };
 
-    let mut walls = Vec::new();
-    for _ in 0..reps {
-        let s = scenario(1);
-        let t0 = Instant::now();
-        let out = s.run()?;
-        walls.push(t0.elapsed().as_secs_f64());
-        assert!(out.truth.len() > 1800);
+    for dataflash in [false, true] {
+        let mut walls = Vec::new();
+        for _ in 0..reps {
+            let s = scenario(1);
+            let t0 = Instant::now();
+            let out = run(&s, dataflash)?;
+            walls.push(t0.elapsed().as_secs_f64());
+            assert!(out.truth.len() > 1800);
+        }
+        walls.sort_by(f64::total_cmp);
+        let median = walls[walls.len() / 2];
+        println!(
+            "lock-step 190 s scenario (180 s noisy HOLD){}, {reps} runs on one core: median {:.1} ms, min {:.1} ms, max {:.1} ms wall; {:.0} simulated s per wall s",
+            if dataflash { " with the DataFlash log" } else { "" },
+            median * 1e3,
+            walls[0] * 1e3,
+            walls[walls.len() - 1] * 1e3,
+            190.0 / median
+        );
     }
-    walls.sort_by(f64::total_cmp);
-    let median = walls[walls.len() / 2];
-    println!(
-        "lock-step 190 s scenario (180 s noisy HOLD), {reps} runs on one core: median {:.1} ms, min {:.1} ms, max {:.1} ms wall; {:.0} simulated s per wall s",
-        median * 1e3,
-        walls[0] * 1e3,
-        walls[walls.len() - 1] * 1e3,
-        190.0 / median
-    );
 
     println!("\nHOLD while coasting, SITL noise (GPS 0.2 m, 0.05 m/s, compass 1 deg), statistics from 60 s after the press to 180 s:");
     println!(
@@ -64,4 +69,24 @@ fn main() -> anyhow::Result<()> {
         );
     }
     Ok(())
+}
+
+/// Run `s`, with the vehicle writing its DataFlash log if `dataflash`.
+fn run(s: &Scenario, dataflash: bool) -> anyhow::Result<Outcome> {
+    if !dataflash {
+        return s.run();
+    }
+    let mut session = s.start()?;
+    session.h.vehicle.start_dataflash();
+    let mut sink = std::io::sink();
+    let dt = session.h.vehicle.physics.dt();
+    while session.t() + 0.5 * dt < s.duration {
+        session.step();
+        if let Some(df) = session.h.vehicle.dataflash() {
+            if df.pending() >= 64 * 1024 {
+                df.drain_into(&mut sink)?;
+            }
+        }
+    }
+    Ok(session.finish())
 }

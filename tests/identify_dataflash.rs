@@ -230,6 +230,22 @@ fn pymavlink_reads_the_sitls_log_as_holdfast_does() {
     let modes = py_rows(&v, "MODE");
     assert_eq!(modes[0][1], 0.0, "MANUAL at start");
     assert!(v["MSG"][0].as_str().unwrap().starts_with("ArduRover"));
+    // ArduPilot's units, through the UNIT, MULT and FMTU records.
+    let units = &v["units"];
+    for (msg, field, unit) in [
+        ("ATT", "Yaw", "degheading"),
+        ("POS", "Lat", "deglatitude"),
+        ("XKF1", "VN", "m/s"),
+        ("RCOU", "C3", "us"),
+        ("IMU", "GyrZ", "rad/s"),
+        ("GPS", "Spd", "m/s"),
+    ] {
+        assert_eq!(
+            units[msg][field].as_str(),
+            Some(unit),
+            "{msg}.{field}: {units}"
+        );
+    }
 }
 
 /// The SITL service writes the file `sim.dataflash_log` names, to its last record at shutdown.

@@ -32,6 +32,9 @@ struct Def {
     name: &'static str,
     format: &'static str,
     labels: &'static str,
+    /// Unit and multiplier ids per field (FMTU; `log_Units`, `log_Multipliers`).
+    units: &'static str,
+    mults: &'static str,
 }
 
 const FMT: Def = Def {
@@ -39,70 +42,149 @@ const FMT: Def = Def {
     name: "FMT",
     format: "BBnNZ",
     labels: "Type,Length,Name,Format,Columns",
+    units: "-b---",
+    mults: "-----",
 };
 const PARM: Def = Def {
     id: 32,
     name: "PARM",
     format: "QNff",
     labels: "TimeUS,Name,Value,Default",
+    units: "s---",
+    mults: "F---",
 };
 const XKF1: Def = Def {
     id: 34,
     name: "XKF1",
     format: "QBccCfffffffccce",
     labels: "TimeUS,C,Roll,Pitch,Yaw,VN,VE,VD,dPD,PN,PE,PD,GX,GY,GZ,OH",
+    units: "s#ddhnnnnmmmkkkm",
+    mults: "F-BBB0000000BBBB",
 };
 const MSG: Def = Def {
     id: 35,
     name: "MSG",
     format: "QZ",
     labels: "TimeUS,Message",
+    units: "s-",
+    mults: "F-",
 };
 const RCIN: Def = Def {
     id: 36,
     name: "RCIN",
     format: "QHHHHHHHHHHHHHH",
     labels: "TimeUS,C1,C2,C3,C4,C5,C6,C7,C8,C9,C10,C11,C12,C13,C14",
+    units: "sYYYYYYYYYYYYYY",
+    mults: "F--------------",
 };
 const RCOU: Def = Def {
     id: 38,
     name: "RCOU",
     format: "QHHHHHHHHHHHHHH",
     labels: "TimeUS,C1,C2,C3,C4,C5,C6,C7,C8,C9,C10,C11,C12,C13,C14",
+    units: "sYYYYYYYYYYYYYY",
+    mults: "F--------------",
 };
 const ATT: Def = Def {
     id: 44,
     name: "ATT",
     format: "QccccCCCCB",
     labels: "TimeUS,DesRoll,Roll,DesPitch,Pitch,DesYaw,Yaw,ErrRP,ErrYaw,AEKF",
+    units: "sddddhhdh-",
+    mults: "FBBBBBBBB-",
 };
 const POS: Def = Def {
     id: 46,
     name: "POS",
     format: "QLLfff",
     labels: "TimeUS,Lat,Lng,Alt,RelHomeAlt,RelOriginAlt",
+    units: "sDUmmm",
+    mults: "FGG000",
 };
 const GPS: Def = Def {
     id: 56,
     name: "GPS",
     format: "QBBIHBcLLeffffB",
     labels: "TimeUS,I,Status,GMS,GWk,NSats,HDop,Lat,Lng,Alt,Spd,GCrs,VZ,Yaw,U",
+    units: "s#-s-S-DUmnhnh-",
+    mults: "F--C-0BGGB000--",
 };
 const MODE: Def = Def {
     id: 63,
     name: "MODE",
     format: "QMBB",
     labels: "TimeUS,Mode,ModeNum,Rsn",
+    units: "s---",
+    mults: "F---",
 };
 const IMU: Def = Def {
     id: 131,
     name: "IMU",
     format: "QBffffffIIfBBHH",
     labels: "TimeUS,I,GyrX,GyrY,GyrZ,AccX,AccY,AccZ,EG,EA,T,GH,AH,GHz,AHz",
+    units: "s#EEEooo--O--zz",
+    mults: "F-000000-----00",
 };
 
-const DEFS: [&Def; 11] = [
-    &FMT, &PARM, &XKF1, &MSG, &RCIN, &RCOU, &ATT, &POS, &GPS, &MODE, &IMU,
+const UNIT: Def = Def {
+    id: 60,
+    name: "UNIT",
+    format: "QbZ",
+    labels: "TimeUS,Id,Label",
+    units: "s--",
+    mults: "F--",
+};
+const FMTU: Def = Def {
+    id: 61,
+    name: "FMTU",
+    format: "QBNN",
+    labels: "TimeUS,FmtType,UnitIds,MultIds",
+    units: "s---",
+    mults: "F---",
+};
+const MULT: Def = Def {
+    id: 62,
+    name: "MULT",
+    format: "Qbd",
+    labels: "TimeUS,Id,Mult",
+    units: "s--",
+    mults: "F--",
+};
+
+const DEFS: [&Def; 14] = [
+    &FMT, &UNIT, &FMTU, &MULT, &PARM, &XKF1, &MSG, &RCIN, &RCOU, &ATT, &POS, &GPS, &MODE, &IMU,
+];
+
+/// The units these messages use (`log_Units` in AP_Logger/LogStructure.h).
+const UNITS: [(u8, &str); 17] = [
+    (b'-', ""),
+    (b'#', "instance"),
+    (b'b', "B"),
+    (b'd', "deg"),
+    (b'D', "deglatitude"),
+    (b'E', "rad/s"),
+    (b'h', "degheading"),
+    (b'k', "deg/s"),
+    (b'm', "m"),
+    (b'n', "m/s"),
+    (b'o', "m/s/s"),
+    (b'O', "degC"),
+    (b's', "s"),
+    (b'S', "satellites"),
+    (b'U', "deglongitude"),
+    (b'Y', "us"),
+    (b'z', "Hz"),
+];
+
+/// The multipliers these messages use (`log_Multipliers`).
+const MULTS: [(u8, f64); 7] = [
+    (b'-', 0.0),
+    (b'0', 1.0),
+    (b'B', 1e-2),
+    (b'C', 1e-3),
+    (b'F', 1e-6),
+    (b'G', 1e-7),
+    (b'?', 1.0),
 ];
 
 /// Bytes of one field of format character `c` (AP_Logger/LogStructure.h's table); `None` for a
@@ -168,8 +250,8 @@ fn cdeg_u16(rad: f64) -> u16 {
 }
 
 impl Dataflash {
-    /// A new log: the FMT record of every message, then a MSG naming the firmware, as
-    /// `AP_Logger_Backend::WriteBlock` starts a file. `frame` converts the estimate to lat/lon.
+    /// A new log: the FMT record of every message, the UNIT and MULT tables and each
+    /// message's FMTU, then a MSG naming the firmware, as `AP_Logger_Backend` starts a file. `frame` converts the estimate to lat/lon.
     pub fn new(frame: LocalFrame) -> Dataflash {
         let mut d = Dataflash {
             buf: Vec::with_capacity(64 * 1024),
@@ -186,6 +268,22 @@ impl Dataflash {
             push_str::<4>(&mut d.buf, def.name);
             push_str::<16>(&mut d.buf, def.format);
             push_str::<64>(&mut d.buf, def.labels);
+        }
+        for (id, label) in UNITS {
+            d.time(&UNIT, 0);
+            d.buf.push(id);
+            push_str::<64>(&mut d.buf, label);
+        }
+        for (id, mult) in MULTS {
+            d.time(&MULT, 0);
+            d.buf.push(id);
+            d.buf.extend_from_slice(&mult.to_le_bytes());
+        }
+        for def in DEFS {
+            d.time(&FMTU, 0);
+            d.buf.push(def.id);
+            push_str::<16>(&mut d.buf, def.units);
+            push_str::<16>(&mut d.buf, def.mults);
         }
         d.text(0, "ArduRover V4.5.0 (holdfast-sitl)");
         d
@@ -414,10 +512,14 @@ mod tests {
 
     #[test]
     fn record_lengths_are_ardupilot_struct_sizes() {
-        // sizeof(log_Format) 89, log_Parameter 35, log_Message 75, log_RCIN 39, log_GPS 51,
+        // sizeof(log_Format) 89, log_Unit 76, log_Format_Units 44, log_Format_Multiplier 20,
+        // log_Parameter 35, log_Message 75, log_RCIN 39, log_GPS 51,
         // log_Attitude 28, log_POS 31, log_XKF1 56, log_Mode 14, log_IMU 54.
         let want = [
             ("FMT", 89),
+            ("UNIT", 76),
+            ("FMTU", 44),
+            ("MULT", 20),
             ("PARM", 35),
             ("MSG", 75),
             ("RCIN", 39),
@@ -437,6 +539,16 @@ mod tests {
                 d.labels.split(',').count(),
                 "{name}: one label per field"
             );
+            assert_eq!(d.units.len(), d.format.len(), "{name}: one unit per field");
+            assert_eq!(
+                d.mults.len(),
+                d.format.len(),
+                "{name}: one multiplier per field"
+            );
+            for (u, m) in d.units.bytes().zip(d.mults.bytes()) {
+                assert!(UNITS.iter().any(|x| x.0 == u), "{name}: unit {}", u as char);
+                assert!(MULTS.iter().any(|x| x.0 == m), "{name}: mult {}", m as char);
+            }
         }
         let mut ids: Vec<u8> = DEFS.iter().map(|d| d.id).collect();
         ids.sort();
@@ -452,7 +564,10 @@ mod tests {
         let b = d.take();
         assert_eq!(&b[..5], &[0xA3, 0x95, 128, 128, 89]);
         assert_eq!(&b[5..8], b"FMT");
-        assert_eq!(b.len(), 89 * DEFS.len() + 75);
+        assert_eq!(
+            b.len(),
+            89 * DEFS.len() + 76 * UNITS.len() + 20 * MULTS.len() + 44 * DEFS.len() + 75
+        );
     }
 
     struct Full;

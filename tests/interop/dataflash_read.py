@@ -1,6 +1,6 @@
 """Read a DataFlash .bin with pymavlink's DFReader (the reader MAVExplorer and mavlogdump use)
 and print, as JSON, what it decoded: the message types it knows from the FMT records, the
-records it read per type, and the fields holdfast's reader uses. The Rust test
+records it read per type, the fields holdfast's reader uses and the units of each field. The Rust test
 (tests/identify_dataflash.rs) compares them with its own reader's view of the same file.
 
 usage: dataflash_read.py FILE.bin
@@ -26,6 +26,7 @@ def main():
         "MODE": [],
         "MSG": [],
         "PARM": {},
+        "units": {},
     }
     while True:
         m = log.recv_msg()
@@ -51,6 +52,10 @@ def main():
             out["MSG"].append(m.Message)
         elif t == "PARM":
             out["PARM"][m.Name] = m.Value
+    # Units as DFReader derives them from the UNIT, MULT and FMTU records.
+    for f in log.formats.values():
+        if f.units is not None:
+            out["units"][f.name] = dict(zip(f.columns, f.units))
     json.dump(out, sys.stdout)
 
 

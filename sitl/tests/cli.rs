@@ -55,3 +55,27 @@ fn shipped_config_prints_back() {
     assert_eq!(c.environment.force_n, 12.5);
     assert_eq!(c.sim.home_lat_deg, 42.3555);
 }
+
+#[test]
+fn dataflash_flag_sets_the_log_and_a_bad_path_is_named() {
+    let out = Command::new(env!("CARGO_BIN_EXE_holdfast-sitl"))
+        .args(["--dataflash", "/tmp/x y.bin", "--print-config"])
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let c = holdfast_sitl::SitlConfig::from_toml(&String::from_utf8_lossy(&out.stdout)).unwrap();
+    assert_eq!(c.sim.dataflash_log, "/tmp/x y.bin");
+    let (code, err) = run(&[
+        "--dataflash",
+        "/nonexistent/dir/log.bin",
+        "--tcp",
+        "127.0.0.1:0",
+        "--udp",
+        "",
+    ]);
+    assert_eq!(code, 2, "{err}");
+    assert!(
+        err.contains("DataFlash log /nonexistent/dir/log.bin"),
+        "{err}"
+    );
+}

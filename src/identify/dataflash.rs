@@ -8,9 +8,9 @@
 //!
 //! What is used (Rover's names; AP_AHRS, AP_GPS, AP_NavEKF3, AP_InertialSensor LogStructure.h):
 //! ATT (`Yaw`, the time base), POS (`Lat`, `Lng`: the EKF's position) or else GPS with a 3D fix,
-//! XKF1 core 0 (`VN`, `VE`) or else GPS (`Spd`, `GCrs`) for the velocity, IMU 0 (`GyrZ`) for
-//! the yaw rate, RCOU (`C1` steering, `C3` throttle as Rover's SERVO1/SERVO3) for the PWM and
-//! PARM for the parameters (the last value of each). Positions and velocities are interpolated
+//! XKF1 core 0 (`VN`, `VE`; NKF1 of EKF2 in older logs) or else GPS (`Spd`, `GCrs`) for the
+//! velocity, IMU 0 (`GyrZ`) for the yaw rate, RCOU (`C1` steering, `C3` throttle as Rover's
+//! SERVO1/SERVO3) for the PWM and PARM for the parameters (the last value of each). Positions and velocities are interpolated
 //! linearly to each ATT time (not across a gap of more than [`MAX_GAP_S`]), the PWM is the last
 //! RCOU at or before it.
 //!
@@ -247,6 +247,7 @@ struct Collected {
     pos: Series<2>,
     gps_pos: Series<2>,
     xkf_vel: Series<2>,
+    nkf_vel: Series<2>,
     gps_vel: Series<2>,
     gyro: Series<1>,
     rcou: Series<2>,
@@ -278,9 +279,14 @@ impl Collected {
                     }
                 }
             }
-            "XKF1" if g("C").unwrap_or(0.0) == 0.0 => {
+            name @ ("XKF1" | "NKF1") if g("C").unwrap_or(0.0) == 0.0 => {
                 if let (Some(vn), Some(ve)) = (g("VN"), g("VE")) {
-                    self.xkf_vel.push((t, [ve, vn]));
+                    let s = if name == "XKF1" {
+                        &mut self.xkf_vel
+                    } else {
+                        &mut self.nkf_vel
+                    };
+                    s.push((t, [ve, vn]));
                 }
             }
             "IMU" if g("I").unwrap_or(0.0) == 0.0 => {

@@ -142,7 +142,8 @@ impl Sitl {
                 .round()
                 .max(1.0) as u64,
             steps: 0,
-            speedup: config.sim.speedup,
+            delayed: BTreeMap::new(),
+            delayed_seq: 0,
             signing,
         };
         let task = tokio::spawn(runner.run(ev_rx, stop_rx, speed_rx, servers));
@@ -242,6 +243,9 @@ struct PeerLink {
     tx: mpsc::Sender<Packet>,
 }
 
+/// A frame held for the link latency: the peer and the bytes.
+type Delayed = (PeerId, Arc<Vec<u8>>);
+
 struct Runner {
     vehicle: Vehicle,
     peers: BTreeMap<PeerId, PeerLink>,
@@ -254,8 +258,9 @@ struct Runner {
     log: Option<TruthLog<std::io::BufWriter<std::fs::File>>>,
     log_every: u64,
     steps: u64,
-    /// Current speed-up, to turn simulated latency into wall time.
-    speedup: f64,
+    /// Frames held for the link latency: (simulated due time as f64 bits, order) -> frame.
+    delayed: BTreeMap<(u64, u64), Delayed>,
+    delayed_seq: u64,
     /// MAVLink 2 signing, once a key is set: what we send is signed (link id = the peer id's
     /// low byte), and frames are admitted as ArduPilot's `accept_unsigned_callback` does.
     signing: Option<Signer>,
@@ -280,7 +285,6 @@ impl Runner {
             }
             if speed.has_changed().unwrap_or(false) {
                 speedup = *speed.borrow_and_update();
-                self.speedup = speedup;
                 wall0 = Instant::now();
                 sim0 = self.vehicle.physics.time();
             }
@@ -329,6 +333,7 @@ impl Runner {
         self.vehicle.step(&mut out);
         self.steps += 1;
         self.send_all(&mut out);
+        self.release_due();
         self.out = out;
         if self.steps % self.log_every == 0 {
             let truth = self.vehicle.truth();
@@ -349,31 +354,54 @@ impl Runner {
         }
     }
 
-    fn deliver_at(&self, kind: LinkKind, speedup: f64) -> Instant {
+    fn latency_s(&self, kind: LinkKind) -> f64 {
         let ms = match kind {
             LinkKind::Tcp => self.vehicle.faults.tcp_latency_ms,
             LinkKind::Udp => self.vehicle.faults.udp_latency_ms,
         };
-        if ms <= 0.0 || speedup <= 0.0 {
-            Instant::now()
-        } else {
-            Instant::now() + Duration::from_secs_f64(ms / 1000.0 / speedup)
-        }
+        ms.max(0.0) / 1000.0
     }
 
+    /// Queue `bytes` for peer `id`: at once without latency, else held until the simulation
+    /// has run the latency on ([`Runner::release_due`]), so the delay is simulated time
+    /// whatever the speed-up and however far the simulation falls behind the wall clock.
     fn push(&mut self, id: PeerId, bytes: &Arc<Vec<u8>>) {
         let Some(p) = self.peers.get(&id) else { return };
         let kind = p.kind;
         if self.rng.chance(self.loss(kind)) {
             return;
         }
-        let at = self.deliver_at(kind, self.speedup);
+        let latency = self.latency_s(kind);
+        if latency > 0.0 {
+            let due = self.vehicle.physics.time() + latency;
+            self.delayed_seq += 1;
+            self.delayed
+                .insert((due.to_bits(), self.delayed_seq), (id, bytes.clone()));
+        } else {
+            self.deliver(id, bytes.clone());
+        }
+    }
+
+    fn deliver(&self, id: PeerId, bytes: Arc<Vec<u8>>) {
         if let Some(p) = self.peers.get(&id) {
             // A full queue is a saturated link: drop, as a serial port would.
             let _ = p.tx.try_send(Packet {
-                bytes: bytes.clone(),
-                at,
+                bytes,
+                at: Instant::now(),
             });
+        }
+    }
+
+    /// Hand the delayed frames whose simulated delivery time has come to their links.
+    fn release_due(&mut self) {
+        let now = self.vehicle.physics.time();
+        // Non-negative f64s order as their bit patterns.
+        while let Some(e) = self.delayed.first_entry() {
+            if f64::from_bits(e.key().0) > now {
+                break;
+            }
+            let (id, bytes) = e.remove();
+            self.deliver(id, bytes);
         }
     }
 
@@ -438,9 +466,28 @@ impl Runner {
         }
     }
 
-    /// GCS_MAVLINK::handle_setup_signing: take the key and initial timestamp at once, on
-    /// every link; an all-zero key with a zero timestamp turns signing off.
-    fn setup_signing(&mut self, d: &mavlink::dialects::ardupilotmega::SETUP_SIGNING_DATA) {
+    /// GCS_MAVLINK::handle_setup_signing: refused while armed (ArduPilot 4.x: "ERROR: Won't
+    /// setup signing when armed", to every link as `send_text` does); else the key and
+    /// initial timestamp are taken at once, on every link, and an all-zero key with a zero
+    /// timestamp turns signing off. Who may send it is the parser's business: any sender
+    /// before signing is on, a signed frame after (ArduPilot also takes it unsigned on its
+    /// channel 0, USB, which the SITL has no counterpart of).
+    fn setup_signing(
+        &mut self,
+        d: &mavlink::dialects::ardupilotmega::SETUP_SIGNING_DATA,
+        out: &mut Vec<Outgoing>,
+    ) {
+        if self.vehicle.autopilot.armed() {
+            tracing::warn!("SETUP_SIGNING refused: armed");
+            let sev = mavlink::dialects::ardupilotmega::MavSeverity::MAV_SEVERITY_WARNING;
+            for m in msg::statustext(sev, "ERROR: Won't setup signing when armed", 0) {
+                out.push(Outgoing {
+                    dest: Dest::All,
+                    msg: m,
+                });
+            }
+            return;
+        }
         let key = SigningKey::from_bytes(d.secret_key);
         if key.is_zero() && d.initial_timestamp == 0 {
             tracing::info!("SETUP_SIGNING: signing off");
@@ -519,7 +566,7 @@ impl Runner {
                 }
                 if local {
                     if let Some(MavMessage::SETUP_SIGNING(d)) = frame.msg.as_ref() {
-                        self.setup_signing(d);
+                        self.setup_signing(d, &mut out);
                     } else if let Some(msg) = frame.msg.as_ref() {
                         self.vehicle.handle(id, &frame.header, msg, &mut out);
                     } else if let Some(cmd) = frame.unknown_command {

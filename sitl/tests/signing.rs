@@ -1,8 +1,8 @@
 //! MAVLink 2 signing in the SITL, in-process over UDP with raw frames: an unsigned
 //! SETUP_SIGNING sets the key (GCS_MAVLINK::handle_setup_signing); from then on what the SITL
 //! sends is signed, unsigned, badly signed and replayed commands are dropped and counted, an
-//! unsigned RADIO_STATUS is still taken, a signed command is obeyed, and an all-zero
-//! SETUP_SIGNING (signed) turns signing off.
+//! unsigned RADIO_STATUS is still taken, a signed command is obeyed, SETUP_SIGNING is refused
+//! while armed, and an all-zero SETUP_SIGNING (signed, disarmed) turns signing off.
 
 mod common;
 
@@ -125,7 +125,8 @@ async fn setup_signing_then_only_signed_commands_are_obeyed() {
         "{r:?}"
     );
 
-    // An all-zero key with timestamp 0, signed: signing off; unsigned commands obeyed again.
+    // Armed: SETUP_SIGNING, even signed, is refused with ArduPilot's text and the key stays
+    // (GCS_MAVLINK::handle_setup_signing checks `hal.util->get_soft_armed()` first).
     let off = MavMessage::SETUP_SIGNING(SETUP_SIGNING_DATA {
         initial_timestamp: 0,
         target_system: 1,
@@ -134,10 +135,37 @@ async fn setup_signing_then_only_signed_commands_are_obeyed() {
     });
     let f = p.frame(&off);
     p.send(&gcs.sign(&f)).await;
+    let texts: Vec<String> = p
+        .collect(Duration::from_millis(500))
+        .await
+        .into_iter()
+        .filter_map(|f| match f.msg {
+            Some(MavMessage::STATUSTEXT(t)) => Some(msg::text(&t.text)),
+            _ => None,
+        })
+        .collect();
+    assert!(
+        texts
+            .iter()
+            .any(|t| t == "ERROR: Won't setup signing when armed"),
+        "{texts:?}"
+    );
+    assert!(sitl.link_stats().signing, "still on while armed");
+
+    // Disarmed (signed), an all-zero key with timestamp 0, signed: signing off; unsigned
+    // commands obeyed again.
+    let f = p.frame(&msg::arm(Address::AUTOPILOT, false));
+    p.send(&gcs.sign(&f)).await;
+    assert_eq!(
+        p.arm_acks(Duration::from_millis(800)).await,
+        vec![MavResult::MAV_RESULT_ACCEPTED]
+    );
+    let f = p.frame(&off);
+    p.send(&gcs.sign(&f)).await;
     tokio::time::sleep(Duration::from_millis(200)).await;
     assert!(!sitl.link_stats().signing, "signing off");
-    let disarm = p.frame(&msg::arm(Address::AUTOPILOT, false));
-    p.send(&disarm).await;
+    let arm = p.frame(&msg::arm(Address::AUTOPILOT, true));
+    p.send(&arm).await;
     assert_eq!(
         p.arm_acks(Duration::from_millis(800)).await,
         vec![MavResult::MAV_RESULT_ACCEPTED]

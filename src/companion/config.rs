@@ -86,6 +86,11 @@ pub struct RcConfig {
     /// A watched channel further than this (us) from both its trim and holdfast's own
     /// override is pilot input.
     pub deadband_pwm: u16,
+    /// Seconds within which an override holdfast sent may still be what the autopilot's
+    /// RC_CHANNELS reports (its lag: a round trip and a sample period); a steering or
+    /// throttle value none of them explains is another source of overrides
+    /// ([`crate::companion::rival`]).
+    pub echo_window_s: f64,
 }
 
 impl Default for RcConfig {
@@ -95,6 +100,7 @@ impl Default for RcConfig {
             throttle_channel: 3,
             watch_channels: vec![1, 3],
             deadband_pwm: 50,
+            echo_window_s: 0.5,
         }
     }
 }
@@ -419,6 +425,7 @@ impl CompanionConfig {
                 "must be 1..=500 us",
             ));
         }
+        positive("rc.echo_window_s", self.rc.echo_window_s)?;
         for (key, m) in [
             ("engage.takeover_mode", self.engage.takeover_mode),
             ("engage.trigger_mode", self.engage.trigger_mode),

@@ -14,7 +14,7 @@
 use holdfast_core::model::frames::Pose;
 use mavlink::dialects::ardupilotmega::MavSeverity;
 
-use holdfast_mav::{mode, RoverMode};
+use holdfast_mav::{mode, Address, RoverMode};
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EngageParams {
@@ -80,6 +80,9 @@ pub enum Event {
     Disengage,
     /// RC_CHANNELS shows the pilot moving a stick.
     StickInput,
+    /// Another source of RC overrides on holdfast's channels (a ground-station joystick),
+    /// the sender if it was seen: let go rather than fight it, leave the boat in HOLD.
+    OtherSource(Option<Address>),
     /// Position or attitude older than the stale limit.
     Stale,
     /// The autopilot announced a failsafe (STATUSTEXT): let go, leave its action alone.
@@ -212,6 +215,13 @@ impl EngageMachine {
                         "holdfast: pilot stick input, released",
                         &mut out,
                     );
+                }
+            }
+            Event::OtherSource(who) => {
+                if self.controlling().is_some() {
+                    let who = who.map_or("unknown".into(), |a| a.to_string());
+                    let text = format!("holdfast: other RC source {who}, released, HOLD");
+                    self.let_go(ctx, true, &text, &mut out);
                 }
             }
             Event::Stale => {

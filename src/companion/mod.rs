@@ -8,7 +8,7 @@
 //! - [`audit`]: the autopilot parameters that decide whether holding is safe; [`chain`]: its
 //!   MANUAL output chain, inverted, so the commanded thrust is the one the boat gets.
 //! - [`commands`]: the command server (DO_REPOSITION, engage / disengage).
-//! - [`sticks`]: pilot stick input.
+//! - [`sticks`]: pilot stick input; [`rival`]: another source of overrides (a joystick).
 //! - [`control`]: the control step; [`report`]: STATUSTEXT, NAMED_VALUE_FLOAT, flight log.
 //! - [`staleness`]: when telemetry is too old to steer on; [`health`]: whether the autopilot's
 //!   position can be trusted (GPS fix, EKF) and whether one of its failsafes is in force.
@@ -47,6 +47,7 @@ pub mod link;
 pub mod liveness;
 pub mod params;
 pub mod report;
+pub mod rival;
 pub mod shell;
 pub mod staleness;
 pub mod sticks;

@@ -24,6 +24,15 @@ impl Companion {
         if from_ap {
             self.streams.on_received(m.message_id());
         }
+        if let Some(ap) = self
+            .live
+            .autopilot()
+            .filter(|_| self.sm.controlling().is_some())
+        {
+            if self.rival.on_frame(from, self.me, ap.system, m) {
+                self.event(now, Event::OtherSource(Some(from)), None);
+            }
+        }
         match m {
             MavMessage::HEARTBEAT(hb) => {
                 if hb.mavtype == MavType::MAV_TYPE_GCS && from != self.me && from != self.address()
@@ -91,6 +100,11 @@ impl Companion {
                     && self.sticks.pilot_moved(rc, self.tunables.rc_deadband_pwm)
                 {
                     self.event(now, Event::StickInput, None);
+                }
+                let window = self.clock.wall_duration(self.cfg.rc.echo_window_s);
+                if self.sm.controlling().is_some() && self.rival.on_rc_channels(now, window, rc) {
+                    let who = self.rival.heard();
+                    self.event(now, Event::OtherSource(who), None);
                 }
             }
             MavMessage::COMMAND_ACK(ack) if from_ap => {

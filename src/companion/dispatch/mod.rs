@@ -27,6 +27,7 @@ use super::health::Health;
 use super::liveness::Liveness;
 use super::params::{self, Tunables};
 use super::report::{errors, Reporter};
+use super::rival::RivalWatch;
 use super::staleness;
 use super::sticks::StickWatch;
 use super::streams::Streams;
@@ -62,6 +63,7 @@ pub struct Companion {
     gcs_heard: Option<WallTime>,
     streams: Streams,
     sticks: StickWatch,
+    rival: RivalWatch,
     report: Reporter,
     /// The caller's time at the current input.
     now: WallTime,
@@ -129,6 +131,7 @@ impl Companion {
                 cfg.rc.throttle_channel,
                 cfg.actuator.pwm_trim,
             ),
+            rival: RivalWatch::new(cfg.rc.steering_channel, cfg.rc.throttle_channel),
             report: Reporter::new(cfg.log.named_value_hz, log),
             now: WallTime::default(),
             neutral_until: None,
@@ -321,6 +324,7 @@ impl Companion {
         }
         // RC_CHANNELS echoes the override, not the servo output.
         self.sticks.sent(rc_pwm);
+        self.rival.sent(self.now, rc_pwm);
         let phase = PhaseKind::of(&self.sm.phase());
         self.report
             .step(&s, &target, self.sm.mode(), phase.name(), &mut self.outbox);

@@ -16,6 +16,7 @@ impl Companion {
         self.status.pwm = None;
         self.control.stop();
         self.sticks.clear();
+        self.rival.clear();
         self.report.flush();
         let Some(ap) = self.live.autopilot() else {
             return;

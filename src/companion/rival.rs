@@ -1,0 +1,274 @@
+//! A second source of RC overrides on holdfast's channels (a ground-station joystick sending
+//! RC_CHANNELS_OVERRIDE or MANUAL_CONTROL as the same ground-station sysid), seen two ways:
+//!
+//! - **on the link**: ArduPilot forwards such frames to holdfast's link when they are not for
+//!   the autopilot alone (`MAVLink_routing::check_and_forward`: MANUAL_CONTROL has a target
+//!   system and no target component, so it goes to every component of the vehicle, holdfast
+//!   included; an RC_CHANNELS_OVERRIDE with target component 0, as MAVProxy sends it, too);
+//! - **in RC_CHANNELS**: ArduPilot reports an overridden channel with the override value in
+//!   force (`RC_Channel::get_radio_in`), so a steering or throttle value that is none of the
+//!   overrides holdfast sent within the echo window (nor the last one before it, which may
+//!   still be in force) is someone else's. RC_CHANNELS lags the override by a round trip and
+//!   up to a sample period, hence the window rather than the last override alone; with two
+//!   sources alternating the samples show one or the other, hence a count over the last
+//!   [`SAMPLES`] samples rather than a run.
+
+use std::collections::VecDeque;
+
+use holdfast_mav::dialect::{MavMessage, RC_CHANNELS_DATA};
+use holdfast_mav::{msg, Address};
+
+use super::sticks::rc_channels;
+use super::time::WallTime;
+
+/// RC_CHANNELS samples remembered.
+pub const SAMPLES: usize = 10;
+/// Of the last [`SAMPLES`], this many unexplained ones are another source (at 5 Hz: a fight
+/// is seen within about a second; a run of lost overrides long enough to leave four samples
+/// unexplained needs the link to lose about 1.3 s of them in a row, which the stale limit
+/// catches first).
+pub const UNEXPLAINED: usize = 4;
+/// A reported value this close (us) to one of holdfast's overrides is holdfast's.
+const TOLERANCE_US: u16 = 2;
+
+#[derive(Debug, Clone)]
+pub struct RivalWatch {
+    steering_channel: u8,
+    throttle_channel: u8,
+    /// (wall time sent, (steering, throttle)), oldest first.
+    sent: VecDeque<(WallTime, (u16, u16))>,
+    /// When holdfast's first override of this engagement was sent.
+    first: Option<WallTime>,
+    /// Whether each of the last samples was unexplained, newest last.
+    samples: VecDeque<bool>,
+    /// The last other sender seen driving holdfast's channels on the link.
+    heard: Option<Address>,
+}
+
+/// Whether `v` sets an RC channel (0 releases it on channels 1-8, 65535 leaves it alone).
+fn sets(v: u16) -> bool {
+    v != 0 && v < u16::MAX - 1
+}
+
+impl RivalWatch {
+    pub fn new(steering_channel: u8, throttle_channel: u8) -> Self {
+        RivalWatch {
+            steering_channel,
+            throttle_channel,
+            sent: VecDeque::new(),
+            first: None,
+            samples: VecDeque::new(),
+            heard: None,
+        }
+    }
+
+    /// holdfast sent this (steering, throttle) override at `now`.
+    pub fn sent(&mut self, now: WallTime, pwm: (u16, u16)) {
+        self.first.get_or_insert(now);
+        self.sent.push_back((now, pwm));
+    }
+
+    /// holdfast let go: nothing it sent explains anything now.
+    pub fn clear(&mut self) {
+        self.sent.clear();
+        self.first = None;
+        self.samples.clear();
+        self.heard = None;
+    }
+
+    /// A frame heard on holdfast's link from `from`: whether it is RC_CHANNELS_OVERRIDE or
+    /// MANUAL_CONTROL for the vehicle `vehicle` that sets holdfast's steering or throttle, sent
+    /// as the ground-station sysid the autopilot obeys (`gcs_sysid`) by someone other than
+    /// holdfast (`me`). ArduPilot takes RC_CHANNELS_OVERRIDE whatever its target system
+    /// (`GCS_MAVLINK::handle_rc_channels_override`) and MANUAL_CONTROL for its own system
+    /// only (`GCS_MAVLINK::handle_manual_control`); MANUAL_CONTROL INT16_MAX releases.
+    pub fn on_frame(&mut self, from: Address, me: Address, vehicle: u8, m: &MavMessage) -> bool {
+        if from == me || from.system != me.system {
+            return false;
+        }
+        let drives = match m {
+            MavMessage::RC_CHANNELS_OVERRIDE(r) => {
+                let ch = msg::override_channels(r);
+                let on = |c: u8| {
+                    (1..=8).contains(&c) && ch.get(c as usize - 1).copied().is_some_and(sets)
+                };
+                (r.target_system == vehicle || r.target_system == 0)
+                    && (on(self.steering_channel) || on(self.throttle_channel))
+            }
+            MavMessage::MANUAL_CONTROL(c) => {
+                c.target == vehicle && (c.y != i16::MAX || c.z != i16::MAX)
+            }
+            _ => false,
+        };
+        if drives {
+            self.heard = Some(from);
+        }
+        drives
+    }
+
+    /// The other sender last seen on the link, if any.
+    pub fn heard(&self) -> Option<Address> {
+        self.heard
+    }
+
+    /// An RC_CHANNELS sample at `now`, with `window` the wall time within which holdfast's
+    /// overrides may still be what the autopilot reports: whether [`UNEXPLAINED`] of the last
+    /// [`SAMPLES`] showed holdfast's steering or throttle at a value it did not send. Judged
+    /// only once holdfast's first override is older than the window (before that the
+    /// autopilot may still report what was in force before holdfast took over).
+    pub fn on_rc_channels(&mut self, now: WallTime, window: f64, rc: &RC_CHANNELS_DATA) -> bool {
+        let since = WallTime(now.secs() - window);
+        // Keep the newest override sent before the window: it may still be in force.
+        while self.sent.len() > 1 && self.sent[1].0 < since {
+            self.sent.pop_front();
+        }
+        match self.first {
+            Some(f) if f < since => {}
+            _ => return false,
+        }
+        let raw = rc_channels(rc);
+        let value = |c: u8| raw.get((c as usize).wrapping_sub(1)).copied();
+        let strange = |c: u8, pick: fn(&(u16, u16)) -> u16| {
+            value(c).is_some_and(|v| {
+                sets(v)
+                    && !self
+                        .sent
+                        .iter()
+                        .any(|(_, p)| pick(p).abs_diff(v) <= TOLERANCE_US)
+            })
+        };
+        let unexplained =
+            strange(self.steering_channel, |p| p.0) || strange(self.throttle_channel, |p| p.1);
+
+        self.samples.push_back(unexplained);
+        while self.samples.len() > SAMPLES {
+            self.samples.pop_front();
+        }
+        self.samples.iter().filter(|u| **u).count() >= UNEXPLAINED
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use holdfast_mav::dialect::MANUAL_CONTROL_DATA;
+
+    fn rc(ch1: u16, ch3: u16) -> RC_CHANNELS_DATA {
+        RC_CHANNELS_DATA {
+            chan1_raw: ch1,
+            chan2_raw: 1500,
+            chan3_raw: ch3,
+            ..Default::default()
+        }
+    }
+
+    const ME: Address = Address {
+        system: 255,
+        component: 191,
+    };
+
+    #[test]
+    fn the_echo_of_any_override_within_the_window_is_holdfasts() {
+        let mut w = RivalWatch::new(1, 3);
+        for i in 0..10 {
+            w.sent(WallTime(i as f64 * 0.1), (1500 + i, 1600 + i));
+        }
+        // At 1.0 s the window (0.5 s) holds the overrides of 0.5-0.9 s and that of 0.4 s.
+        for _ in 0..SAMPLES {
+            assert!(!w.on_rc_channels(WallTime(1.0), 0.5, &rc(1504, 1604)));
+            assert!(!w.on_rc_channels(WallTime(1.0), 0.5, &rc(1509, 1609)));
+            assert!(
+                !w.on_rc_channels(WallTime(1.0), 0.5, &rc(1511, 1602)),
+                "2 us"
+            );
+            assert!(!w.on_rc_channels(WallTime(1.0), 0.5, &rc(0, u16::MAX)));
+        }
+        // Older ones no longer explain a sample; three such samples are not yet a rival.
+        for i in 0..UNEXPLAINED - 1 {
+            assert!(
+                !w.on_rc_channels(WallTime(1.0), 0.5, &rc(1501, 1605)),
+                "{i}"
+            );
+        }
+        assert!(
+            w.on_rc_channels(WallTime(1.0), 0.5, &rc(1505, 1500)),
+            "throttle"
+        );
+        w.clear();
+        w.sent(WallTime(2.0), (1500, 1500));
+        for _ in 0..SAMPLES {
+            assert!(
+                !w.on_rc_channels(WallTime(2.3), 0.5, &rc(1900, 1900)),
+                "not judged before the first override is older than the window"
+            );
+        }
+    }
+
+    #[test]
+    fn alternating_samples_are_counted_not_run_lengths() {
+        let mut w = RivalWatch::new(1, 3);
+        w.sent(WallTime(0.0), (1520, 1480));
+        let mut seen = None;
+        for i in 0..SAMPLES {
+            let r = if i % 2 == 0 {
+                rc(1520, 1480)
+            } else {
+                rc(1500, 1500)
+            };
+            if w.on_rc_channels(WallTime(1.0 + i as f64 * 0.2), 0.5, &r) {
+                seen.get_or_insert(i);
+            }
+        }
+        assert_eq!(seen, Some(2 * UNEXPLAINED - 1));
+    }
+
+    #[test]
+    fn frames_that_drive_holdfasts_channels_as_the_gcs_id_are_a_rival() {
+        let mut w = RivalWatch::new(1, 3);
+        let joystick = Address::new(255, 190);
+        let ov = |target: u8, ch1: u16, ch3: u16| {
+            msg::RcOverride::new(Address::new(target, 0))
+                .set(1, ch1)
+                .set(3, ch3)
+                .build()
+        };
+        let mc = |target: u8, y: i16, z: i16| {
+            MavMessage::MANUAL_CONTROL(MANUAL_CONTROL_DATA {
+                target,
+                y,
+                z,
+                ..Default::default()
+            })
+        };
+        assert!(w.on_frame(joystick, ME, 1, &ov(1, 1500, 1500)));
+        assert_eq!(w.heard(), Some(joystick));
+        assert!(w.on_frame(joystick, ME, 1, &ov(0, 1500, u16::MAX)));
+        assert!(w.on_frame(joystick, ME, 1, &mc(1, 0, 0)));
+        assert!(w.on_frame(Address::new(255, 0), ME, 1, &mc(1, i16::MAX, 0)));
+        assert!(
+            !w.on_frame(ME, ME, 1, &ov(1, 1500, 1500)),
+            "holdfast itself"
+        );
+        assert!(
+            !w.on_frame(Address::new(42, 190), ME, 1, &ov(1, 1500, 1500)),
+            "a sysid the autopilot ignores"
+        );
+        assert!(
+            !w.on_frame(joystick, ME, 2, &ov(1, 1500, 1500)),
+            "another boat"
+        );
+        assert!(!w.on_frame(joystick, ME, 1, &mc(2, 0, 0)), "another boat");
+        assert!(!w.on_frame(joystick, ME, 1, &ov(1, 0, 0)), "releases only");
+        assert!(
+            !w.on_frame(joystick, ME, 1, &mc(1, i16::MAX, i16::MAX)),
+            "releases only"
+        );
+        let ch4 = msg::RcOverride::new(Address::new(1, 1))
+            .set(4, 1800)
+            .build();
+        assert!(
+            !w.on_frame(joystick, ME, 1, &ch4),
+            "not holdfast's channels"
+        );
+    }
+}

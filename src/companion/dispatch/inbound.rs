@@ -2,7 +2,9 @@
 //! parameter requests addressed to holdfast (from its commanders only).
 
 use holdfast_core::model::frames::Pose;
-use holdfast_mav::dialect::{MavCmd, MavMessage, MavModeFlag, MavResult, MavSeverity, MavType};
+use holdfast_mav::dialect::{
+    MavCmd, MavMessage, MavModeFlag, MavResult, MavSeverity, MavType, RC_CHANNELS_DATA,
+};
 use holdfast_mav::{msg, Address};
 use mavlink::{MavHeader, Message};
 use tracing::{debug, warn};
@@ -96,15 +98,8 @@ impl Companion {
             }
             MavMessage::RC_CHANNELS(rc) if from_ap => {
                 self.observe_clock(now, rc.time_boot_ms);
-                if self.sm.controlling().is_some()
-                    && self.sticks.pilot_moved(rc, self.tunables.rc_deadband_pwm)
-                {
-                    self.event(now, Event::StickInput, None);
-                }
-                let window = self.clock.wall_duration(self.cfg.rc.echo_window_s);
-                if self.sm.controlling().is_some() && self.rival.on_rc_channels(now, window, rc) {
-                    let who = self.rival.heard();
-                    self.event(now, Event::OtherSource(who), None);
+                if self.sm.controlling().is_some() {
+                    self.on_rc_channels(now, rc);
                 }
             }
             MavMessage::COMMAND_ACK(ack) if from_ap => {
@@ -142,6 +137,23 @@ impl Companion {
                 }
             }
         }
+    }
+
+    /// RC_CHANNELS while controlling. A watched channel holdfast does not drive, moved, is the
+    /// pilot at the receiver; holdfast's own channels show the override in force
+    /// (`RC_Channel::get_radio_in`), so a value there that holdfast did not send is another
+    /// source of overrides ([`crate::companion::rival`]).
+    fn on_rc_channels(&mut self, now: WallTime, rc: &RC_CHANNELS_DATA) {
+        let window = self.clock.wall_duration(self.cfg.rc.echo_window_s);
+        let rival = self.rival.on_rc_channels(now, window, rc);
+        let (st, th) = (self.cfg.rc.steering_channel, self.cfg.rc.throttle_channel);
+        let ev = match self.sticks.moved(rc, self.tunables.rc_deadband_pwm) {
+            Some(ch) if ch != st && ch != th => Event::StickInput,
+            Some(_) => Event::OtherSource(self.rival.heard()),
+            None if rival => Event::OtherSource(self.rival.heard()),
+            None => return,
+        };
+        self.event(now, ev, None);
     }
 
     /// Something from a sender not in `[security] commanders`: said to the operator, counted.

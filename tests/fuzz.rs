@@ -1,6 +1,6 @@
 //! Fuzzing on stable Rust: random and mutated frames, and messages with extreme field values,
 //! thrown at the frame reader, at the sans-IO companion while it holds (from the autopilot's
-//! address and from strangers) and at the SITL vehicle. Asserted: no panic, the companion's
+//! address and from strangers, joystick overrides included) and at the SITL vehicle. Asserted: no panic, the companion's
 //! outbox stays bounded, and every RC override it sends is within the actuator's PWM range on
 //! its channels, 0 (release) or 65535 (leave alone).
 //!
@@ -131,6 +131,31 @@ fn any_message() -> impl Strategy<Value = MavMessage> {
                     ..Default::default()
                 })
             }
+        }),
+        (any::<u8>(), any::<u8>(), any::<[u16; 8]>()).prop_map(|(sys, comp, ch)| {
+            MavMessage::RC_CHANNELS_OVERRIDE(RC_CHANNELS_OVERRIDE_DATA {
+                target_system: sys % 3,
+                target_component: comp % 2,
+                chan1_raw: ch[0],
+                chan2_raw: ch[1],
+                chan3_raw: ch[2],
+                chan4_raw: ch[3],
+                chan5_raw: ch[4],
+                chan6_raw: ch[5],
+                chan7_raw: ch[6],
+                chan8_raw: ch[7],
+                ..Default::default()
+            })
+        }),
+        (any::<u8>(), any::<[i16; 4]>()).prop_map(|(t, a)| {
+            MavMessage::MANUAL_CONTROL(MANUAL_CONTROL_DATA {
+                target: t % 3,
+                x: a[0],
+                y: a[1],
+                z: a[2],
+                r: a[3],
+                ..Default::default()
+            })
         }),
         "[ -~]{0,60}".prop_map(|t| {
             MavMessage::STATUSTEXT(STATUSTEXT_DATA {

@@ -190,3 +190,105 @@ fn pymavlink_signed_commands_to_holdfast() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A hold on an autopilot that requires signing, end to end with real sockets: the SITL
+/// (binary, else in-process) holds a key; `tests/interop/signed_hold.py` signs with it. With
+/// holdfast holding the same key (`require_signed`) HOLD is pressed, holdfast engages and the
+/// boat stays within 3 m of the press for 20 s; with holdfast holding none, the SITL drops
+/// everything holdfast sends, the boat stays in HOLD and holdfast's log says why.
+#[test]
+fn a_hold_on_a_sitl_that_requires_signing() {
+    let py = venv_python();
+    let hex = "a1b2c3d4e5f60718293a4b5c6d7e8f90a1b2c3d4e5f60718293a4b5c6d7e8f90";
+    let dir = std::env::temp_dir().join(format!("holdfast-signed-hold-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let key = |name: &str| {
+        let p = dir.join(name);
+        std::fs::write(&p, hex).unwrap();
+        #[cfg(unix)]
+        {
+            use std::os::unix::fs::PermissionsExt;
+            std::fs::set_permissions(&p, std::fs::Permissions::from_mode(0o600)).unwrap();
+        }
+        p
+    };
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .unwrap();
+    for keyed in [true, false] {
+        let sitl_key = key(&format!("sitl-{keyed}.key"));
+        let mut in_process = None;
+        let sets = [
+            format!("links.signing_key_file={}", sitl_key.display()),
+            "sensors.gps_noise_m=0".into(),
+            "sensors.gps_vel_noise_m_s=0".into(),
+            "sensors.compass_noise_deg=0".into(),
+        ];
+        let (_sitl_bin, tcp) = match sitl_binary_with(&sets) {
+            Some((k, tcp)) => (Some(k), tcp),
+            None => {
+                let mut c = holdfast_sitl::SitlConfig::for_tests();
+                c.links.udp = String::new();
+                c.sim.speedup = 5.0;
+                c.sensors.gps_noise_m = 0.0;
+                c.sensors.gps_vel_noise_m_s = 0.0;
+                c.sensors.compass_noise_deg = 0.0;
+                c.links.signing_key_file = sitl_key.display().to_string();
+                let sitl = rt
+                    .block_on(holdfast_sitl::Sitl::spawn(c))
+                    .expect("SITL starts");
+                let tcp = sitl.tcp_addr().unwrap().to_string();
+                in_process = Some(sitl);
+                (None, tcp)
+            }
+        };
+        let log = dir.join(format!("holdfast-{keyed}.log"));
+        let mut cmd = Command::new(env!("CARGO_BIN_EXE_holdfast"));
+        cmd.args(["run", "--address", &format!("tcpout:{tcp}")]);
+        if keyed {
+            let k = key("holdfast.key");
+            cmd.args([
+                "--set",
+                &format!("security.signing_key_file=\"{}\"", k.display()),
+                "--set",
+                "security.require_signed=true",
+            ]);
+        }
+        let holdfast = Kill(
+            cmd.env("RUST_LOG", "warn")
+                .env("NO_COLOR", "1")
+                .stdout(std::fs::File::create(&log).unwrap())
+                .stderr(std::fs::File::create(dir.join("stderr.log")).unwrap())
+                .spawn()
+                .expect("start holdfast"),
+        );
+        let expect = if keyed { "hold" } else { "ignored" };
+        let out = Command::new(&py)
+            .arg(root().join("tests/interop/signed_hold.py"))
+            .args(["--connect", &format!("tcp:{tcp}"), "--key", hex])
+            .args(["--expect", expect])
+            .output()
+            .expect("run signed_hold.py");
+        drop(holdfast);
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        assert!(
+            out.status.success() && stdout.contains("PASS"),
+            "signed_hold.py --expect {expect} failed:\n{stdout}\n{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        if !keyed {
+            let said = std::fs::read_to_string(&log).unwrap_or_default()
+                + &std::fs::read_to_string(dir.join("stderr.log")).unwrap_or_default();
+            assert!(
+                said.contains("holdfast has no key"),
+                "holdfast did not say why:\n{said}"
+            );
+        }
+        if let Some(s) = in_process {
+            rt.block_on(s.shutdown());
+        }
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -18,6 +18,7 @@ use std::time::Duration;
 use holdfast_mav::frames::{self, Frame, FrameSource, ReadEnd};
 use holdfast_mav::signing::{self, Signer, SigningCounts, SigningError};
 use holdfast_mav::Address;
+use mavlink::consts::v2::IFLAG_SIGNED;
 use mavlink::dialects::ardupilotmega::MavMessage;
 use mavlink::error::MessageReadError;
 use mavlink::{AsyncConnection, AsyncMavConnection, MAVLinkMessageRaw, MavHeader, MavlinkVersion};
@@ -129,6 +130,38 @@ impl FrameSource for Admitted {
     }
 }
 
+/// Frames read raw without a key. A signed frame means its sender has signing on: an
+/// ArduPilot with a key drops every unsigned frame (its `accept_unsigned_callback`), so
+/// nothing holdfast sends is obeyed; said once in the log, since no STATUSTEXT of holdfast's
+/// would reach the ground station.
+struct Unkeyed {
+    conn: Arc<AsyncConnection<MavMessage>>,
+    warned: bool,
+}
+
+impl FrameSource for Unkeyed {
+    type Item = (MavHeader, MavMessage);
+    async fn recv(&mut self) -> Result<Self::Item, MessageReadError> {
+        loop {
+            let raw = AsyncMavConnection::recv_raw(&*self.conn).await?;
+            if let MAVLinkMessageRaw::V2(m) = &raw {
+                if !self.warned && m.incompatibility_flags() & IFLAG_SIGNED != 0 {
+                    self.warned = true;
+                    tracing::error!(
+                        sysid = m.system_id(),
+                        "the autopilot signs its frames (MAVLink 2 signing is on) and holdfast \
+                         has no key ([security] signing_key_file): it will drop everything \
+                         holdfast sends"
+                    );
+                }
+            }
+            if let Some(m) = Frame::decode(&raw).into_message() {
+                return Ok(m);
+            }
+        }
+    }
+}
+
 pub struct Link {
     conn: Arc<AsyncConnection<MavMessage>>,
     header: MavHeader,
@@ -158,7 +191,13 @@ impl Link {
         let conn = Arc::new(conn);
         let (tx, rx) = mpsc::channel(1024);
         let reader = match &signer {
-            None => frames::spawn_reader(conn.clone(), tx),
+            None => frames::spawn_reader(
+                Unkeyed {
+                    conn: conn.clone(),
+                    warned: false,
+                },
+                tx,
+            ),
             Some(s) => frames::spawn_reader(
                 Admitted {
                     conn: conn.clone(),

@@ -1,0 +1,96 @@
+#!/usr/bin/env python3
+"""End-to-end hold on an autopilot that requires MAVLink 2 signing (holdfast-sitl with
+`links.signing_key_file`), with a pymavlink ground station that signs (`setup_signing`).
+
+--expect hold: holdfast has the key. The ground station arms, drives away in MANUAL, presses
+HOLD; holdfast's STATUSTEXT ("pressed", "engaged", signed by holdfast, forwarded by the
+autopilot) arrive, the autopilot goes to MANUAL, and from 10 s after engaging every
+GLOBAL_POSITION_INT for 20 s is within --radius m of where the boat was when HOLD was pressed.
+
+--expect ignored: holdfast has no key. The autopilot drops its unsigned frames: after the
+press nothing of holdfast's reaches the ground station, the autopilot stays in HOLD for 20 s
+and the boat comes to rest.
+
+Usage: signed_hold.py --connect tcp:127.0.0.1:5760 --key HEX64 --expect hold|ignored
+Exit 0 and print PASS on success; exit 1 with the failed check otherwise.
+"""
+import argparse
+import math
+import sys
+
+from gcs_hold import AUTOPILOT, HOLD, HOLDFAST, MANUAL, Fail, Gcs, check, mavutil
+
+
+def metres(a, b):
+    """Distance (m) between two GLOBAL_POSITION_INT on a flat earth (a few metres apart)."""
+    dn = (b.lat - a.lat) * 1e-7 * 111_320.0
+    de = (b.lon - a.lon) * 1e-7 * 111_320.0 * math.cos(math.radians(a.lat * 1e-7))
+    return math.hypot(dn, de)
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--connect", required=True)
+    ap.add_argument("--key", required=True, help="64 hex digits")
+    ap.add_argument("--expect", required=True, choices=["hold", "ignored"])
+    ap.add_argument("--radius", type=float, default=3.0)
+    a = ap.parse_args()
+    g = Gcs(a.connect)
+    g.m.setup_signing(bytes.fromhex(a.key), sign_outgoing=True)
+    mav = mavutil.mavlink
+    g.m.mav.heartbeat_send(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+    g.recv(["HEARTBEAT"], lambda h: g.src(h) == AUTOPILOT, "autopilot HEARTBEAT")
+    check(g.command(AUTOPILOT, mav.MAV_CMD_SET_MESSAGE_INTERVAL, 33, 100000) == 0,
+          "signed command obeyed (GLOBAL_POSITION_INT at 10 Hz)")
+    check(g.command(AUTOPILOT, mav.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0, "armed")
+    check(g.command(AUTOPILOT, mav.MAV_CMD_DO_SET_MODE, 1, MANUAL) == 0, "MANUAL")
+    end = g.sim_ms + 5000
+    while g.sim_ms < end:
+        g.m.mav.rc_channels_override_send(1, 1, 1550, 65535, 1750, 65535, 65535, 65535, 65535, 65535)
+        g.recv(["GLOBAL_POSITION_INT"])
+    g.m.mav.rc_channels_override_send(1, 1, 0, 65535, 0, 65535, 65535, 65535, 65535, 65535)
+    pos = g.recv(["GLOBAL_POSITION_INT"])
+    check(abs(pos.vx) + abs(pos.vy) > 20, "moving (%d, %d cm/s)" % (pos.vx, pos.vy))
+    heard_before = len(g.texts)
+    check(g.command(AUTOPILOT, mav.MAV_CMD_DO_SET_MODE, 1, HOLD) == 0, "HOLD pressed")
+    pressed = g.recv(["GLOBAL_POSITION_INT"])
+
+    if a.expect == "hold":
+        g.wait_text("pressed")
+        g.wait_mode(MANUAL)
+        g.wait_text("engaged")
+        g.sim_wait(10)
+        start, worst, n = g.sim_ms, 0.0, 0
+        while g.sim_ms < start + 20000:
+            p = g.recv(["GLOBAL_POSITION_INT"])
+            worst, n = max(worst, metres(pressed, p)), n + 1
+        check(n >= 100, "%d positions over 20 s" % n)
+        check(worst <= a.radius, "held within %.2f m of the press for 20 s (<= %.1f)"
+              % (worst, a.radius))
+        hb = g.recv(["HEARTBEAT"], lambda h: g.src(h) == AUTOPILOT, "autopilot HEARTBEAT")
+        check(hb.custom_mode == MANUAL, "holdfast still driving in MANUAL")
+    else:
+        start, modes, own = g.sim_ms, set(), 0
+        last = pressed
+        while g.sim_ms < start + 20000:
+            m = g.recv(["HEARTBEAT", "GLOBAL_POSITION_INT", "STATUSTEXT", "NAMED_VALUE_FLOAT"])
+            if g.src(m) == HOLDFAST:
+                own += 1
+            elif m.get_type() == "HEARTBEAT" and g.src(m) == AUTOPILOT:
+                modes.add(m.custom_mode)
+            elif m.get_type() == "GLOBAL_POSITION_INT":
+                last = m
+        check(own == 0 and len(g.texts) == heard_before,
+              "nothing of holdfast's reached the ground station")
+        check(modes == {HOLD}, "the autopilot stayed in HOLD (modes seen %s)" % sorted(modes))
+        speed = math.hypot(last.vx, last.vy) / 100.0
+        check(speed < 0.1, "the boat at rest in HOLD (%.2f m/s)" % speed)
+    print("PASS", flush=True)
+
+
+if __name__ == "__main__":
+    try:
+        main()
+    except Fail as e:
+        print("FAIL:", e, flush=True)
+        sys.exit(1)

@@ -3,8 +3,9 @@
 //! instructions (docs/companion.md) are the ones run here. `set target_component 0` (MAVProxy
 //! latches the autopilot's component at connect and prints STATUSTEXT only from it), arm,
 //! drive away in MANUAL, `mode HOLD`: holdfast's "HOLD pressed" shows as `AP: holdfast: ...`;
-//! `status NAMED_VALUE_FLOAT` shows its named values; the disengage command leaves the boat in
-//! HOLD. Needs `./.venv` from `scripts/python-env.sh`.
+//! `status NAMED_VALUE_FLOAT` shows its named values; `set target_component 191`, `param
+//! fetch` / `param set` change one of holdfast's parameters and have another refused; the
+//! disengage command leaves the boat in HOLD. Needs `./.venv` from `scripts/python-env.sh`.
 
 mod companion_support;
 
@@ -124,6 +125,20 @@ fn mavproxy_typed_by_hand_sees_holdfast_hold_and_disengage() {
     std::thread::sleep(Duration::from_secs(1));
     con.type_line("status NAMED_VALUE_FLOAT");
     con.expect("NAMED_VALUE_FLOAT {");
+    con.type_line("set target_component 191");
+    con.type_line("param fetch");
+    con.expect("Received 17 parameters");
+    con.type_line("param set HF_T_V 8");
+    con.expect("AP: holdfast: HF_T_V set");
+    con.type_line("param set HF_TAUX_MAX 1000");
+    con.expect("AP: holdfast: refused HF_TAUX_MAX");
+    // MAVProxy caches the value it asked for; a fetch shows holdfast's.
+    con.type_line("param fetch");
+    std::thread::sleep(Duration::from_secs(2));
+    con.type_line("param show HF_TAUX_MAX");
+    let shown = con.expect("HF_TAUX_MAX      ");
+    assert!(!shown.contains("1000"), "{shown}");
+    con.type_line("set target_component 0");
     con.type_line("module load message");
     std::thread::sleep(Duration::from_millis(500));
     con.type_line("message COMMAND_LONG 1 191 400 0 0 0 0 0 0 0 0");

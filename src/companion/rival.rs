@@ -30,6 +30,8 @@ pub const SAMPLES: usize = 10;
 pub const UNEXPLAINED: usize = 4;
 /// A reported value this close (us) to one of holdfast's overrides is holdfast's.
 const TOLERANCE_US: u16 = 2;
+/// Overrides remembered at most (RC_CHANNELS may not come at all): 25 s at 10 Hz.
+const MAX_SENT: usize = 256;
 
 #[derive(Debug, Clone)]
 pub struct RivalWatch {
@@ -66,6 +68,9 @@ impl RivalWatch {
     pub fn sent(&mut self, now: WallTime, pwm: (u16, u16)) {
         self.first.get_or_insert(now);
         self.sent.push_back((now, pwm));
+        while self.sent.len() > MAX_SENT {
+            self.sent.pop_front();
+        }
     }
 
     /// holdfast let go: nothing it sent explains anything now.

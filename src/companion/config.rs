@@ -84,8 +84,8 @@ pub struct RcConfig {
     /// Channels of RC_CHANNELS watched for pilot stick input while holdfast controls.
     pub watch_channels: Vec<u8>,
     /// A watched channel further than this (us) from both its trim and holdfast's own
-    /// override is pilot input (on holdfast's own channels, which show the override in force:
-    /// another source of overrides).
+    /// override is pilot input (holdfast's own channels, which show the override in force,
+    /// are left to the other-source check, [`crate::companion::rival`]).
     pub deadband_pwm: u16,
     /// Seconds within which an override holdfast sent may still be what the autopilot's
     /// RC_CHANNELS reports (its lag: a round trip and a sample period); a steering or

@@ -70,13 +70,8 @@ impl StickWatch {
 
     /// Whether `rc` shows the pilot at the sticks, with deadband `deadband` (us).
     pub fn pilot_moved(&self, rc: &RC_CHANNELS_DATA, deadband: f64) -> bool {
-        self.moved(rc, deadband).is_some()
-    }
-
-    /// The first watched channel `rc` shows moved, with deadband `deadband` (us).
-    pub fn moved(&self, rc: &RC_CHANNELS_DATA, deadband: f64) -> Option<u8> {
         let raw = rc_channels(rc);
-        self.watch.iter().copied().find(|&ch| {
+        self.watch.iter().any(|&ch| {
             if ch == 0 || ch as usize > rc.chancount as usize || ch as usize > raw.len() {
                 return false;
             }

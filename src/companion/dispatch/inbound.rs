@@ -141,17 +141,19 @@ impl Companion {
 
     /// RC_CHANNELS while controlling. A watched channel holdfast does not drive, moved, is the
     /// pilot at the receiver; holdfast's own channels show the override in force
-    /// (`RC_Channel::get_radio_in`), so a value there that holdfast did not send is another
-    /// source of overrides ([`crate::companion::rival`]).
+    /// (`RC_Channel::get_radio_in`), so values there that holdfast did not send are another
+    /// source of overrides ([`crate::companion::rival`]). The echo window is the configured
+    /// autopilot seconds, and at least as many wall seconds (the link's lag is wall time).
     fn on_rc_channels(&mut self, now: WallTime, rc: &RC_CHANNELS_DATA) {
-        let window = self.clock.wall_duration(self.cfg.rc.echo_window_s);
+        let w = self.cfg.rc.echo_window_s;
+        let window = self.clock.wall_duration(w).max(w);
         let rival = self.rival.on_rc_channels(now, window, rc);
-        let (st, th) = (self.cfg.rc.steering_channel, self.cfg.rc.throttle_channel);
-        let ev = match self.sticks.moved(rc, self.tunables.rc_deadband_pwm) {
-            Some(ch) if ch != st && ch != th => Event::StickInput,
-            Some(_) => Event::OtherSource(self.rival.heard()),
-            None if rival => Event::OtherSource(self.rival.heard()),
-            None => return,
+        let ev = if self.sticks.pilot_moved(rc, self.tunables.rc_deadband_pwm) {
+            Event::StickInput
+        } else if rival {
+            Event::OtherSource(self.rival.heard())
+        } else {
+            return;
         };
         self.event(now, ev, None);
     }

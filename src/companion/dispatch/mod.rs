@@ -125,8 +125,14 @@ impl Companion {
             gcs_heard: None,
             chain: (u64::MAX, ManualChain::default()),
             streams: Streams::default(),
+            // holdfast's own channels are the other-source check's (`rival`).
             sticks: StickWatch::new(
-                cfg.rc.watch_channels.clone(),
+                cfg.rc
+                    .watch_channels
+                    .iter()
+                    .copied()
+                    .filter(|c| *c != cfg.rc.steering_channel && *c != cfg.rc.throttle_channel)
+                    .collect(),
                 cfg.rc.steering_channel,
                 cfg.rc.throttle_channel,
                 cfg.actuator.pwm_trim,

@@ -84,8 +84,14 @@ pub struct RcConfig {
     /// Channels of RC_CHANNELS watched for pilot stick input while holdfast controls.
     pub watch_channels: Vec<u8>,
     /// A watched channel further than this (us) from both its trim and holdfast's own
-    /// override is pilot input.
+    /// override is pilot input (holdfast's own channels, which show the override in force,
+    /// are left to the other-source check, [`crate::companion::rival`]).
     pub deadband_pwm: u16,
+    /// Seconds within which an override holdfast sent may still be what the autopilot's
+    /// RC_CHANNELS reports (its lag: a round trip and a sample period); a steering or
+    /// throttle value none of them explains is another source of overrides
+    /// ([`crate::companion::rival`]).
+    pub echo_window_s: f64,
 }
 
 impl Default for RcConfig {
@@ -95,6 +101,7 @@ impl Default for RcConfig {
             throttle_channel: 3,
             watch_channels: vec![1, 3],
             deadband_pwm: 50,
+            echo_window_s: 0.5,
         }
     }
 }
@@ -419,6 +426,7 @@ impl CompanionConfig {
                 "must be 1..=500 us",
             ));
         }
+        positive("rc.echo_window_s", self.rc.echo_window_s)?;
         for (key, m) in [
             ("engage.takeover_mode", self.engage.takeover_mode),
             ("engage.trigger_mode", self.engage.trigger_mode),

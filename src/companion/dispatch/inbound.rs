@@ -2,7 +2,9 @@
 //! parameter requests addressed to holdfast (from its commanders only).
 
 use holdfast_core::model::frames::Pose;
-use holdfast_mav::dialect::{MavCmd, MavMessage, MavModeFlag, MavResult, MavSeverity, MavType};
+use holdfast_mav::dialect::{
+    MavCmd, MavMessage, MavModeFlag, MavResult, MavSeverity, MavType, RC_CHANNELS_DATA,
+};
 use holdfast_mav::{msg, Address};
 use mavlink::{MavHeader, Message};
 use tracing::{debug, warn};
@@ -23,6 +25,15 @@ impl Companion {
         let from_ap = self.live.is_autopilot(from);
         if from_ap {
             self.streams.on_received(m.message_id());
+        }
+        if let Some(ap) = self
+            .live
+            .autopilot()
+            .filter(|_| self.sm.controlling().is_some())
+        {
+            if self.rival.on_frame(from, self.me, ap.system, m) {
+                self.event(now, Event::OtherSource(Some(from)), None);
+            }
         }
         match m {
             MavMessage::HEARTBEAT(hb) => {
@@ -87,10 +98,8 @@ impl Companion {
             }
             MavMessage::RC_CHANNELS(rc) if from_ap => {
                 self.observe_clock(now, rc.time_boot_ms);
-                if self.sm.controlling().is_some()
-                    && self.sticks.pilot_moved(rc, self.tunables.rc_deadband_pwm)
-                {
-                    self.event(now, Event::StickInput, None);
+                if self.sm.controlling().is_some() {
+                    self.on_rc_channels(now, rc);
                 }
             }
             MavMessage::COMMAND_ACK(ack) if from_ap => {
@@ -128,6 +137,25 @@ impl Companion {
                 }
             }
         }
+    }
+
+    /// RC_CHANNELS while controlling. A watched channel holdfast does not drive, moved, is the
+    /// pilot at the receiver; holdfast's own channels show the override in force
+    /// (`RC_Channel::get_radio_in`), so values there that holdfast did not send are another
+    /// source of overrides ([`crate::companion::rival`]). The echo window is the configured
+    /// autopilot seconds, and at least as many wall seconds (the link's lag is wall time).
+    fn on_rc_channels(&mut self, now: WallTime, rc: &RC_CHANNELS_DATA) {
+        let w = self.cfg.rc.echo_window_s;
+        let window = self.clock.wall_duration(w).max(w);
+        let rival = self.rival.on_rc_channels(now, window, rc);
+        let ev = if self.sticks.pilot_moved(rc, self.tunables.rc_deadband_pwm) {
+            Event::StickInput
+        } else if rival {
+            Event::OtherSource(self.rival.heard())
+        } else {
+            return;
+        };
+        self.event(now, ev, None);
     }
 
     /// Something from a sender not in `[security] commanders`: said to the operator, counted.

@@ -27,6 +27,7 @@ use super::health::Health;
 use super::liveness::Liveness;
 use super::params::{self, Tunables};
 use super::report::{errors, Reporter};
+use super::rival::RivalWatch;
 use super::staleness;
 use super::sticks::StickWatch;
 use super::streams::Streams;
@@ -62,6 +63,7 @@ pub struct Companion {
     gcs_heard: Option<WallTime>,
     streams: Streams,
     sticks: StickWatch,
+    rival: RivalWatch,
     report: Reporter,
     /// The caller's time at the current input.
     now: WallTime,
@@ -123,12 +125,19 @@ impl Companion {
             gcs_heard: None,
             chain: (u64::MAX, ManualChain::default()),
             streams: Streams::default(),
+            // holdfast's own channels are the other-source check's (`rival`).
             sticks: StickWatch::new(
-                cfg.rc.watch_channels.clone(),
+                cfg.rc
+                    .watch_channels
+                    .iter()
+                    .copied()
+                    .filter(|c| *c != cfg.rc.steering_channel && *c != cfg.rc.throttle_channel)
+                    .collect(),
                 cfg.rc.steering_channel,
                 cfg.rc.throttle_channel,
                 cfg.actuator.pwm_trim,
             ),
+            rival: RivalWatch::new(cfg.rc.steering_channel, cfg.rc.throttle_channel),
             report: Reporter::new(cfg.log.named_value_hz, log),
             now: WallTime::default(),
             neutral_until: None,
@@ -321,6 +330,7 @@ impl Companion {
         }
         // RC_CHANNELS echoes the override, not the servo output.
         self.sticks.sent(rc_pwm);
+        self.rival.sent(self.now, rc_pwm);
         let phase = PhaseKind::of(&self.sm.phase());
         self.report
             .step(&s, &target, self.sm.mode(), phase.name(), &mut self.outbox);

@@ -8,7 +8,7 @@ use crate::model::vessel::{State, Tau};
 use super::closed_loop::{saturate, ClosedLoop};
 use super::config::ControllerConfig;
 use super::lqr::{lqr_gain, Gain, LqrError};
-use super::mcc::{mcc_directions, tau_mc_directional, Hysteresis};
+use super::mcc::{mcc_directions, mcc_move, Hysteresis, MccMove};
 use super::predictor::{PredictError, Predictor};
 
 #[derive(Debug, Error, Clone, PartialEq)]
@@ -56,9 +56,11 @@ pub enum Fallback {
 /// One controller step's output and diagnostics.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DpStep {
-    /// The saturated command to apply: `sat(tau_SF + tau_MC)` (eq 18).
+    /// The saturated command to apply: `sat(tau_SF + tau_MC)` (eq 18), saturated keeping the
+    /// MCC's rate ([`super::mcc::saturate_keeping_rate`]).
     pub tau: Tau,
     pub tau_sf: Tau,
+    /// The MCC's part of the applied command, `tau - tau_SF` (zero when it is off or yields).
     pub tau_mc: Tau,
     pub z2_inf: Option<f64>,
     /// `V = z2_inf^2 / 2` (eq 19).
@@ -148,23 +150,31 @@ impl DpController {
         let cl = &self.predictor.cl;
         let tau_sf = cl.tau_sf(x);
         let dirs = mcc_directions(cl, x);
-        let (z2_inf, tau_mc, fallback) = match self.predictor.predict_with_directional(x, &dirs) {
+        let limits = &self.cfg.limits;
+        let (z2_inf, mv, fallback) = match self.predictor.predict_with_directional(x, &dirs) {
             Ok((p, g_dirs)) => {
                 let m = &self.cfg.mcc;
-                let on = self.hysteresis.update(p.z2_inf, m.z2_tol1, m.z2_tol2);
-                let t = if on {
-                    tau_mc_directional(p.z2_inf, &g_dirs, m.t_v)
+                let mv = if self.hysteresis.update(p.z2_inf, m.z2_tol1, m.z2_tol2) {
+                    mcc_move(&self.predictor, x, p.z2_inf, &g_dirs, m)
                 } else {
-                    Tau::zeros()
+                    MccMove::Yield
                 };
-                (Some(p.z2_inf), t, None)
+                if mv == MccMove::Yield {
+                    self.hysteresis.on = false;
+                }
+                (Some(p.z2_inf), mv, None)
             }
             Err(e) => {
                 self.hysteresis.on = false;
-                (None, Tau::zeros(), Some(Fallback::NotConverging(e)))
+                (None, MccMove::Yield, Some(Fallback::NotConverging(e)))
             }
         };
-        let (tau, _) = saturate(&self.cfg.limits, &(tau_sf + tau_mc));
+        let tau = mv.command(limits, &tau_sf);
+        let tau_mc = if mv == MccMove::Yield {
+            Tau::zeros()
+        } else {
+            tau - tau_sf
+        };
         DpStep {
             tau,
             tau_sf,

@@ -7,6 +7,9 @@
 //!   lock-step harness `lockstep`: only with the default-on feature `sim`, which a deployed
 //!   companion leaves out (`--no-default-features`: no SITL, no plotters in the binary).
 //!
+//! - `maps`: the region of convergence, contraction check and manifold (`holdfast maps`), with
+//!   feature `maps` (default-on; rayon, indicatif, plotters).
+//!
 //! The control math lives in the pure crate `holdfast-core`, the simulator in `holdfast-sitl`.
 
 pub mod companion;
@@ -19,5 +22,7 @@ pub mod simulate;
 pub mod demo;
 #[cfg(feature = "sim")]
 pub mod lockstep;
-#[cfg(feature = "sim")]
+#[cfg(feature = "maps")]
+pub mod maps;
+#[cfg(any(feature = "sim", feature = "maps"))]
 pub mod plots;

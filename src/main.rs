@@ -23,6 +23,10 @@ enum Command {
     Simulate(holdfast::simulate::SimulateArgs),
     /// Print the LQR gain of a configuration.
     Lqr(holdfast::simulate::LqrArgs),
+    /// The region of convergence (Figure 2), the contraction check (eq 16) and the manifold
+    /// (Figure 3) of a configuration, as CSV and PNG.
+    #[cfg(feature = "maps")]
+    Maps(holdfast::maps::MapsArgs),
     /// SITL + companion + a scripted operator pressing HOLD; writes a trajectory plot.
     #[cfg(feature = "sim")]
     Demo(holdfast::demo::DemoArgs),
@@ -33,6 +37,8 @@ fn main() -> anyhow::Result<()> {
     // The demo prints a progress line and a summary; its logs are there with RUST_LOG.
     #[cfg(feature = "sim")]
     let quiet = matches!(cli.command, Command::Demo(_) | Command::Check(_));
+    #[cfg(feature = "maps")]
+    let quiet = quiet || matches!(cli.command, Command::Maps(_));
     #[cfg(not(feature = "sim"))]
     let quiet = matches!(cli.command, Command::Check(_));
     holdfast::logging::init(if quiet { "warn" } else { "info" });
@@ -41,6 +47,8 @@ fn main() -> anyhow::Result<()> {
         Command::Check(a) => holdfast::companion::cli::check(a),
         Command::Simulate(a) => holdfast::simulate::run(a),
         Command::Lqr(a) => holdfast::simulate::lqr(a),
+        #[cfg(feature = "maps")]
+        Command::Maps(a) => holdfast::maps::run(a),
         #[cfg(feature = "sim")]
         Command::Demo(a) => holdfast::demo::run(a),
     }

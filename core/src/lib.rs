@@ -10,6 +10,7 @@
 pub mod actuator;
 pub mod config;
 pub mod control;
+pub mod maps;
 pub mod model;
 pub mod sim;
 

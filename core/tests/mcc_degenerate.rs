@@ -96,3 +96,26 @@ fn starts_behind_the_goal_and_wide_abeam_converge() {
         starts.len()
     );
 }
+
+/// Finding (2) is a defect, not the region of convergence: from rest at each of these starts the
+/// state-feedback law converges (the map's test, `holdfast maps`), and `z2_inf` is finite and
+/// moderate, so the MCC had a well-defined target; it is the clipped eq (24) that stalled.
+#[test]
+fn the_stalled_starts_are_inside_the_region_of_convergence() {
+    let dp = DpController::new(&ControllerConfig::paper()).unwrap();
+    let pi = std::f64::consts::PI;
+    for (x, y, psi) in [
+        (-5.0, 0.0, pi),
+        (-10.0, 0.0, pi - 2.65e-6),
+        (-20.0, 0.0, pi),
+        (15.0, 20.0, 0.0),
+        (15.0, -20.0, 0.0),
+        (5.0, 20.0, 0.0),
+    ] {
+        let z = holdfast_core::maps::manifold::z2_inf_at_rest(dp.predictor(), x, y, psi);
+        assert!(
+            z.is_some_and(|z| z.abs() < 30.0),
+            "({x}, {y}, {psi}): z2_inf {z:?}"
+        );
+    }
+}

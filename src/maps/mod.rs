@@ -29,9 +29,9 @@ pub struct MapsArgs {
     /// Output directory for roc.csv/png, contraction.csv/png, manifold.csv/png.
     #[arg(long, default_value = "out/maps")]
     pub out: PathBuf,
-    /// An axis NAME=MIN:MAX:N (or NAME=VALUE): v [m/s] and z2 [m] are the plotted cells of the
-    /// region of convergence, u [m/s], r [rad/s], z1 [m], psi [rad] the samples of each cell;
-    /// x, y [m] the manifold's slices. Repeat for several axes.
+    /// An axis NAME=MIN:MAX:N (or NAME=VALUE): v (m/s) and z2 (m) are the plotted cells of the
+    /// region of convergence, u (m/s), r (rad/s), z1 (m), psi (rad) the samples of each cell;
+    /// x, y (m) the manifold's slices. Repeat for several axes.
     #[arg(long = "grid", value_parser = parse_grid, allow_hyphen_values = true)]
     pub grid: Vec<GridArg>,
     /// Headings of the manifold slices, degrees, comma-separated.

@@ -228,12 +228,12 @@ pub fn write(dir: &Path, maps: &Maps) -> Result<Vec<PathBuf>> {
             g,
             &[(
                 &format!(
-                    "converged within {} s (white: all {n} samples)",
+                    "share of {n} sampled (u, r, z1, psi) converging in {} s",
                     maps.horizon
                 ),
                 roc.clone(),
             )],
-            "Region of convergence of the state feedback (Figure 2), over sampled (u, r, z1, psi)",
+            "Region of convergence, state feedback (Figure 2)",
         )?;
         out.push(p);
         let p = crate::plots::in_dir(dir, "contraction.png")?;
@@ -242,12 +242,12 @@ pub fn write(dir: &Path, maps: &Maps) -> Result<Vec<PathBuf>> {
             g,
             &[
                 (
-                    &format!("simulated: converged within {} s", maps.horizon),
+                    &format!("simulated: {n} samples, converging in {} s", maps.horizon),
                     roc,
                 ),
                 ("eq (16) holds, M: A_cl^T M + M A_cl = -I (x5 block)", con),
             ],
-            "Simulated region of convergence beside the contraction check of eq (16)",
+            "Region of convergence (Figure 2) beside the contraction check of eq (16)",
         )?;
         out.push(p);
     }

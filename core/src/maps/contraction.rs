@@ -1,5 +1,5 @@
 //! The contraction condition (16) on a grid (Section 3.3): with a constant metric `M` (the
-//! Demidovich condition of the paper's reference [9]) the closed loop contracts at `x` when
+//! Demidovich condition of the paper's reference \[9\]) the closed loop contracts at `x` when
 //! `M J + J^T M < 0`, `J = d f_cl / dx`.
 //!
 //! The paper leaves `M` open. The obvious candidate, the Riccati solution `P5` of eq (14), is

@@ -57,13 +57,16 @@ impl MccMove {
 /// The MCC's move at `x` (MCC on): eq (24) when the inputs can move `z2_inf` at a useful share
 /// of the requested rate, else a [`probe`] while `|z2_inf| > z2_tol2`, else [`MccMove::Yield`].
 ///
-/// On the trivial line `(0, Y, 0)` at rest (issue 13's sideways start) `g B` is exactly zero:
+/// At rest at `(0, Y, 0)` with the goal heading (issue 13's sideways start) `g B` is exactly zero:
 /// with `a23 = a32 = 0` a constant sway/yaw input settles with `r = 0`, hence zero total
 /// `tau_y` and `v = 0`, so it leaves `z2_inf = z2 + int v dt` unchanged to first order. Eq (24)
 /// then gives nothing (its `0/0` is zero), and the same happens near folds of `z2_inf` where `gB`
 /// changes sign between two control steps: there the MCC is a sliding mode on `gB = 0` that
 /// chatters at the control rate with the boat at rest. Inside the hysteresis band such a point
 /// is left to the state feedback, which ends within `z2_tol2` of the goal (Section 3.4).
+///
+/// Cost: one prediction more than eq (24) per MCC step (the held check), four more at
+/// degenerate steps (the probe).
 pub fn mcc_move(
     predictor: &Predictor,
     x: &State,

@@ -34,13 +34,12 @@ enum Command {
 
 fn main() -> anyhow::Result<()> {
     let cli = Cli::parse();
-    // The demo prints a progress line and a summary; its logs are there with RUST_LOG.
+    // The demo and maps print progress and a summary; their logs are there with RUST_LOG.
+    let quiet = matches!(cli.command, Command::Check(_));
     #[cfg(feature = "sim")]
-    let quiet = matches!(cli.command, Command::Demo(_) | Command::Check(_));
+    let quiet = quiet || matches!(cli.command, Command::Demo(_));
     #[cfg(feature = "maps")]
     let quiet = quiet || matches!(cli.command, Command::Maps(_));
-    #[cfg(not(feature = "sim"))]
-    let quiet = matches!(cli.command, Command::Check(_));
     holdfast::logging::init(if quiet { "warn" } else { "info" });
     match cli.command {
         Command::Run(a) => holdfast::companion::cli::run(a),

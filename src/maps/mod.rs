@@ -211,11 +211,11 @@ pub fn run(args: MapsArgs) -> Result<()> {
     let job = Job::new(cfg, &args.grid, slices, args.horizon, &args.only)?;
     let cancel = sweep::ctrl_c_flag()?;
     if let Some(g) = &job.roc {
-        tracing::info!(
-            cells = g.v.n * g.z2.n,
-            samples_per_cell = g.samples_per_cell(),
-            runs = g.runs(),
-            "region of convergence"
+        println!(
+            "region of convergence: {} (v, z2) cells x {} samples = {} closed-loop runs",
+            g.v.n * g.z2.n,
+            g.samples_per_cell(),
+            g.runs()
         );
     }
     let t0 = std::time::Instant::now();

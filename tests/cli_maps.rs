@@ -115,3 +115,48 @@ fn bad_grids_are_refused_with_a_clear_message() {
         assert!(err.contains(want), "{args:?}: {err}");
     }
 }
+
+#[cfg(unix)]
+#[test]
+fn ctrl_c_writes_the_cells_that_are_done_and_says_so() {
+    let dir = tmp("int");
+    // The 810,000-run grid: tens of seconds on two cores, interrupted after 2 s.
+    let child = holdfast()
+        .args([
+            "maps",
+            "--config",
+            "config/paper.toml",
+            "--only",
+            "roc",
+            "--no-plots",
+        ])
+        .args(["--grid", "v=-3:3:100", "--grid", "z2=-200:200:100", "--out"])
+        .arg(&dir)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_secs(2));
+    let kill = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(kill.success());
+    let out = child.wait_with_output().unwrap();
+    let (stdout, stderr) = (
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr),
+    );
+    assert!(!out.status.success(), "an interrupted map exits non-zero");
+    assert!(stderr.contains("interrupted by Ctrl-C"), "{stderr}");
+    let rows = std::fs::read_to_string(dir.join("roc.csv"))
+        .unwrap()
+        .lines()
+        .count()
+        - 1;
+    assert!(rows > 0 && rows < 10_000, "{rows} cells written");
+    assert!(
+        stdout.contains(&format!("{rows} of 10000 cells")),
+        "the summary counts what was written: {stdout}"
+    );
+}

@@ -129,3 +129,38 @@ fn the_trivial_line_is_on_the_manifold() {
         assert!(z.abs() < 1e-9, "(X, 0, 0) with X = {x}: z2_inf {z}");
     }
 }
+
+/// Section 3.4: the sweeps see the config's known force (through the controller's predictor).
+#[test]
+fn the_known_disturbance_enters_the_maps() {
+    let calm = paper();
+    let mut ahead = calm;
+    ahead.disturbance.force_east = 20.0;
+    let mut across = calm;
+    across.disturbance.force_north = 20.0;
+    let z = |cfg: &ControllerConfig| {
+        let dp = DpController::new(cfg).unwrap();
+        z2_inf_at_rest(dp.predictor(), -10.0, 3.0, 1.0)
+    };
+    let (a, b) = (z(&calm).unwrap(), z(&ahead).unwrap());
+    // 7 cm measured; the predictor is good to 1 mm (predictor.rs tests), so 1 cm is a change.
+    assert!(
+        (a - b).abs() > 0.01,
+        "20 N along the goal heading moves z2_inf: {a} vs {b}"
+    );
+    assert_eq!(
+        z(&across),
+        None,
+        "a force across the goal heading cannot be held"
+    );
+    let dp = DpController::new(&across).unwrap();
+    let g = RocGrid {
+        v: Axis::point(0.0),
+        z2: Axis::point(0.0),
+        ..RocGrid::default()
+    };
+    assert_eq!(
+        roc_cell(dp.predictor(), 0.0, 0.0, &g.samples()).converged,
+        0
+    );
+}

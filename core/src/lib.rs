@@ -10,6 +10,7 @@
 pub mod actuator;
 pub mod config;
 pub mod control;
+pub mod ident;
 pub mod model;
 pub mod sim;
 

@@ -1,4 +1,136 @@
 //! `holdfast identify`: the vessel model of eq (7-8) fitted from a log of the boat being driven
 //! (issue 12). Every log format is read into one [`log::DriveLog`]; the fit works on that.
+//!
+//! - [`read_log`] detects the format from the content: `.tlog` ([`tlog`]), DataFlash `.bin`
+//!   ([`dataflash`]) or holdfast's flight-log CSV ([`csv`]).
+//! - [`identify`] turns the log into a uniform series ([`prepare`]), refuses a log without
+//!   excitation, fits on all but the last `holdout_fraction` (`holdfast_core::ident`: equation
+//!   error, then output error), judges the fit on the held-out part and checks that the LQR
+//!   and the predictor accept the model.
 
+pub mod cli;
+pub mod csv;
+pub mod dataflash;
+mod fit;
 pub mod log;
+#[cfg(feature = "sim")]
+pub mod plots;
+pub mod prepare;
+pub mod report;
+pub mod tlog;
+
+use std::path::Path;
+
+use holdfast_core::actuator::ActuatorParams;
+use holdfast_core::ident::FitError;
+use holdfast_core::model::vessel::VesselParams;
+use thiserror::Error;
+
+pub use fit::{check_controller, missing_excitation};
+pub use report::{FitReport, HeldOut, ParamReport};
+
+use log::{DriveLog, LogError};
+
+/// Read a log of any supported format, detected from its content.
+pub fn read_log(path: &Path) -> Result<DriveLog, LogError> {
+    let bytes = std::fs::read(path).map_err(|source| LogError::Io {
+        path: path.display().to_string(),
+        source,
+    })?;
+    parse_log(&bytes)
+}
+
+/// [`read_log`] on bytes already read.
+pub fn parse_log(bytes: &[u8]) -> Result<DriveLog, LogError> {
+    if dataflash_magic(bytes) {
+        dataflash::read(bytes)
+    } else if tlog::looks_like(bytes) {
+        tlog::read(bytes)
+    } else if csv::looks_like(bytes) {
+        csv::read(bytes)
+    } else {
+        Err(LogError::UnknownFormat)
+    }
+}
+
+/// A DataFlash log starts with a record header `0xA3 0x95`.
+fn dataflash_magic(bytes: &[u8]) -> bool {
+    bytes.len() >= 3 && bytes[0] == 0xA3 && bytes[1] == 0x95
+}
+
+/// How to fit.
+#[derive(Debug, Clone, PartialEq)]
+pub struct IdentifyOptions {
+    /// The thruster model that turns PWM into `tau` (with its lag and azimuth rate).
+    pub actuator: ActuatorParams,
+    /// `m11, m22, m33`: kept from the configuration, not fitted (they only scale the
+    /// Coriolis terms and external forces).
+    pub masses: (f64, f64, f64),
+    /// The last part of the log kept out of the fit and used to judge it.
+    pub holdout_fraction: f64,
+    /// Output-error window (s).
+    pub window_s: f64,
+    /// Grid the log is resampled to (Hz).
+    pub rate_hz: f64,
+    /// Fit a constant external force (wind, current).
+    pub fit_force: bool,
+    /// Include the Coriolis terms of eq (7).
+    pub coriolis: bool,
+}
+
+impl Default for IdentifyOptions {
+    /// The shipped `config/holdfast.toml`'s actuator and masses.
+    fn default() -> Self {
+        let shipped = crate::companion::CompanionConfig::shipped();
+        let (actuator, v) = match shipped {
+            Ok(c) => (c.actuator, c.controller.vessel),
+            Err(_) => (ActuatorParams::default(), VesselParams::paper()),
+        };
+        IdentifyOptions {
+            actuator,
+            masses: (v.m11, v.m22, v.m33),
+            holdout_fraction: 0.2,
+            window_s: 20.0,
+            rate_hz: 10.0,
+            fit_force: true,
+            coriolis: v.coriolis,
+        }
+    }
+}
+
+/// The identified model and how good it is.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Identified {
+    pub vessel: VesselParams,
+    /// The constant external force seen during the drive (east, north; N).
+    pub force_en: (f64, f64),
+    pub report: FitReport,
+    /// The actuator the fit assumed.
+    pub actuator: ActuatorParams,
+}
+
+/// Why no model came out.
+#[derive(Debug, Error)]
+pub enum IdentifyError {
+    #[error(transparent)]
+    Log(#[from] LogError),
+    #[error("the drive did not excite the boat: {0}")]
+    NotExcited(String),
+    #[error("the fit failed")]
+    Fit(#[from] FitError),
+    #[error("the identified model is not usable: {0}")]
+    Rejected(String),
+}
+
+/// Fit the model of eq (7-8) to `log`.
+pub fn identify(log: &DriveLog, opts: &IdentifyOptions) -> Result<Identified, IdentifyError> {
+    fit::run(log, opts)
+}
+
+impl Identified {
+    /// The `[vessel]` section `holdfast run` loads, each value with its uncertainty, and the
+    /// actuator the fit assumed as comments.
+    pub fn vessel_toml(&self) -> String {
+        report::vessel_toml(self)
+    }
+}

@@ -1,0 +1,128 @@
+//! Least squares on the equation error of eq (7): each row of `nu_dot = a(nu) nu + b tau +
+//! F_body / m` is linear in the parameters once the accelerations are known. Velocities,
+//! products and inputs all go through the same Savitzky-Golay filter as the differentiation,
+//! so the filtered equation still holds (it is linear but for the Coriolis products, which are
+//! filtered as products).
+
+use nalgebra::SVector;
+
+use super::series::savitzky_golay;
+use super::{active, solve_normal, Estimate, FitConfig, FitError, Series, Theta, N_PARAMS};
+
+/// Half-width of the smoothing window (s).
+const SMOOTH_HALF_S: f64 = 0.75;
+
+/// One regression row: regressors, left-hand side, which equation (0 u, 1 v, 2 r).
+type Row = (SVector<f64, N_PARAMS>, f64, usize);
+
+fn rows(s: &Series, cfg: &FitConfig) -> Vec<Row> {
+    let n = s.len();
+    let m = ((SMOOTH_HALF_S / s.dt).round() as usize).max(1);
+    if n < 2 * m + 2 {
+        return Vec::new();
+    }
+    let (m11, m22, m33) = cfg.masses;
+    let c = if cfg.coriolis { 1.0 } else { 0.0 };
+    let col = |f: &dyn Fn(usize) -> f64| (0..n).map(f).collect::<Vec<f64>>();
+    let u = col(&|i| s.nu[i][0]);
+    let v = col(&|i| s.nu[i][1]);
+    let r = col(&|i| s.nu[i][2]);
+    // The command around sample i: the steps before and after it.
+    let tau_at = |i: usize, k: usize| 0.5 * (s.tau[i.saturating_sub(1)][k] + s.tau[i][k]);
+    let sm = |x: Vec<f64>| savitzky_golay(&x, m);
+    let (us, ud) = sm(u.clone());
+    let (vs, vd) = sm(v.clone());
+    let (rs, rd) = sm(r.clone());
+    let (vr, _) = sm(col(&|i| v[i] * r[i]));
+    let (ur, _) = sm(col(&|i| u[i] * r[i]));
+    let (uv, _) = sm(col(&|i| u[i] * v[i]));
+    let (tx, _) = sm(col(&|i| tau_at(i, 0)));
+    let (ty, _) = sm(col(&|i| tau_at(i, 1)));
+    let (cp, _) = sm(col(&|i| s.psi[i].cos()));
+    let (sp, _) = sm(col(&|i| s.psi[i].sin()));
+    let mut out = Vec::with_capacity(3 * n);
+    for i in m..n - m {
+        let mut pu = SVector::<f64, N_PARAMS>::zeros();
+        pu[0] = us[i];
+        pu[5] = tx[i];
+        pu[8] = cp[i] / m11;
+        pu[9] = sp[i] / m11;
+        out.push((pu, ud[i] / s.dt - c * m22 / m11 * vr[i], 0));
+        let mut pv = SVector::<f64, N_PARAMS>::zeros();
+        pv[1] = vs[i];
+        pv[2] = rs[i];
+        pv[6] = ty[i];
+        pv[8] = -sp[i] / m22;
+        pv[9] = cp[i] / m22;
+        out.push((pv, vd[i] / s.dt + c * m11 / m22 * ur[i], 1));
+        let mut pr = SVector::<f64, N_PARAMS>::zeros();
+        pr[3] = vs[i];
+        pr[4] = rs[i];
+        pr[7] = ty[i];
+        out.push((pr, rd[i] / s.dt - c * (m11 - m22) / m33 * uv[i], 2));
+    }
+    out
+}
+
+/// Lag-one autocorrelation of a residual sequence (0 for too short or constant ones).
+pub(crate) fn lag1(e: &[f64]) -> f64 {
+    if e.len() < 3 {
+        return 0.0;
+    }
+    let mean = e.iter().sum::<f64>() / e.len() as f64;
+    let var: f64 = e.iter().map(|x| (x - mean).powi(2)).sum();
+    if var <= 0.0 {
+        return 0.0;
+    }
+    let cov: f64 = e.windows(2).map(|w| (w[0] - mean) * (w[1] - mean)).sum();
+    (cov / var).clamp(0.0, 0.99)
+}
+
+/// Least squares of eq (7) rows 1-3 on accelerations from smoothed differentiation over
+/// all segments, weighted per row by the inverse residual variance of a first pass.
+pub fn equation_error(segments: &[Series], cfg: &FitConfig) -> Result<Estimate, FitError> {
+    let mut all = Vec::new();
+    for s in segments {
+        s.check()?;
+        all.extend(rows(s, cfg));
+    }
+    let act = active(cfg);
+    if all.len() < 3 * 4 * act.len() {
+        return Err(FitError::Series(super::SeriesError::TooShort {
+            have: all.len() / 3,
+            need: 4 * act.len(),
+        }));
+    }
+    let mut w = [1.0; 3];
+    let mut est = None;
+    for _pass in 0..2 {
+        let mut jtj = nalgebra::SMatrix::<f64, N_PARAMS, N_PARAMS>::zeros();
+        let mut jty = SVector::<f64, N_PARAMS>::zeros();
+        for (phi, y, k) in &all {
+            jtj += phi * phi.transpose() * w[*k];
+            jty += phi * (*y * w[*k]);
+        }
+        let (theta, inv) = solve_normal(&jtj, &jty, &act)?;
+        let mut res: [Vec<f64>; 3] = Default::default();
+        for (phi, y, k) in &all {
+            res[*k].push(y - phi.dot(&theta));
+        }
+        let rms = res
+            .clone()
+            .map(|e| (e.iter().map(|x| x * x).sum::<f64>() / e.len().max(1) as f64).sqrt());
+        let chi2: f64 = (0..3)
+            .map(|k| res[k].iter().map(|x| x * x).sum::<f64>() * w[k])
+            .sum();
+        let dof = (all.len() - act.len()).max(1) as f64;
+        let rho = (0..3).map(|k| lag1(&res[k])).sum::<f64>() / 3.0;
+        let inflate = (1.0 + rho) / (1.0 - rho);
+        est = Some(Estimate {
+            theta: Theta::from(theta),
+            covariance: inv * (chi2 / dof * inflate),
+            rms: (rms[0], rms[1], rms[2]),
+            iterations: 0,
+        });
+        w = rms.map(|x| 1.0 / x.max(1e-9).powi(2));
+    }
+    est.ok_or_else(|| FitError::Singular("no pass".into()))
+}

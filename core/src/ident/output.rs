@@ -1,0 +1,251 @@
+//! Output error: the model of eq (1)-(2) simulated over windows from the measured `tau`, each
+//! window starting at the measured (smoothed) state, against the measured body velocities;
+//! Levenberg-Marquardt (Marquardt's diagonal scaling) with a forward-difference Jacobian.
+
+use nalgebra::{Vector2, Vector3};
+
+use super::equation::lag1;
+use super::series::savitzky_golay;
+use super::{
+    active, solve_normal, vessel_of, Covariance, Estimate, FitConfig, FitError, Series, Theta,
+};
+use crate::model::vessel::{eta_dot, Disturbance};
+
+/// A window's simulation: `[east, north, psi, u, v, r]` at each of its samples, the first
+/// being the measured start.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct WindowSim {
+    pub t: Vec<f64>,
+    pub sim: Vec<[f64; 6]>,
+}
+
+/// The smoothed start state of `s` at sample `i`: `[east, north, psi, u, v, r]`.
+fn start_state(s: &Series, i: usize, half: usize) -> [f64; 6] {
+    let lo = i.saturating_sub(half);
+    let hi = (i + half + 1).min(s.len());
+    let pick = |f: &dyn Fn(usize) -> f64| {
+        let x: Vec<f64> = (lo..hi).map(f).collect();
+        savitzky_golay(&x, half).0[i - lo]
+    };
+    [
+        pick(&|j| s.east[j]),
+        pick(&|j| s.north[j]),
+        pick(&|j| s.psi[j]),
+        pick(&|j| s.nu[j][0]),
+        pick(&|j| s.nu[j][1]),
+        pick(&|j| s.nu[j][2]),
+    ]
+}
+
+/// Simulate samples `[from, to)` of `s` from `x0` (RK4, one step per sample, `tau` held over
+/// the step, the constant force rotated into the body at each stage); calls `each(i, x)` for
+/// every sample after the first.
+fn simulate(
+    s: &Series,
+    theta: &Theta,
+    cfg: &FitConfig,
+    from: usize,
+    to: usize,
+    x0: [f64; 6],
+    mut each: impl FnMut(usize, &[f64; 6]),
+) {
+    let v = vessel_of(theta, cfg);
+    let dist = Disturbance {
+        force_east: theta[8],
+        force_north: theta[9],
+    };
+    let dt = s.dt;
+    let mut eta = Vector3::new(x0[0], x0[1], x0[2]);
+    let mut nu = Vector3::new(x0[3], x0[4], x0[5]);
+    for i in from..to.saturating_sub(1) {
+        let tau = s.tau[i];
+        let f = |eta: &Vector3<f64>, nu: &Vector3<f64>| {
+            let fb: Vector2<f64> = dist.body_force(eta[2]);
+            (eta_dot(eta[2], nu), v.nu_dot(nu, &tau, &fb))
+        };
+        let (k1e, k1n) = f(&eta, &nu);
+        let (k2e, k2n) = f(&(eta + k1e * (dt / 2.0)), &(nu + k1n * (dt / 2.0)));
+        let (k3e, k3n) = f(&(eta + k2e * (dt / 2.0)), &(nu + k2n * (dt / 2.0)));
+        let (k4e, k4n) = f(&(eta + k3e * dt), &(nu + k3n * dt));
+        eta += (k1e + 2.0 * k2e + 2.0 * k3e + k4e) * (dt / 6.0);
+        nu += (k1n + 2.0 * k2n + 2.0 * k3n + k4n) * (dt / 6.0);
+        // A wild parameter set can blow up; cap it so the cost says "bad", not NaN.
+        for x in nu.iter_mut() {
+            *x = if x.is_finite() {
+                x.clamp(-50.0, 50.0)
+            } else {
+                50.0
+            };
+        }
+        each(i + 1, &[eta[0], eta[1], eta[2], nu[0], nu[1], nu[2]]);
+    }
+}
+
+/// Half-width of the start-state smoothing (samples).
+fn start_half(s: &Series) -> usize {
+    ((0.5 / s.dt).round() as usize).max(1)
+}
+
+/// Simulate all of `s` from its (smoothed) first sample with the parameters `theta`.
+pub fn simulate_window(s: &Series, theta: &Theta, cfg: &FitConfig) -> WindowSim {
+    let mut out = WindowSim::default();
+    if s.is_empty() {
+        return out;
+    }
+    let x0 = start_state(s, 0, start_half(s));
+    out.t.push(s.t[0]);
+    out.sim.push(x0);
+    simulate(s, theta, cfg, 0, s.len(), x0, |i, x| {
+        out.t.push(s.t[i]);
+        out.sim.push(*x);
+    });
+    out
+}
+
+/// The windows `(segment, from, to, start state)` of `window_s` over the segments; a
+/// segment's last short piece joins its last window.
+fn windows(segments: &[Series], window_s: f64) -> Vec<(usize, usize, usize, [f64; 6])> {
+    let mut w = Vec::new();
+    for (k, s) in segments.iter().enumerate() {
+        let len = ((window_s / s.dt).round() as usize).max(10);
+        let n = s.len();
+        if n < len / 2 {
+            continue;
+        }
+        let mut from = 0;
+        while from < n {
+            let to = if n - from < len + len / 2 {
+                n
+            } else {
+                from + len
+            };
+            w.push((k, from, to, start_state(s, from, start_half(s))));
+            from = to;
+        }
+    }
+    w
+}
+
+/// The weighted residuals of every window.
+fn residuals(
+    segments: &[Series],
+    wins: &[(usize, usize, usize, [f64; 6])],
+    theta: &Theta,
+    cfg: &FitConfig,
+    w: &[f64; 3],
+    out: &mut Vec<f64>,
+) {
+    out.clear();
+    for (k, from, to, x0) in wins {
+        let s = &segments[*k];
+        simulate(s, theta, cfg, *from, *to, *x0, |i, x| {
+            for j in 0..3 {
+                out.push((x[3 + j] - s.nu[i][j]) * w[j]);
+            }
+        });
+    }
+}
+
+fn cost(r: &[f64]) -> f64 {
+    r.iter().map(|x| x * x).sum()
+}
+
+/// Levenberg-Marquardt from `init` on the velocity output error over windows of
+/// `cfg.window_s`. The residuals of each output are weighted by the inverse of their RMS at
+/// `init`, so that u, v and r count alike.
+pub fn output_error(
+    segments: &[Series],
+    cfg: &FitConfig,
+    init: &Estimate,
+) -> Result<Estimate, FitError> {
+    for s in segments {
+        s.check()?;
+    }
+    let wins = windows(segments, cfg.window_s);
+    let act = active(cfg);
+    let mut theta = init.theta;
+    let mut r = Vec::new();
+    residuals(segments, &wins, &theta, cfg, &[1.0; 3], &mut r);
+    if r.len() < 3 * 4 * act.len() {
+        return Err(FitError::Series(super::SeriesError::TooShort {
+            have: r.len() / 3,
+            need: 4 * act.len(),
+        }));
+    }
+    let rms = |r: &[f64], j: usize| {
+        let n = r.len() / 3;
+        (r.iter().skip(j).step_by(3).map(|x| x * x).sum::<f64>() / n.max(1) as f64).sqrt()
+    };
+    let w = [0, 1, 2].map(|j| 1.0 / rms(&r, j).max(1e-6));
+    residuals(segments, &wins, &theta, cfg, &w, &mut r);
+    let mut c = cost(&r);
+    let mut lambda = 1e-3;
+    let mut jac: Vec<Vec<f64>> = vec![Vec::new(); act.len()];
+    let mut rp = Vec::new();
+    let mut iterations = 0;
+    let mut jtj = Covariance::zeros();
+    for it in 0..cfg.max_iterations {
+        iterations = it + 1;
+        // Forward-difference Jacobian of the residuals.
+        for (col, &p) in act.iter().enumerate() {
+            let h = 1e-6 * theta[p].abs().max(if p >= 8 { 1.0 } else { 1e-2 });
+            let mut tp = theta;
+            tp[p] += h;
+            residuals(segments, &wins, &tp, cfg, &w, &mut rp);
+            jac[col] = rp.iter().zip(&r).map(|(a, b)| (a - b) / h).collect();
+        }
+        jtj = Covariance::zeros();
+        let mut jtr = Theta::zeros();
+        for (a, &pa) in act.iter().enumerate() {
+            jtr[pa] = jac[a].iter().zip(&r).map(|(x, y)| x * y).sum();
+            for (b, &pb) in act.iter().enumerate().skip(a) {
+                let v: f64 = jac[a].iter().zip(&jac[b]).map(|(x, y)| x * y).sum();
+                jtj[(pa, pb)] = v;
+                jtj[(pb, pa)] = v;
+            }
+        }
+        let mut improved = false;
+        for _ in 0..10 {
+            let mut damped = jtj;
+            for &p in &act {
+                damped[(p, p)] *= 1.0 + lambda;
+            }
+            let (step, _) = solve_normal(&damped, &(-jtr), &act)?;
+            let trial = theta + step;
+            residuals(segments, &wins, &trial, cfg, &w, &mut rp);
+            let ct = cost(&rp);
+            if ct.is_finite() && ct < c {
+                let rel = (c - ct) / c.max(1e-300);
+                theta = trial;
+                std::mem::swap(&mut r, &mut rp);
+                c = ct;
+                lambda = (lambda / 3.0).max(1e-9);
+                improved = rel > 1e-7;
+                break;
+            }
+            lambda *= 4.0;
+        }
+        if !improved {
+            break;
+        }
+    }
+    if theta.iter().any(|x| !x.is_finite()) {
+        return Err(FitError::Diverged("non-finite parameters".into()));
+    }
+    // Covariance: residual variance (weighted, so ~1 per output) times (J^T J)^-1, inflated
+    // for the residuals' correlation along each window.
+    let (_, inv) = solve_normal(&jtj, &Theta::zeros(), &act)?;
+    let dof = (r.len() - act.len()).max(1) as f64;
+    let rho = (0..3)
+        .map(|j| lag1(&r.iter().skip(j).step_by(3).copied().collect::<Vec<_>>()))
+        .sum::<f64>()
+        / 3.0;
+    let inflate = (1.0 + rho) / (1.0 - rho);
+    let unweighted = |j: usize| rms(&r, j) / w[j];
+    Ok(Estimate {
+        theta,
+        covariance: inv * (c / dof * inflate),
+        rms: (unweighted(0), unweighted(1), unweighted(2)),
+        iterations,
+    })
+}

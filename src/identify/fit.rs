@@ -1,0 +1,234 @@
+//! The pipeline of [`super::identify`]: series, excitation, fit, held-out judgement, checks.
+
+use holdfast_core::control::{ControllerConfig, DpController};
+use holdfast_core::ident::{
+    equation_error, output_error, simulate_window, Estimate, FitConfig, Param, Series,
+};
+use holdfast_core::model::frames::{relative_state, wrap_pi, Pose};
+use holdfast_core::model::vessel::VesselParams;
+use nalgebra::Vector3;
+
+use super::log::{DriveLog, LogError};
+use super::report::{FitReport, HeldOut, ParamReport};
+use super::{prepare, Identified, IdentifyError, IdentifyOptions};
+
+/// Stretches shorter than this (s) are not used.
+const MIN_RUN_S: f64 = 5.0;
+/// Excitation thresholds: RMS `tau_x`, RMS `tau_y`, 90th percentile of `|u|` (m/s), RMS `r`
+/// (rad/s).
+const MIN_TAU_X: f64 = 0.05;
+const MIN_TAU_Y: f64 = 0.02;
+const MIN_SPEED: f64 = 0.1;
+const MIN_YAW_RATE: f64 = 0.02;
+
+fn rms(x: impl Iterator<Item = f64>) -> f64 {
+    let (mut s, mut n) = (0.0, 0usize);
+    for v in x {
+        s += v * v;
+        n += 1;
+    }
+    (s / n.max(1) as f64).sqrt()
+}
+
+/// What the drive lacks to determine the model; empty if nothing.
+pub fn missing_excitation(segs: &[Series]) -> Vec<String> {
+    let all = || segs.iter().flat_map(|s| s.tau.iter().zip(&s.nu));
+    let tx = rms(all().map(|(t, _)| t[0]));
+    let ty = rms(all().map(|(t, _)| t[1]));
+    let r = rms(all().map(|(_, n)| n[2]));
+    let mut speeds: Vec<f64> = all().map(|(_, n)| n[0].abs()).collect();
+    speeds.sort_by(f64::total_cmp);
+    let u90 = speeds
+        .get((speeds.len() as f64 * 0.9) as usize)
+        .copied()
+        .unwrap_or(0.0);
+    let mut m = Vec::new();
+    if tx < MIN_TAU_X {
+        m.push(format!(
+            "thrust (RMS tau_x {tx:.3} < {MIN_TAU_X}: the throttle stayed near trim; drive surge steps forward and astern)"
+        ));
+    }
+    if ty < MIN_TAU_Y {
+        m.push(format!(
+            "steering under thrust (RMS tau_y {ty:.3} < {MIN_TAU_Y}: drive zig-zags and turns)"
+        ));
+    }
+    if u90 < MIN_SPEED {
+        m.push(format!(
+            "speed (90 % of the time under {u90:.2} m/s; needs {MIN_SPEED} m/s)"
+        ));
+    }
+    if r < MIN_YAW_RATE {
+        m.push(format!(
+            "turning (RMS yaw rate {:.2} deg/s < {:.1} deg/s)",
+            r.to_degrees(),
+            MIN_YAW_RATE.to_degrees()
+        ));
+    }
+    m
+}
+
+/// Split the segments at `fraction` of their total duration from the end.
+fn split(segs: Vec<Series>, fraction: f64) -> (Vec<Series>, Vec<Series>) {
+    let total: f64 = segs.iter().map(Series::duration).sum();
+    let mut keep = total * (1.0 - fraction.clamp(0.0, 0.9));
+    let (mut fit, mut held) = (Vec::new(), Vec::new());
+    for s in segs {
+        let d = s.duration();
+        if keep >= d {
+            keep -= d;
+            fit.push(s);
+        } else if keep <= 0.0 {
+            held.push(s);
+        } else {
+            let k = (keep / s.dt) as usize;
+            fit.push(s.slice(0, k));
+            held.push(s.slice(k, s.len()));
+            keep = 0.0;
+        }
+    }
+    fit.retain(|s| s.len() > 1);
+    held.retain(|s| s.len() > 1);
+    (fit, held)
+}
+
+/// The held-out windows simulated with `est`.
+fn held_out(held: &[Series], est: &Estimate, cfg: &FitConfig) -> Option<HeldOut> {
+    let (mut dp, mut dh, mut dv, mut dr, mut n) = (0.0, 0.0, 0.0, 0.0, 0usize);
+    let mut duration = 0.0;
+    for s in held {
+        duration += s.duration();
+        let len = ((cfg.window_s / s.dt) as usize).max(2);
+        let mut from = 0;
+        while from + 1 < s.len() {
+            let to = (from + len).min(s.len());
+            let w = s.slice(from, to);
+            let sim = simulate_window(&w, &est.theta, cfg);
+            for (i, x) in sim.sim.iter().enumerate().skip(1) {
+                dp += (x[0] - w.east[i]).powi(2) + (x[1] - w.north[i]).powi(2);
+                dh += wrap_pi(x[2] - w.psi[i]).powi(2);
+                dv += (x[3] - w.nu[i][0]).powi(2) + (x[4] - w.nu[i][1]).powi(2);
+                dr += (x[5] - w.nu[i][2]).powi(2);
+                n += 1;
+            }
+            from = to;
+        }
+    }
+    (n > 0).then(|| {
+        let n = n as f64;
+        HeldOut {
+            duration_s: duration,
+            window_s: cfg.window_s,
+            rms_position_m: (dp / n).sqrt(),
+            rms_heading_deg: (dh / n).sqrt().to_degrees(),
+            rms_velocity_m_s: (dv / n).sqrt(),
+            rms_yaw_rate_deg_s: (dr / n).sqrt().to_degrees(),
+        }
+    })
+}
+
+fn reports(est: &Estimate, cfg: &FitConfig) -> Vec<ParamReport> {
+    let n = if cfg.fit_force { 10 } else { 8 };
+    Param::ALL[..n]
+        .iter()
+        .map(|&p| ParamReport::new(p, est.get(p), est.std(p)))
+        .collect()
+}
+
+/// The LQR and the predictor accept `v`: the controller builds and a step from 3 m off and
+/// 30 deg off gives a finite command.
+pub fn check_controller(v: &VesselParams) -> Result<(), IdentifyError> {
+    v.validate("vessel")
+        .map_err(|e| IdentifyError::Rejected(e.to_string()))?;
+    let base = crate::companion::CompanionConfig::shipped()
+        .map(|c| c.controller)
+        .unwrap_or_else(|_| ControllerConfig::paper());
+    let cfg = ControllerConfig { vessel: *v, ..base };
+    let mut dp = DpController::new(&cfg).map_err(|e| IdentifyError::Rejected(e.to_string()))?;
+    let x = relative_state(
+        &Pose::new(3.0, -2.0, 0.5),
+        &Vector3::zeros(),
+        &Pose::new(0.0, 0.0, 0.0),
+    );
+    let step = dp.step(&x);
+    if !step.tau.iter().all(|t| t.is_finite()) || step.fallback.is_some() {
+        return Err(IdentifyError::Rejected(format!(
+            "the controller's first step with this model is unusable ({:?})",
+            step.fallback
+        )));
+    }
+    Ok(())
+}
+
+pub fn run(log: &DriveLog, opts: &IdentifyOptions) -> Result<Identified, IdentifyError> {
+    if !(opts.rate_hz.is_finite() && (1.0..=100.0).contains(&opts.rate_hz)) {
+        return Err(IdentifyError::Rejected(format!(
+            "rate_hz {} is outside 1..100",
+            opts.rate_hz
+        )));
+    }
+    let segs = prepare::segments(log, opts.rate_hz, &opts.actuator, MIN_RUN_S);
+    if segs.is_empty() {
+        return Err(LogError::Missing(format!(
+            "stretch of {MIN_RUN_S} s or more with position, heading and thruster PWM"
+        ))
+        .into());
+    }
+    let missing = missing_excitation(&segs);
+    if !missing.is_empty() {
+        return Err(IdentifyError::NotExcited(format!(
+            "no {}",
+            missing.join("; no ")
+        )));
+    }
+    let total_s: f64 = segs.iter().map(Series::duration).sum();
+    let (fit, held) = split(segs, opts.holdout_fraction);
+    let cfg = FitConfig {
+        masses: opts.masses,
+        coriolis: opts.coriolis,
+        fit_force: opts.fit_force,
+        window_s: opts.window_s,
+        max_iterations: 30,
+    };
+    let ee = equation_error(&fit, &cfg)?;
+    let oe = output_error(&fit, &cfg, &ee)?;
+    let params = reports(&oe, &cfg);
+    let mut warnings: Vec<String> = params
+        .iter()
+        .filter(|p| !p.excited)
+        .map(|p| {
+            format!(
+                "{} = {:.4} +- {:.4} is not determined well by this drive",
+                p.name, p.value, p.std
+            )
+        })
+        .collect();
+    let vessel = oe.vessel(&cfg);
+    for (name, a) in [
+        ("a11", vessel.a11),
+        ("a22", vessel.a22),
+        ("a33", vessel.a33),
+    ] {
+        if a >= 0.0 {
+            warnings.push(format!(
+                "{name} = {a:.4} is not damping (should be negative)"
+            ));
+        }
+    }
+    check_controller(&vessel)?;
+    let report = FitReport {
+        params,
+        equation_error: reports(&ee, &cfg),
+        held_out: held_out(&held, &oe, &cfg),
+        warnings,
+        fit_s: fit.iter().map(Series::duration).sum(),
+        total_s,
+        iterations: oe.iterations,
+    };
+    Ok(Identified {
+        vessel,
+        force_en: oe.force(),
+        report,
+        actuator: opts.actuator,
+    })
+}

@@ -1,0 +1,246 @@
+//! From a [`DriveLog`] to the uniform series the fit works on (`holdfast_core::ident::Series`):
+//! resampled to a fixed rate, heading unwrapped, ground velocity rotated into the body
+//! (`frames::body_velocity_from_ned`), and the PWM turned into the `tau` acting on the hull
+//! through the actuator model with its thrust lag and azimuth slew, as the SITL's physics
+//! applies them (`holdfast_sitl::physics::Physics::step`). A gap in the log splits the series.
+
+use std::collections::BTreeMap;
+
+use holdfast_core::actuator::ActuatorParams;
+use holdfast_core::ident::Series;
+use holdfast_core::model::frames::{body_velocity_from_ned, psi_to_yaw_ned, wrap_pi};
+use holdfast_core::model::vessel::Tau;
+use nalgebra::Vector3;
+
+use super::log::{DriveLog, DriveSample};
+
+/// A gap longer than this (s) splits the log.
+const MAX_GAP_S: f64 = 1.0;
+/// Actuator sub-steps per sample.
+const SUBSTEPS: usize = 10;
+
+/// ArduPilot Rover's MANUAL chain forward, RC input to servo output
+/// (`RC_Channel::pwm_to_angle_dz_trim`, `AP_MotorsUGV::get_scaled_throttle`,
+/// `SRV_Channel::pwm_from_angle`), from a log's parameters (Rover's defaults for those it
+/// lacks): for logs with RC inputs but no servo outputs. The steering reversal astern cancels
+/// out in MANUAL with PILOT_STEER_TYPE 0 (see `companion::chain`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ManualForward {
+    rc1: [f64; 4],
+    rc3: [f64; 4],
+    servo1: [f64; 3],
+    servo3: [f64; 3],
+    thr_min: f64,
+    expo: f64,
+}
+
+impl ManualForward {
+    pub fn from_params(p: &BTreeMap<String, f64>) -> Self {
+        let g = |k: &str, d: f64| p.get(k).copied().filter(|v| v.is_finite()).unwrap_or(d);
+        let rc = |n: u8| {
+            [
+                g(&format!("RC{n}_MIN"), 1100.0),
+                g(&format!("RC{n}_TRIM"), 1500.0),
+                g(&format!("RC{n}_MAX"), 1900.0),
+                g(&format!("RC{n}_DZ"), 30.0),
+            ]
+        };
+        let servo = |n: u8| {
+            [
+                g(&format!("SERVO{n}_MIN"), 1100.0),
+                g(&format!("SERVO{n}_TRIM"), 1500.0),
+                g(&format!("SERVO{n}_MAX"), 1900.0),
+            ]
+        };
+        ManualForward {
+            rc1: rc(1),
+            rc3: rc(3),
+            servo1: servo(1),
+            servo3: servo(3),
+            thr_min: g("MOT_THR_MIN", 0.0).clamp(0.0, 20.0),
+            expo: g("MOT_THST_EXPO", 0.0).clamp(-1.0, 1.0),
+        }
+    }
+
+    /// `pwm_to_angle_dz_trim` as a fraction -1..1.
+    fn angle(pwm: f64, [min, trim, max, dz]: [f64; 4]) -> f64 {
+        let (high, low) = (trim + dz, trim - dz);
+        let r = pwm.clamp(min.min(max), max.max(min));
+        if r > high && max > high {
+            (r - high) / (max - high)
+        } else if r < low && low > min {
+            (r - low) / (low - min)
+        } else {
+            0.0
+        }
+    }
+
+    fn servo([min, trim, max]: [f64; 3], f: f64) -> f64 {
+        if f >= 0.0 {
+            trim + f * (max - trim)
+        } else {
+            trim + f * (trim - min)
+        }
+    }
+
+    /// The servo PWM `(steering, throttle)` for RC inputs `(rc1, rc3)` in MANUAL.
+    pub fn servo_for_rc(&self, rc1: f64, rc3: f64) -> (f64, f64) {
+        let st = Self::angle(rc1, self.rc1);
+        let mut th = Self::angle(rc3, self.rc3);
+        if th != 0.0 {
+            let m = self.thr_min * 0.01;
+            th = th.signum() * (m + th.abs() * (1.0 - m));
+            let e = self.expo;
+            if e != 0.0 {
+                let x = th.abs().min(1.0);
+                let root = ((1.0 - e) * (1.0 - e) + 4.0 * e * x).max(0.0).sqrt();
+                th = th.signum() * ((e - 1.0) + root) / (2.0 * e);
+            }
+        }
+        (Self::servo(self.servo1, st), Self::servo(self.servo3, th))
+    }
+}
+
+/// The actuator's state: thrust with its first-order lag and the slew-limited azimuth.
+struct Thruster<'a> {
+    a: &'a ActuatorParams,
+    thrust: f64,
+    azimuth: f64,
+}
+
+impl Thruster<'_> {
+    /// Advance `dt` with the PWM held; returns the mean `tau` over the step.
+    fn step(&mut self, (steering, throttle): (f64, f64), dt: f64) -> Tau {
+        let a = self.a;
+        let h = dt / SUBSTEPS as f64;
+        let cmd_t = a.throttle_pwm_to_thrust(throttle);
+        let cmd_d = a.steering_pwm_to_azimuth(steering);
+        let mut sum = Tau::zeros();
+        for _ in 0..SUBSTEPS {
+            if a.thrust_time_constant > 0.0 {
+                self.thrust += (cmd_t - self.thrust) * (1.0 - (-h / a.thrust_time_constant).exp());
+            } else {
+                self.thrust = cmd_t;
+            }
+            let max = a.azimuth_rate_deg_s.to_radians() * h;
+            self.azimuth += (cmd_d - self.azimuth).clamp(-max, max);
+            sum += a.thrust_azimuth_to_tau(self.thrust, self.azimuth);
+        }
+        sum / SUBSTEPS as f64
+    }
+}
+
+/// Linear interpolation between samples `a` and `b` at fraction `f`.
+fn lerp(a: f64, b: f64, f: f64) -> f64 {
+    a + (b - a) * f
+}
+
+/// The usable samples (finite, with PWM) cut at gaps into runs of at least `min_s` seconds.
+fn runs(samples: &[DriveSample], min_s: f64) -> Vec<Vec<DriveSample>> {
+    let ok = |s: &DriveSample| {
+        s.t.is_finite()
+            && s.east.is_finite()
+            && s.north.is_finite()
+            && s.psi.is_finite()
+            && s.pwm.is_some_and(|(a, b)| a.is_finite() && b.is_finite())
+            && s.vel_en.is_none_or(|(a, b)| a.is_finite() && b.is_finite())
+            && s.yaw_rate.is_none_or(f64::is_finite)
+    };
+    let mut out: Vec<Vec<DriveSample>> = Vec::new();
+    let mut cur: Vec<DriveSample> = Vec::new();
+    for s in samples.iter().filter(|s| ok(s)) {
+        if cur
+            .last()
+            .is_some_and(|p| !(s.t > p.t && s.t - p.t <= MAX_GAP_S))
+        {
+            out.push(std::mem::take(&mut cur));
+        }
+        cur.push(*s);
+    }
+    out.push(cur);
+    out.retain(|r| r.len() >= 2 && r[r.len() - 1].t - r[0].t >= min_s);
+    out
+}
+
+/// Resample one run to `rate_hz`.
+fn resample(run: &[DriveSample], rate_hz: f64, a: &ActuatorParams) -> Series {
+    let dt = 1.0 / rate_hz;
+    // Unwrapped heading.
+    let mut psi = Vec::with_capacity(run.len());
+    for (i, s) in run.iter().enumerate() {
+        psi.push(if i == 0 {
+            s.psi
+        } else {
+            psi[i - 1] + wrap_pi(s.psi - run[i - 1].psi)
+        });
+    }
+    let n = ((run[run.len() - 1].t - run[0].t) / dt).floor() as usize + 1;
+    let mut out = Series {
+        dt,
+        ..Series::default()
+    };
+    let mut thruster = Thruster {
+        a,
+        thrust: 0.0,
+        azimuth: 0.0,
+    };
+    let mut j = 0;
+    // Velocities a log lacks come from differences of positions and heading.
+    let vel = |k: usize| -> (f64, f64) {
+        run[k].vel_en.unwrap_or_else(|| {
+            let (p, q) = (k.saturating_sub(1), (k + 1).min(run.len() - 1));
+            let h = (run[q].t - run[p].t).max(1e-3);
+            (
+                (run[q].east - run[p].east) / h,
+                (run[q].north - run[p].north) / h,
+            )
+        })
+    };
+    let rate = |k: usize, psi: &[f64]| -> f64 {
+        run[k].yaw_rate.unwrap_or_else(|| {
+            let (p, q) = (k.saturating_sub(1), (k + 1).min(run.len() - 1));
+            (psi[q] - psi[p]) / (run[q].t - run[p].t).max(1e-3)
+        })
+    };
+    // Settle the thruster on the first command.
+    thruster.step(run[0].pwm.unwrap_or((a.pwm_trim, a.pwm_trim)), 5.0);
+    for i in 0..n {
+        let t = run[0].t + i as f64 * dt;
+        while j + 2 < run.len() && run[j + 1].t <= t {
+            j += 1;
+        }
+        let (s0, s1) = (&run[j], &run[(j + 1).min(run.len() - 1)]);
+        let f = if s1.t > s0.t {
+            ((t - s0.t) / (s1.t - s0.t)).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        let k1 = (j + 1).min(run.len() - 1);
+        let (ve0, vn0) = vel(j);
+        let (ve1, vn1) = vel(k1);
+        let (ve, vn) = (lerp(ve0, ve1, f), lerp(vn0, vn1, f));
+        let p = lerp(psi[j], psi[k1], f);
+        let r = lerp(rate(j, &psi), rate(k1, &psi), f);
+        let yaw = psi_to_yaw_ned(p);
+        // body_velocity_from_ned takes the NED yaw rate (clockwise).
+        let nu = body_velocity_from_ned(vn, ve, yaw, -r);
+        out.t.push(t);
+        out.east.push(lerp(s0.east, s1.east, f));
+        out.north.push(lerp(s0.north, s1.north, f));
+        out.psi.push(p);
+        out.nu.push(Vector3::new(nu[0], nu[1], nu[2]));
+        // The PWM held since the last sample at or before t.
+        let pwm = if f >= 1.0 { s1.pwm } else { s0.pwm };
+        out.tau
+            .push(thruster.step(pwm.unwrap_or((a.pwm_trim, a.pwm_trim)), dt));
+    }
+    out
+}
+
+/// The log as uniform series, one per stretch without gaps of at least `min_s` seconds.
+pub fn segments(log: &DriveLog, rate_hz: f64, a: &ActuatorParams, min_s: f64) -> Vec<Series> {
+    runs(&log.samples, min_s)
+        .iter()
+        .map(|r| resample(r, rate_hz, a))
+        .collect()
+}

@@ -167,7 +167,13 @@ pub fn run(log: &DriveLog, opts: &IdentifyOptions) -> Result<Identified, Identif
             opts.rate_hz
         )));
     }
-    let segs = prepare::segments(log, opts.rate_hz, &opts.actuator, MIN_RUN_S);
+    let segs = prepare::segments(
+        log,
+        opts.rate_hz,
+        &opts.actuator,
+        MIN_RUN_S,
+        opts.velocity_lag_s,
+    );
     if segs.is_empty() {
         return Err(LogError::Missing(format!(
             "stretch of {MIN_RUN_S} s or more with position, heading and thruster PWM"
@@ -192,7 +198,19 @@ pub fn run(log: &DriveLog, opts: &IdentifyOptions) -> Result<Identified, Identif
     };
     let ee = equation_error(&fit, &cfg)?;
     let oe = output_error(&fit, &cfg, &ee)?;
-    let params = reports(&oe, &cfg);
+    // The output error's short windows start from measured (noisy) states, which biases the
+    // sway parameters on some hulls; the held-out part decides which estimate is kept.
+    let score = |h: &Option<HeldOut>| {
+        h.map(|h| h.rms_velocity_m_s + h.rms_yaw_rate_deg_s.to_radians() * 3.0)
+            .unwrap_or(f64::INFINITY)
+    };
+    let (ho_ee, ho_oe) = (held_out(&held, &ee, &cfg), held_out(&held, &oe, &cfg));
+    let (best, ho, chosen) = if held.is_empty() || score(&ho_oe) <= score(&ho_ee) {
+        (&oe, ho_oe, "output error")
+    } else {
+        (&ee, ho_ee, "equation error")
+    };
+    let params = reports(best, &cfg);
     let mut warnings: Vec<String> = params
         .iter()
         .filter(|p| !p.excited)
@@ -203,7 +221,7 @@ pub fn run(log: &DriveLog, opts: &IdentifyOptions) -> Result<Identified, Identif
             )
         })
         .collect();
-    let vessel = oe.vessel(&cfg);
+    let vessel = best.vessel(&cfg);
     for (name, a) in [
         ("a11", vessel.a11),
         ("a22", vessel.a22),
@@ -219,7 +237,9 @@ pub fn run(log: &DriveLog, opts: &IdentifyOptions) -> Result<Identified, Identif
     let report = FitReport {
         params,
         equation_error: reports(&ee, &cfg),
-        held_out: held_out(&held, &oe, &cfg),
+        output_error: reports(&oe, &cfg),
+        chosen,
+        held_out: ho,
         warnings,
         fit_s: fit.iter().map(Series::duration).sum(),
         total_s,
@@ -227,7 +247,7 @@ pub fn run(log: &DriveLog, opts: &IdentifyOptions) -> Result<Identified, Identif
     };
     Ok(Identified {
         vessel,
-        force_en: oe.force(),
+        force_en: best.force(),
         report,
         actuator: opts.actuator,
     })

@@ -76,6 +76,9 @@ pub struct IdentifyOptions {
     pub fit_force: bool,
     /// Include the Coriolis terms of eq (7).
     pub coriolis: bool,
+    /// How late the log's ground velocity is (s): a GPS velocity held for its fix period
+    /// (5 Hz) and sampled at 10 Hz is on average 0.05 s old.
+    pub velocity_lag_s: f64,
 }
 
 impl Default for IdentifyOptions {
@@ -90,10 +93,11 @@ impl Default for IdentifyOptions {
             actuator,
             masses: (v.m11, v.m22, v.m33),
             holdout_fraction: 0.2,
-            window_s: 20.0,
+            window_s: 5.0,
             rate_hz: 10.0,
             fit_force: true,
             coriolis: v.coriolis,
+            velocity_lag_s: 0.05,
         }
     }
 }

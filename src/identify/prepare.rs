@@ -163,7 +163,7 @@ fn runs(samples: &[DriveSample], min_s: f64) -> Vec<Vec<DriveSample>> {
 }
 
 /// Resample one run to `rate_hz`.
-fn resample(run: &[DriveSample], rate_hz: f64, a: &ActuatorParams) -> Series {
+fn resample(run: &[DriveSample], rate_hz: f64, a: &ActuatorParams, velocity_lag_s: f64) -> Series {
     let dt = 1.0 / rate_hz;
     // Unwrapped heading.
     let mut psi = Vec::with_capacity(run.len());
@@ -184,7 +184,7 @@ fn resample(run: &[DriveSample], rate_hz: f64, a: &ActuatorParams) -> Series {
         thrust: 0.0,
         azimuth: 0.0,
     };
-    let mut j = 0;
+    let (mut j, mut jv) = (0, 0);
     // Velocities a log lacks come from differences of positions and heading.
     let vel = |k: usize| -> (f64, f64) {
         run[k].vel_en.unwrap_or_else(|| {
@@ -216,9 +216,20 @@ fn resample(run: &[DriveSample], rate_hz: f64, a: &ActuatorParams) -> Series {
             0.0
         };
         let k1 = (j + 1).min(run.len() - 1);
-        let (ve0, vn0) = vel(j);
-        let (ve1, vn1) = vel(k1);
-        let (ve, vn) = (lerp(ve0, ve1, f), lerp(vn0, vn1, f));
+        // The ground velocity of instant t arrives `velocity_lag_s` later.
+        let tv = t + velocity_lag_s;
+        while jv + 2 < run.len() && run[jv + 1].t <= tv {
+            jv += 1;
+        }
+        let kv = (jv + 1).min(run.len() - 1);
+        let fv = if run[kv].t > run[jv].t {
+            ((tv - run[jv].t) / (run[kv].t - run[jv].t)).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        let (ve0, vn0) = vel(jv);
+        let (ve1, vn1) = vel(kv);
+        let (ve, vn) = (lerp(ve0, ve1, fv), lerp(vn0, vn1, fv));
         let p = lerp(psi[j], psi[k1], f);
         let r = lerp(rate(j, &psi), rate(k1, &psi), f);
         let yaw = psi_to_yaw_ned(p);
@@ -237,10 +248,19 @@ fn resample(run: &[DriveSample], rate_hz: f64, a: &ActuatorParams) -> Series {
     out
 }
 
-/// The log as uniform series, one per stretch without gaps of at least `min_s` seconds.
-pub fn segments(log: &DriveLog, rate_hz: f64, a: &ActuatorParams, min_s: f64) -> Vec<Series> {
+/// The log as uniform series, one per stretch without gaps of at least `min_s` seconds. The
+/// ground velocity is taken `velocity_lag_s` after each instant: a GPS reports the velocity
+/// of its fix, held until the next (on average half a fix period late), and rotating it with
+/// the current heading in a turn would show a side slip that is not there.
+pub fn segments(
+    log: &DriveLog,
+    rate_hz: f64,
+    a: &ActuatorParams,
+    min_s: f64,
+    velocity_lag_s: f64,
+) -> Vec<Series> {
     runs(&log.samples, min_s)
         .iter()
-        .map(|r| resample(r, rate_hz, a))
+        .map(|r| resample(r, rate_hz, a, velocity_lag_s))
         .collect()
 }

@@ -51,10 +51,15 @@ pub struct HeldOut {
 /// Everything about one fit.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FitReport {
-    /// The output-error estimate (a11 ... b3, force_east, force_north).
+    /// The estimate kept (a11 ... b3, force_east, force_north): of the two below, the one
+    /// that predicts the held-out part better.
     pub params: Vec<ParamReport>,
-    /// The equation-error estimate it started from.
+    /// The equation-error estimate (least squares).
     pub equation_error: Vec<ParamReport>,
+    /// The output-error estimate refined from it (Levenberg-Marquardt).
+    pub output_error: Vec<ParamReport>,
+    /// Which one is kept: "equation error" or "output error".
+    pub chosen: &'static str,
     /// `None` when nothing was held out.
     pub held_out: Option<HeldOut>,
     pub warnings: Vec<String>,
@@ -74,17 +79,23 @@ impl FitReport {
         let mut s = String::new();
         let _ = writeln!(
             s,
-            "{:<12} {:>10} {:>10} {:>12}  excited",
-            "parameter", "value", "std", "eq. error"
+            "{:<12} {:>10} {:>10} {:>12} {:>12}  excited   (kept: {})",
+            "parameter", "value", "std", "eq. error", "out. error", self.chosen
         );
-        for (p, e) in self.params.iter().zip(&self.equation_error) {
+        for ((p, e), o) in self
+            .params
+            .iter()
+            .zip(&self.equation_error)
+            .zip(&self.output_error)
+        {
             let _ = writeln!(
                 s,
-                "{:<12} {:>10.4} {:>10.4} {:>12.4}  {}",
+                "{:<12} {:>10.4} {:>10.4} {:>12.4} {:>12.4}  {}",
                 p.name,
                 p.value,
                 p.std,
                 e.value,
+                o.value,
                 if p.excited { "yes" } else { "NO" }
             );
         }
@@ -120,8 +131,8 @@ pub fn vessel_toml(id: &Identified) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "# holdfast identify: {:.0} s of log, {:.0} s fitted, {} LM iterations",
-        r.total_s, r.fit_s, r.iterations
+        "# holdfast identify: {:.0} s of log, {:.0} s fitted; {} kept ({} LM iterations)",
+        r.total_s, r.fit_s, r.chosen, r.iterations
     );
     if let Some(h) = &r.held_out {
         let _ = writeln!(

@@ -12,7 +12,7 @@
 
 use std::collections::BTreeMap;
 
-use holdfast_core::model::frames::{yaw_ned_to_psi, GeoPoint, LocalFrame};
+use holdfast_core::model::frames::{wrap_pi, yaw_ned_to_psi, GeoPoint, LocalFrame};
 use holdfast_mav::dialect::{MavAutopilot, MavMessage, MavType};
 use mavlink::{MavHeader, MavlinkVersion, Message};
 
@@ -168,9 +168,59 @@ pub fn read(bytes: &[u8]) -> Result<DriveLog, LogError> {
     let (st_ch, th_ch) = (servo_ch(26.0, 1), servo_ch(70.0, 3));
     let chain = ManualForward::from_params(&params);
 
+    // Servo outputs by their own time (us since boot), so that each position sample gets the
+    // output in force at its instant even when the frame came after it.
+    let mut servos: Vec<(f64, (f64, f64))> = Vec::new();
+    for (_, h, m) in &recs {
+        if let (true, MavMessage::SERVO_OUTPUT_RAW(s)) =
+            (h.system_id == ap && h.component_id == 1, m)
+        {
+            let raw = [
+                s.servo1_raw,
+                s.servo2_raw,
+                s.servo3_raw,
+                s.servo4_raw,
+                s.servo5_raw,
+                s.servo6_raw,
+                s.servo7_raw,
+                s.servo8_raw,
+            ];
+            let get = |ch: usize| raw.get(ch - 1).copied().unwrap_or(0) as f64;
+            let t = s.time_usec as f64 * 1e-6;
+            if servos.last().is_none_or(|(p, _)| t > *p) {
+                servos.push((t, (get(st_ch), get(th_ch))));
+            }
+        }
+    }
+    let servo_at = |t: f64| -> Option<(f64, f64)> {
+        let k = servos.partition_point(|(ts, _)| *ts <= t + 1e-6);
+        let (ts, pwm) = *servos.get(k.checked_sub(1)?)?;
+        (t - ts < 1.0 && pwm.0 > 0.0 && pwm.1 > 0.0).then_some(pwm)
+    };
+    // Attitude by its own time (ms since boot): heading and yaw rate interpolated to each
+    // position sample's instant.
+    let mut atts: Vec<(f64, f64, f64)> = Vec::new();
+    for (_, h, m) in &recs {
+        if let (true, MavMessage::ATTITUDE(a)) = (h.system_id == ap && h.component_id == 1, m) {
+            let t = a.time_boot_ms as f64 * 1e-3;
+            let (psi, r) = (yaw_ned_to_psi(a.yaw as f64), -(a.yawspeed as f64));
+            if psi.is_finite() && r.is_finite() && atts.last().is_none_or(|(p, _, _)| t > *p) {
+                atts.push((t, psi, r));
+            }
+        }
+    }
+    let att_at = |t: f64| -> Option<(f64, f64)> {
+        let k = atts.partition_point(|(ta, _, _)| *ta <= t);
+        let a = atts.get(k.checked_sub(1)?)?;
+        match atts.get(k) {
+            Some(b) if b.0 - a.0 < 0.5 => {
+                let f = (t - a.0) / (b.0 - a.0);
+                Some((a.1 + f * wrap_pi(b.1 - a.1), a.2 + f * (b.2 - a.2)))
+            }
+            _ => (t - a.0 < 0.2).then_some((a.1, a.2)),
+        }
+    };
     let mut frame: Option<LocalFrame> = None;
-    let mut att: Option<(f64, f64, f64)> = None; // (t, psi, r)
-    let mut servo: Option<(f64, f64)> = None;
     let mut rc: Option<(f64, f64)> = None;
     let mut mode: Option<u32> = None;
     let mut t0: Option<f64> = None;
@@ -181,27 +231,6 @@ pub fn read(bytes: &[u8]) -> Result<DriveLog, LogError> {
         }
         match m {
             MavMessage::HEARTBEAT(hb) => mode = Some(hb.custom_mode),
-            MavMessage::ATTITUDE(a) => {
-                att = Some((
-                    a.time_boot_ms as f64 * 1e-3,
-                    yaw_ned_to_psi(a.yaw as f64),
-                    -(a.yawspeed as f64),
-                ))
-            }
-            MavMessage::SERVO_OUTPUT_RAW(s) => {
-                let raw = [
-                    s.servo1_raw,
-                    s.servo2_raw,
-                    s.servo3_raw,
-                    s.servo4_raw,
-                    s.servo5_raw,
-                    s.servo6_raw,
-                    s.servo7_raw,
-                    s.servo8_raw,
-                ];
-                let get = |ch: usize| raw.get(ch - 1).copied().unwrap_or(0) as f64;
-                servo = Some((get(st_ch), get(th_ch)));
-            }
             MavMessage::RC_CHANNELS(r) => {
                 rc = Some((r.chan1_raw as f64, r.chan3_raw as f64));
             }
@@ -217,13 +246,13 @@ pub fn read(bytes: &[u8]) -> Result<DriveLog, LogError> {
                 let ned = f.to_ned(&geo);
                 let t = g.time_boot_ms as f64 * 1e-3;
                 let t0 = *t0.get_or_insert(t);
-                let fresh = att.filter(|(ta, _, _)| (t - ta).abs() < 0.5);
+                let fresh = att_at(t);
                 let psi = match fresh {
-                    Some((_, psi, _)) => psi,
+                    Some((psi, _)) => psi,
                     None if g.hdg != u16::MAX => yaw_ned_to_psi((g.hdg as f64 * 0.01).to_radians()),
                     None => continue,
                 };
-                let pwm = servo.filter(|(s, t)| *s > 0.0 && *t > 0.0).or_else(|| {
+                let pwm = servo_at(t).or_else(|| {
                     rc.filter(|_| mode == Some(MANUAL))
                         .map(|(s, t)| chain.servo_for_rc(s, t))
                 });
@@ -232,7 +261,7 @@ pub fn read(bytes: &[u8]) -> Result<DriveLog, LogError> {
                     east: ned[1],
                     north: ned[0],
                     psi,
-                    yaw_rate: fresh.map(|(_, _, r)| r),
+                    yaw_rate: fresh.map(|(_, r)| r),
                     vel_en: Some((g.vy as f64 * 0.01, g.vx as f64 * 0.01)),
                     pwm,
                 };

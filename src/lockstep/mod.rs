@@ -3,6 +3,7 @@
 //! run to a truth log ([`scenario`]) and the statistics judged on it ([`metrics`]).
 //! Deterministic for a seed: the same scenario gives the same truth, bit for bit.
 
+pub mod drive;
 pub mod harness;
 pub mod metrics;
 pub mod scenario;

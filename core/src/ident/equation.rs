@@ -1,16 +1,17 @@
 //! Least squares on the equation error of eq (7): each row of `nu_dot = a(nu) nu + b tau +
-//! F_body / m` is linear in the parameters once the accelerations are known. Velocities,
-//! products and inputs all go through the same Savitzky-Golay filter as the differentiation,
-//! so the filtered equation still holds (it is linear but for the Coriolis products, which are
-//! filtered as products).
+//! F_body / m` is linear in the parameters once the accelerations are known. Over each
+//! sample step the mean acceleration is the forward difference of the velocities, the command
+//! is the one held over the step and the other terms are taken at the step's midpoint; then
+//! everything goes through the same Hann smoothing, so the smoothed equation holds as the raw
+//! one does (the filter is linear and commutes with the difference).
 
 use nalgebra::SVector;
 
-use super::series::savitzky_golay;
+use super::series::hann_smooth;
 use super::{active, solve_normal, Estimate, FitConfig, FitError, Series, Theta, N_PARAMS};
 
 /// Half-width of the smoothing window (s).
-const SMOOTH_HALF_S: f64 = 0.75;
+const SMOOTH_HALF_S: f64 = 1.0;
 
 /// One regression row: regressors, left-hand side, which equation (0 u, 1 v, 2 r).
 type Row = (SVector<f64, N_PARAMS>, f64, usize);
@@ -18,48 +19,64 @@ type Row = (SVector<f64, N_PARAMS>, f64, usize);
 fn rows(s: &Series, cfg: &FitConfig) -> Vec<Row> {
     let n = s.len();
     let m = ((SMOOTH_HALF_S / s.dt).round() as usize).max(1);
-    if n < 2 * m + 2 {
+    if n < 2 * m + 3 {
         return Vec::new();
     }
     let (m11, m22, m33) = cfg.masses;
     let c = if cfg.coriolis { 1.0 } else { 0.0 };
-    let col = |f: &dyn Fn(usize) -> f64| (0..n).map(f).collect::<Vec<f64>>();
-    let u = col(&|i| s.nu[i][0]);
-    let v = col(&|i| s.nu[i][1]);
-    let r = col(&|i| s.nu[i][2]);
-    // The command around sample i: the steps before and after it.
-    let tau_at = |i: usize, k: usize| 0.5 * (s.tau[i.saturating_sub(1)][k] + s.tau[i][k]);
-    let sm = |x: Vec<f64>| savitzky_golay(&x, m);
-    let (us, ud) = sm(u.clone());
-    let (vs, vd) = sm(v.clone());
-    let (rs, rd) = sm(r.clone());
-    let (vr, _) = sm(col(&|i| v[i] * r[i]));
-    let (ur, _) = sm(col(&|i| u[i] * r[i]));
-    let (uv, _) = sm(col(&|i| u[i] * v[i]));
-    let (tx, _) = sm(col(&|i| tau_at(i, 0)));
-    let (ty, _) = sm(col(&|i| tau_at(i, 1)));
-    let (cp, _) = sm(col(&|i| s.psi[i].cos()));
-    let (sp, _) = sm(col(&|i| s.psi[i].sin()));
-    let mut out = Vec::with_capacity(3 * n);
-    for i in m..n - m {
+    // Per step i -> i + 1 (n - 1 of them).
+    let steps = n - 1;
+    let mid = |f: &dyn Fn(usize) -> f64| -> Vec<f64> {
+        hann_smooth(
+            &(0..steps)
+                .map(|i| 0.5 * (f(i) + f(i + 1)))
+                .collect::<Vec<_>>(),
+            m,
+        )
+    };
+    let held = |f: &dyn Fn(usize) -> f64| -> Vec<f64> {
+        hann_smooth(&(0..steps).map(f).collect::<Vec<_>>(), m)
+    };
+    let diff = |j: usize| -> Vec<f64> {
+        hann_smooth(
+            &(0..steps)
+                .map(|i| (s.nu[i + 1][j] - s.nu[i][j]) / s.dt)
+                .collect::<Vec<_>>(),
+            m,
+        )
+    };
+    let nu = |i: usize, j: usize| s.nu[i][j];
+    let (ud, vd, rd) = (diff(0), diff(1), diff(2));
+    let us = mid(&|i| nu(i, 0));
+    let vs = mid(&|i| nu(i, 1));
+    let rs = mid(&|i| nu(i, 2));
+    let vr = mid(&|i| nu(i, 1) * nu(i, 2));
+    let ur = mid(&|i| nu(i, 0) * nu(i, 2));
+    let uv = mid(&|i| nu(i, 0) * nu(i, 1));
+    let tx = held(&|i| s.tau[i][0]);
+    let ty = held(&|i| s.tau[i][1]);
+    let cp = mid(&|i| s.psi[i].cos());
+    let sp = mid(&|i| s.psi[i].sin());
+    let mut out = Vec::with_capacity(3 * steps);
+    for i in m..steps - m {
         let mut pu = SVector::<f64, N_PARAMS>::zeros();
         pu[0] = us[i];
         pu[5] = tx[i];
         pu[8] = cp[i] / m11;
         pu[9] = sp[i] / m11;
-        out.push((pu, ud[i] / s.dt - c * m22 / m11 * vr[i], 0));
+        out.push((pu, ud[i] - c * m22 / m11 * vr[i], 0));
         let mut pv = SVector::<f64, N_PARAMS>::zeros();
         pv[1] = vs[i];
         pv[2] = rs[i];
         pv[6] = ty[i];
         pv[8] = -sp[i] / m22;
         pv[9] = cp[i] / m22;
-        out.push((pv, vd[i] / s.dt + c * m11 / m22 * ur[i], 1));
+        out.push((pv, vd[i] + c * m11 / m22 * ur[i], 1));
         let mut pr = SVector::<f64, N_PARAMS>::zeros();
         pr[3] = vs[i];
         pr[4] = rs[i];
         pr[7] = ty[i];
-        out.push((pr, rd[i] / s.dt - c * (m11 - m22) / m33 * uv[i], 2));
+        out.push((pr, rd[i] - c * (m11 - m22) / m33 * uv[i], 2));
     }
     out
 }

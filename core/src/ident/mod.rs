@@ -11,7 +11,7 @@ mod series;
 
 pub use equation::equation_error;
 pub use output::{output_error, simulate_window, WindowSim};
-pub use series::{savitzky_golay, Series, SeriesError};
+pub use series::{hann_smooth, savitzky_golay, Series, SeriesError};
 
 use nalgebra::{SMatrix, SVector};
 
@@ -96,7 +96,7 @@ impl Default for FitConfig {
             masses: (p.m11, p.m22, p.m33),
             coriolis: true,
             fit_force: true,
-            window_s: 20.0,
+            window_s: 5.0,
             max_iterations: 30,
         }
     }
@@ -210,3 +210,6 @@ pub enum FitError {
     #[error("the fit diverged: {0}")]
     Diverged(String),
 }
+
+#[cfg(test)]
+mod tests;

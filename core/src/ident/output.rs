@@ -183,9 +183,10 @@ pub fn output_error(
     let mut jac: Vec<Vec<f64>> = vec![Vec::new(); act.len()];
     let mut rp = Vec::new();
     let mut iterations = 0;
-    let mut jtj = Covariance::zeros();
-    for it in 0..cfg.max_iterations {
-        iterations = it + 1;
+    let mut jtj;
+    // The Jacobian at the current parameters, then a damped step; it ends with the
+    // Jacobian at the final parameters (for the covariance).
+    loop {
         // Forward-difference Jacobian of the residuals.
         for (col, &p) in act.iter().enumerate() {
             let h = 1e-6 * theta[p].abs().max(if p >= 8 { 1.0 } else { 1e-2 });
@@ -204,6 +205,10 @@ pub fn output_error(
                 jtj[(pb, pa)] = v;
             }
         }
+        if iterations >= cfg.max_iterations {
+            break;
+        }
+        iterations += 1;
         let mut improved = false;
         for _ in 0..10 {
             let mut damped = jtj;

@@ -128,6 +128,31 @@ pub fn savitzky_golay(x: &[f64], m: usize) -> (Vec<f64>, Vec<f64>) {
     (s, d)
 }
 
+/// Smoothing by a normalised Hann window of half-width `m` samples (`2m + 1` taps). Near
+/// the ends the window is cut to what is there and renormalised.
+pub fn hann_smooth(x: &[f64], m: usize) -> Vec<f64> {
+    let n = x.len();
+    let w: Vec<f64> = (0..=2 * m)
+        .map(|k| {
+            let phase = std::f64::consts::PI * (k as f64 + 1.0) / (2 * m + 2) as f64;
+            phase.sin().powi(2)
+        })
+        .collect();
+    (0..n)
+        .map(|i| {
+            let (mut acc, mut sum) = (0.0, 0.0);
+            for (k, wk) in w.iter().enumerate() {
+                let j = i as isize + k as isize - m as isize;
+                if j >= 0 && (j as usize) < n {
+                    acc += wk * x[j as usize];
+                    sum += wk;
+                }
+            }
+            acc / sum
+        })
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -81,18 +81,26 @@ fn rows(s: &Series, cfg: &FitConfig) -> Vec<Row> {
     out
 }
 
-/// Lag-one autocorrelation of a residual sequence (0 for too short or constant ones).
-pub(crate) fn lag1(e: &[f64]) -> f64 {
-    if e.len() < 3 {
-        return 0.0;
+/// Variance inflation for correlated residuals: `1 + 2 sum_{k=1..max_lag} rho_k` (the
+/// autocorrelations, Bartlett-truncated), at least 1. The smoothing (equation error) and the
+/// windows (output error) make neighbouring residuals far from independent; the covariance
+/// `s^2 (J^T J)^-1` alone would be too small by this factor.
+pub(crate) fn inflation(e: &[f64], max_lag: usize) -> f64 {
+    let n = e.len();
+    if n < 3 {
+        return 1.0;
     }
-    let mean = e.iter().sum::<f64>() / e.len() as f64;
+    let mean = e.iter().sum::<f64>() / n as f64;
     let var: f64 = e.iter().map(|x| (x - mean).powi(2)).sum();
     if var <= 0.0 {
-        return 0.0;
+        return 1.0;
     }
-    let cov: f64 = e.windows(2).map(|w| (w[0] - mean) * (w[1] - mean)).sum();
-    (cov / var).clamp(0.0, 0.99)
+    let mut f = 1.0;
+    for k in 1..max_lag.min(n - 1) {
+        let c: f64 = (0..n - k).map(|i| (e[i] - mean) * (e[i + k] - mean)).sum();
+        f += 2.0 * (1.0 - k as f64 / max_lag as f64) * c / var;
+    }
+    f.max(1.0)
 }
 
 /// Least squares of eq (7) rows 1-3 on accelerations from smoothed differentiation over
@@ -110,6 +118,7 @@ pub fn equation_error(segments: &[Series], cfg: &FitConfig) -> Result<Estimate, 
             need: 4 * act.len(),
         }));
     }
+    let m = ((SMOOTH_HALF_S / segments.first().map_or(0.1, |s| s.dt)).round() as usize).max(1);
     let mut w = [1.0; 3];
     let mut est = None;
     for _pass in 0..2 {
@@ -131,8 +140,7 @@ pub fn equation_error(segments: &[Series], cfg: &FitConfig) -> Result<Estimate, 
             .map(|k| res[k].iter().map(|x| x * x).sum::<f64>() * w[k])
             .sum();
         let dof = (all.len() - act.len()).max(1) as f64;
-        let rho = (0..3).map(|k| lag1(&res[k])).sum::<f64>() / 3.0;
-        let inflate = (1.0 + rho) / (1.0 - rho);
+        let inflate = (0..3).map(|k| inflation(&res[k], 4 * m)).sum::<f64>() / 3.0;
         est = Some(Estimate {
             theta: Theta::from(theta),
             covariance: inv * (chi2 / dof * inflate),

@@ -107,7 +107,7 @@ impl Default for FitConfig {
 pub struct Estimate {
     pub theta: Theta,
     /// Covariance from the Jacobian and the residual variance, inflated for the residuals'
-    /// correlation (lag-one autocorrelation `rho`: by `(1 + rho) / (1 - rho)`).
+    /// correlation (`1 + 2 sum rho_k` over the smoothing or window length).
     pub covariance: Covariance,
     /// RMS of the residuals per equation `(u, v, r)`: accelerations (m/s^2, rad/s^2) for the
     /// equation error, velocities (m/s, rad/s) for the output error.

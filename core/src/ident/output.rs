@@ -4,7 +4,7 @@
 
 use nalgebra::{Vector2, Vector3};
 
-use super::equation::lag1;
+use super::equation::inflation;
 use super::series::savitzky_golay;
 use super::{
     active, solve_normal, vessel_of, Covariance, Estimate, FitConfig, FitError, Series, Theta,
@@ -241,11 +241,18 @@ pub fn output_error(
     // for the residuals' correlation along each window.
     let (_, inv) = solve_normal(&jtj, &Theta::zeros(), &act)?;
     let dof = (r.len() - act.len()).max(1) as f64;
-    let rho = (0..3)
-        .map(|j| lag1(&r.iter().skip(j).step_by(3).copied().collect::<Vec<_>>()))
+    let lags = segments
+        .first()
+        .map_or(50, |s| ((cfg.window_s / s.dt) as usize).max(2));
+    let inflate = (0..3)
+        .map(|j| {
+            inflation(
+                &r.iter().skip(j).step_by(3).copied().collect::<Vec<_>>(),
+                lags,
+            )
+        })
         .sum::<f64>()
         / 3.0;
-    let inflate = (1.0 + rho) / (1.0 - rho);
     let unweighted = |j: usize| rms(&r, j) / w[j];
     Ok(Estimate {
         theta,

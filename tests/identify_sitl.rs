@@ -147,3 +147,60 @@ fn a_drive_at_rest_is_refused_by_name() {
         other => panic!("{other:?}"),
     }
 }
+
+/// `holdfast identify --log drive.tlog --out vessel.toml --plots DIR`: the [vessel] written is
+/// what `holdfast run` loads (the shipped config with its [vessel] replaced), the plots exist.
+#[test]
+fn the_cli_writes_a_vessel_holdfast_run_loads() {
+    use holdfast::companion::config::SHIPPED_TOML;
+    use holdfast::companion::CompanionConfig;
+    use holdfast::identify::cli::{run, IdentifyArgs};
+    let dir = std::env::temp_dir().join(format!("holdfast-identify-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let rec = record(&sitl(hull(1), 21), &manoeuvre(300.0, 5), 300.0, 10.0).unwrap();
+    let log = dir.join("drive.tlog");
+    std::fs::write(&log, &rec.tlog).unwrap();
+    let out = dir.join("vessel.toml");
+    run(IdentifyArgs {
+        log: log.clone(),
+        out: Some(out.clone()),
+        plots: Some(dir.join("plots")),
+        config: None,
+        masses: None,
+        holdout: 0.2,
+    })
+    .unwrap();
+    let vessel = std::fs::read_to_string(&out).unwrap();
+    let start = SHIPPED_TOML.find("[vessel]").unwrap();
+    let end = SHIPPED_TOML.find("\n[lqr]").unwrap();
+    let text = format!(
+        "{}{}{}",
+        &SHIPPED_TOML[..start],
+        vessel,
+        &SHIPPED_TOML[end..]
+    );
+    let cfg = CompanionConfig::from_toml(&text).unwrap();
+    let v = cfg.controller.vessel;
+    let want = identify(&parse_log(&rec.tlog).unwrap(), &IdentifyOptions::default())
+        .unwrap()
+        .vessel;
+    for (a, b) in [
+        (v.a11, want.a11),
+        (v.a33, want.a33),
+        (v.b2, want.b2),
+        (v.b3, want.b3),
+    ] {
+        assert!((a - b).abs() < 1e-5, "{a} vs {b}");
+    }
+    assert_ne!(v, VesselParams::paper());
+    for f in [
+        "velocity.png",
+        "yaw_rate.png",
+        "position.png",
+        "heading.png",
+    ] {
+        let len = std::fs::metadata(dir.join("plots").join(f)).unwrap().len();
+        assert!(len > 10_000, "{f}: {len} bytes");
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}

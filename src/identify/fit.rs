@@ -20,6 +20,9 @@ const MIN_TAU_X: f64 = 0.05;
 const MIN_TAU_Y: f64 = 0.02;
 const MIN_SPEED: f64 = 0.1;
 const MIN_YAW_RATE: f64 = 0.02;
+/// The output error is kept when its held-out error is below this fraction of the equation
+/// error's.
+const OE_MARGIN: f64 = 0.9;
 
 fn rms(x: impl Iterator<Item = f64>) -> f64 {
     let (mut s, mut n) = (0.0, 0usize);
@@ -199,13 +202,15 @@ pub fn run(log: &DriveLog, opts: &IdentifyOptions) -> Result<Identified, Identif
     let ee = equation_error(&fit, &cfg)?;
     let oe = output_error(&fit, &cfg, &ee)?;
     // The output error's short windows start from measured (noisy) states, which biases the
-    // sway parameters on some hulls; the held-out part decides which estimate is kept.
+    // sway parameters on some hulls (tests/identify_sitl.rs); it is kept only when it predicts
+    // the held-out part clearly better (it minimises that very kind of error, so a small win
+    // is no evidence).
     let score = |h: &Option<HeldOut>| {
         h.map(|h| h.rms_velocity_m_s + h.rms_yaw_rate_deg_s.to_radians() * 3.0)
             .unwrap_or(f64::INFINITY)
     };
     let (ho_ee, ho_oe) = (held_out(&held, &ee, &cfg), held_out(&held, &oe, &cfg));
-    let (best, ho, chosen) = if held.is_empty() || score(&ho_oe) <= score(&ho_ee) {
+    let (best, ho, chosen) = if score(&ho_oe) < OE_MARGIN * score(&ho_ee) {
         (&oe, ho_oe, "output error")
     } else {
         (&ee, ho_ee, "equation error")
@@ -251,4 +256,54 @@ pub fn run(log: &DriveLog, opts: &IdentifyOptions) -> Result<Identified, Identif
         report,
         actuator: opts.actuator,
     })
+}
+
+/// The held-out part of `log` window by window: the measured series and the model `id`
+/// simulated over it (for the plots).
+pub fn held_out_windows(
+    log: &DriveLog,
+    opts: &IdentifyOptions,
+    id: &Identified,
+) -> Vec<(Series, holdfast_core::ident::WindowSim)> {
+    let segs = prepare::segments(
+        log,
+        opts.rate_hz,
+        &opts.actuator,
+        MIN_RUN_S,
+        opts.velocity_lag_s,
+    );
+    let (_, held) = split(segs, opts.holdout_fraction);
+    let v = &id.vessel;
+    let theta = holdfast_core::ident::Theta::from([
+        v.a11,
+        v.a22,
+        v.a23,
+        v.a32,
+        v.a33,
+        v.b1,
+        v.b2,
+        v.b3,
+        id.force_en.0,
+        id.force_en.1,
+    ]);
+    let cfg = FitConfig {
+        masses: opts.masses,
+        coriolis: opts.coriolis,
+        fit_force: opts.fit_force,
+        window_s: opts.window_s,
+        max_iterations: 0,
+    };
+    let mut out = Vec::new();
+    for s in &held {
+        let len = ((cfg.window_s / s.dt) as usize).max(2);
+        let mut from = 0;
+        while from + 1 < s.len() {
+            let to = (from + len).min(s.len());
+            let w = s.slice(from, to);
+            let sim = simulate_window(&w, &theta, &cfg);
+            out.push((w, sim));
+            from = to;
+        }
+    }
+    out
 }

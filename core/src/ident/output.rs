@@ -126,7 +126,11 @@ fn windows(segments: &[Series], window_s: f64) -> Vec<(usize, usize, usize, [f64
     w
 }
 
-/// The weighted residuals of every window.
+/// The weighted residuals of every window. Each window's start velocities are fitted too
+/// (one Gauss-Newton step on `[u0, v0, r0]`, which the residuals are nearly linear in over a
+/// short window): the measured start is noisy, and an error in it decays with the damping
+/// being fitted, which would bias the damping (variable projection: the outer Jacobian sees
+/// the start states already optimised).
 fn residuals(
     segments: &[Series],
     wins: &[(usize, usize, usize, [f64; 6])],
@@ -136,13 +140,52 @@ fn residuals(
     out: &mut Vec<f64>,
 ) {
     out.clear();
+    let mut base = Vec::new();
+    let mut sens: [Vec<f64>; 3] = Default::default();
     for (k, from, to, x0) in wins {
         let s = &segments[*k];
-        simulate(s, theta, cfg, *from, *to, *x0, |i, x| {
-            for j in 0..3 {
-                out.push((x[3 + j] - s.nu[i][j]) * w[j]);
+        let run = |x0: [f64; 6], e: &mut Vec<f64>| {
+            e.clear();
+            simulate(s, theta, cfg, *from, *to, x0, |i, x| {
+                for j in 0..3 {
+                    e.push((x[3 + j] - s.nu[i][j]) * w[j]);
+                }
+            });
+        };
+        run(*x0, &mut base);
+        let h = 1e-4;
+        for (j, e) in sens.iter_mut().enumerate() {
+            let mut xp = *x0;
+            xp[3 + j] += h;
+            run(xp, e);
+        }
+        let mut a = nalgebra::Matrix3::<f64>::zeros();
+        let mut b = nalgebra::Vector3::<f64>::zeros();
+        for i in 0..base.len() {
+            let g = nalgebra::Vector3::new(
+                (sens[0][i] - base[i]) / h,
+                (sens[1][i] - base[i]) / h,
+                (sens[2][i] - base[i]) / h,
+            );
+            a += g * g.transpose();
+            b -= g * base[i];
+        }
+        let ridge = 1e-9 * a.trace().max(1e-12);
+        let step = (a + nalgebra::Matrix3::identity() * ridge)
+            .lu()
+            .solve(&b)
+            .filter(|d| d.iter().all(|x| x.is_finite() && x.abs() < 5.0));
+        match step {
+            Some(d) => {
+                let mut x = *x0;
+                for j in 0..3 {
+                    x[3 + j] += d[j];
+                }
+                run(x, &mut base);
+                out.extend_from_slice(&base);
             }
-        });
+            None => out.extend_from_slice(&base),
+        }
     }
 }
 

@@ -13,13 +13,13 @@ pub struct IdentifyArgs {
     /// the content).
     #[arg(long)]
     pub log: PathBuf,
-    /// Write the identified [vessel] section here.
+    /// Write the identified `[vessel]` section here.
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Write PNG plots of the held-out fit here.
     #[arg(long)]
     pub plots: Option<PathBuf>,
-    /// The config whose [actuator] and masses the fit uses; without it, the shipped one.
+    /// The config whose `[actuator]` and masses the fit uses; without it, the shipped one.
     #[arg(long, short)]
     pub config: Option<PathBuf>,
     /// Masses m11,m22,m33 (kg, kg, kg m^2) instead of the config's.

@@ -93,7 +93,7 @@ impl Default for IdentifyOptions {
             actuator,
             masses: (v.m11, v.m22, v.m33),
             holdout_fraction: 0.2,
-            window_s: 5.0,
+            window_s: 8.0,
             rate_hz: 10.0,
             fit_force: true,
             coriolis: v.coriolis,

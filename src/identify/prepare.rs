@@ -264,3 +264,48 @@ pub fn segments(
         .map(|r| resample(r, rate_hz, a, velocity_lag_s))
         .collect()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The forward chain agrees with the SITL's (ArduPilot's functions, `holdfast_sitl::output`)
+    /// with a dead zone, MOT_THR_MIN and an expo.
+    #[test]
+    #[cfg(feature = "sim")]
+    fn manual_forward_matches_the_sitls_chain() {
+        use holdfast_sitl::output::{OutputChain, OutputParams, Steering};
+        let mut params = BTreeMap::new();
+        for (k, v) in [
+            ("RC1_DZ", 40.0),
+            ("MOT_THR_MIN", 8.0),
+            ("MOT_THST_EXPO", 0.3),
+        ] {
+            params.insert(k.to_string(), v);
+        }
+        let f = ManualForward::from_params(&params);
+        let mut chain = OutputChain::new(OutputParams {
+            rc1_dz: 40,
+            mot_thr_min: 8.0,
+            mot_thst_expo: 0.3,
+            mot_slewrate: 0.0,
+            ..OutputParams::default()
+        });
+        for rc1 in [1100u16, 1300, 1460, 1500, 1545, 1700, 1900] {
+            for rc3 in [1100u16, 1250, 1480, 1500, 1540, 1650, 1900] {
+                let (s, t) = chain.pilot_steering_and_throttle(rc1, rc3, 0.01);
+                let o = chain.output(true, s, t, Steering::Manual, 0.01);
+                let (fs, ft) = f.servo_for_rc(rc1 as f64, rc3 as f64);
+                // The SITL truncates to whole microseconds and whole percent of throttle.
+                assert!(
+                    (fs - o.steering as f64).abs() <= 2.0,
+                    "{rc1} {rc3}: {fs} vs {o:?}"
+                );
+                assert!(
+                    (ft - o.throttle as f64).abs() <= 6.0,
+                    "{rc1} {rc3}: {ft} vs {o:?}"
+                );
+            }
+        }
+    }
+}

@@ -265,14 +265,13 @@ pub fn segments(
         .collect()
 }
 
-#[cfg(test)]
+#[cfg(all(test, feature = "sim"))]
 mod tests {
     use super::*;
 
     /// The forward chain agrees with the SITL's (ArduPilot's functions, `holdfast_sitl::output`)
     /// with a dead zone, MOT_THR_MIN and an expo.
     #[test]
-    #[cfg(feature = "sim")]
     fn manual_forward_matches_the_sitls_chain() {
         use holdfast_sitl::output::{OutputChain, OutputParams, Steering};
         let mut params = BTreeMap::new();

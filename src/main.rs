@@ -21,6 +21,8 @@ enum Command {
     Check(holdfast::companion::cli::CheckArgs),
     /// Run a scenario offline with the paper's controller and write a CSV and plots.
     Simulate(holdfast::simulate::SimulateArgs),
+    /// Fit the vessel model (eq 7-8) from a log of the boat being driven; writes [vessel].
+    Identify(holdfast::identify::cli::IdentifyArgs),
     /// Print the LQR gain of a configuration.
     Lqr(holdfast::simulate::LqrArgs),
     /// The region of convergence (Figure 2), the contraction check (eq 16) and the manifold
@@ -48,6 +50,7 @@ fn main() -> anyhow::Result<()> {
         Command::Lqr(a) => holdfast::simulate::lqr(a),
         #[cfg(feature = "maps")]
         Command::Maps(a) => holdfast::maps::run(a),
+        Command::Identify(a) => holdfast::identify::cli::run(a),
         #[cfg(feature = "sim")]
         Command::Demo(a) => holdfast::demo::run(a),
     }

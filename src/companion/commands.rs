@@ -4,6 +4,8 @@
 //! - MAV_CMD_DO_REPOSITION (param4 yaw in deg NED, NaN = keep; param5/x latitude, param6/y
 //!   longitude, 0/0 or INT32_MAX = here): hold that pose.
 //! - MAV_CMD_COMPONENT_ARM_DISARM: param1 1 = hold here, 0 = let go (leaving the boat in HOLD).
+//! - MAV_CMD_USER_2 ([`crate::companion::guided::IDENTIFY_COMMAND`]): param1 1 = start a
+//!   guided identification run here, 0 = stop it (leaving the boat in HOLD).
 
 use holdfast_core::model::frames::GeoPoint;
 use holdfast_mav::dialect::{MavCmd, MavMessage};
@@ -21,6 +23,10 @@ pub enum Command {
     BadPosition,
     EngageHere,
     Disengage,
+    /// Start (true) or stop a guided identification run.
+    Identify {
+        start: bool,
+    },
     /// COMPONENT_ARM_DISARM with a param1 other than 0 or 1.
     BadArm,
     Unsupported,
@@ -41,6 +47,14 @@ fn arm(param1: f32) -> Command {
         Command::Disengage
     } else {
         Command::BadArm
+    }
+}
+
+fn identify(param1: f32) -> Command {
+    match arm(param1) {
+        Command::EngageHere => Command::Identify { start: true },
+        Command::Disengage => Command::Identify { start: false },
+        other => other,
     }
 }
 
@@ -69,6 +83,7 @@ pub fn parse(me: Address, from: Address, m: &MavMessage) -> Option<Request> {
                     reposition(geo, c.param4)
                 }
                 MavCmd::MAV_CMD_COMPONENT_ARM_DISARM => arm(c.param1),
+                MavCmd::MAV_CMD_USER_2 => identify(c.param1),
                 _ => Command::Unsupported,
             };
             (c.command, what)

@@ -24,6 +24,8 @@ use holdfast_core::control::{parse_with_controller, ControllerConfig};
 use holdfast_mav::RoverMode;
 use serde::{Deserialize, Serialize};
 
+pub use super::excitation::IdentifyConfig;
+
 /// `[link]`: how to reach the autopilot and who holdfast is on the link.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -273,6 +275,8 @@ struct OwnSections {
     log: LogConfig,
     #[serde(default)]
     security: SecurityConfig,
+    #[serde(default)]
+    identify: IdentifyConfig,
 }
 
 /// Everything `holdfast run` needs.
@@ -289,6 +293,7 @@ pub struct CompanionConfig {
     pub estimator: EstimatorConfig,
     pub log: LogConfig,
     pub security: SecurityConfig,
+    pub identify: IdentifyConfig,
 }
 
 impl Default for CompanionConfig {
@@ -305,6 +310,7 @@ impl Default for CompanionConfig {
                 named_value_hz: 2.0,
             },
             security: SecurityConfig::default(),
+            identify: IdentifyConfig::default(),
         }
     }
 }
@@ -338,6 +344,7 @@ impl CompanionConfig {
             estimator: own.estimator,
             log: own.log,
             security: own.security,
+            identify: own.identify,
         };
         // The controller sections were validated when they were taken out of the file.
         cfg.validate_own()?;
@@ -369,6 +376,7 @@ impl CompanionConfig {
     fn validate_own(&self) -> Result<(), ConfigError> {
         self.actuator.validate("actuator")?;
         self.security.validate()?;
+        self.identify.validate()?;
         validate_address(&self.link.address)?;
         if self.link.sysid == 0 {
             return Err(ConfigError::invalid("link.sysid", "must be 1..=255"));

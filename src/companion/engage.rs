@@ -94,6 +94,9 @@ pub enum Event {
     LinkLost,
     /// Ctrl-C, SIGTERM or the library's stop.
     Shutdown,
+    /// A guided identification run drove its whole manoeuvre: let go and leave the boat in
+    /// HOLD.
+    Finished,
     /// Time passes (mode-change timeouts).
     Tick,
 }
@@ -278,6 +281,16 @@ impl EngageMachine {
                     ));
                 }
                 self.phase = Phase::Stopped;
+            }
+            Event::Finished => {
+                if self.controlling().is_some() {
+                    self.let_go(ctx, true, "holdfast: identify run complete, HOLD", &mut out);
+                    for a in out.iter_mut() {
+                        if let Action::Status(sev, _) = a {
+                            *sev = MavSeverity::MAV_SEVERITY_NOTICE;
+                        }
+                    }
+                }
             }
             Event::Tick => self.on_tick(ctx, &mut out),
         }

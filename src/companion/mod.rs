@@ -13,6 +13,8 @@
 //! - [`staleness`]: when telemetry is too old to steer on; [`health`]: whether the autopilot's
 //!   position can be trusted (GPS fix, EKF) and whether one of its failsafes is in force.
 //! - [`engage`]: when holdfast takes and gives back control (pure state machine).
+//! - [`excitation`] and [`guided`]: the guided identification run (`holdfast identify --run`,
+//!   MAV_CMD_USER_2): a designed manoeuvre driven through the same engage machine.
 //! - [`telemetry`]: the state estimate of eq (5) from GLOBAL_POSITION_INT and ATTITUDE.
 //! - [`time`]: the injected wall time and the autopilot's clock as seen from here.
 //!
@@ -41,7 +43,9 @@ pub mod config;
 pub mod control;
 pub mod dispatch;
 pub mod engage;
+pub mod excitation;
 pub mod flightlog;
+pub mod guided;
 pub mod health;
 pub mod link;
 pub mod liveness;

@@ -57,6 +57,7 @@ impl Companion {
             }
             MavMessage::GLOBAL_POSITION_INT(p) if from_ap => {
                 self.observe_clock(now, p.time_boot_ms);
+                self.guided.on_position(self.tel.frame(), p);
                 if let Err(e) = self.tel.on_global_position(p) {
                     debug!("GLOBAL_POSITION_INT refused: {e}");
                 }
@@ -65,6 +66,7 @@ impl Companion {
             }
             MavMessage::ATTITUDE(a) if from_ap => {
                 self.observe_clock(now, a.time_boot_ms);
+                self.guided.on_attitude(a);
                 if let Err(e) = self.tel.on_attitude(a) {
                     debug!("ATTITUDE refused: {e}");
                 }
@@ -221,6 +223,8 @@ impl Companion {
                 self.text(MavSeverity::MAV_SEVERITY_WARNING, "holdfast: bad position");
                 return;
             }
+            Command::Identify { start: true } => return self.start_identify(now, answer),
+            Command::Identify { start: false } => return self.stop_identify(now, answer),
             Command::EngageHere => Event::EngageHere,
             Command::Disengage => Event::Disengage,
             Command::BadArm => {

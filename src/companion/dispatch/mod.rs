@@ -33,6 +33,7 @@ use super::streams::Streams;
 use super::telemetry::{Smoothing, Telemetry};
 use super::time::{ApClock, WallTime};
 
+mod guided;
 mod inbound;
 mod release;
 mod status;
@@ -70,6 +71,9 @@ pub struct Companion {
     neutral_sent: WallTime,
     status: CompanionStatus,
     outbox: Vec<MavMessage>,
+    /// The guided identification run: starting (until the engage machine takes control),
+    /// running, and the last one's result until taken.
+    guided: guided::Guided,
 }
 
 impl Companion {
@@ -135,6 +139,7 @@ impl Companion {
             neutral_sent: WallTime::default(),
             status: CompanionStatus::default(),
             outbox: Vec::new(),
+            guided: guided::Guided::default(),
             cfg,
         })
     }
@@ -246,6 +251,7 @@ impl Companion {
     fn event(&mut self, now: WallTime, ev: Event, command: Option<(Address, MavCmd)>) {
         let ctx = self.context(now);
         let actions = self.sm.handle(&ctx, ev);
+        self.watch_guided(&actions);
         self.apply(actions, command);
     }
 
@@ -301,6 +307,10 @@ impl Companion {
         let Some(target) = self.sm.controlling() else {
             return;
         };
+        if self.guided.running() {
+            self.guided_step();
+            return;
+        }
         let Some(s) = self.control.step(
             &self.tel,
             &target,
@@ -309,18 +319,7 @@ impl Companion {
         ) else {
             return;
         };
-        let rc_pwm = self.chain().rc_for_servo(s.pwm);
-        if let Some(ap) = self.live.autopilot() {
-            let rc = &self.cfg.rc;
-            self.outbox.push(
-                RcOverride::new(ap)
-                    .set(rc.steering_channel, rc_pwm.0)
-                    .set(rc.throttle_channel, rc_pwm.1)
-                    .build(),
-            );
-        }
-        // RC_CHANNELS echoes the override, not the servo output.
-        self.sticks.sent(rc_pwm);
+        self.override_servo(s.pwm);
         let phase = PhaseKind::of(&self.sm.phase());
         self.report
             .step(&s, &target, self.sm.mode(), phase.name(), &mut self.outbox);
@@ -332,6 +331,22 @@ impl Companion {
         st.position_error = Some(err);
         st.heading_error = Some(hdg);
         st.z2_inf = s.step.z2_inf;
+    }
+
+    /// Send the RC override that gives servo PWM `pwm` through the autopilot's MANUAL chain.
+    fn override_servo(&mut self, pwm: (u16, u16)) {
+        let rc_pwm = self.chain().rc_for_servo(pwm);
+        if let Some(ap) = self.live.autopilot() {
+            let rc = &self.cfg.rc;
+            self.outbox.push(
+                RcOverride::new(ap)
+                    .set(rc.steering_channel, rc_pwm.0)
+                    .set(rc.throttle_channel, rc_pwm.1)
+                    .build(),
+            );
+        }
+        // RC_CHANNELS echoes the override, not the servo output.
+        self.sticks.sent(rc_pwm);
     }
 
     /// The operator's ground station, heard before, has been silent for the autopilot's
@@ -389,6 +404,7 @@ impl Companion {
             warn!("no HEARTBEAT from the autopilot for {silent:.1} s");
             self.link_lost(now);
         }
+        self.poll_guided(now);
         self.poll_streams(now);
         self.publish();
     }

@@ -1,0 +1,120 @@
+//! A guided identification run in progress (`holdfast identify --run`, MAV_CMD_USER_2): the
+//! [`Excitation`] it drives and the [`DriveLog`] it records from the raw telemetry (not the
+//! controller's smoothed estimate: the fit wants the measurements) and the servo PWM sent.
+
+use holdfast_core::actuator::ActuatorParams;
+use holdfast_core::model::frames::{yaw_ned_to_psi, GeoPoint, LocalFrame, Pose};
+use holdfast_mav::dialect::{ATTITUDE_DATA, GLOBAL_POSITION_INT_DATA};
+
+use super::excitation::{Excitation, IdentifyConfig};
+use crate::identify::log::{DriveLog, DriveSample, LogKind};
+
+/// The command that starts (param1 = 1) or stops (param1 = 0) a guided run, addressed to
+/// holdfast's component: MAV_CMD_USER_2 (31011), from the user range, since MAVLink has no
+/// "identify the hull" command.
+pub const IDENTIFY_COMMAND: u32 = 31011;
+
+/// Attitude older than this (s) at a position sample is not paired with it.
+const PAIR_S: f64 = 0.15;
+
+/// How a guided run ended.
+#[derive(Debug, Clone, PartialEq)]
+pub enum RunEnd {
+    /// The whole manoeuvre was driven.
+    Complete,
+    /// Something let go first (the release's STATUSTEXT, e.g. "pilot stick input").
+    Aborted(String),
+}
+
+/// A guided run that ended, with what it recorded.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunResult {
+    pub end: RunEnd,
+    pub log: DriveLog,
+}
+
+#[derive(Debug, Clone)]
+pub struct GuidedRun {
+    pub exc: Excitation,
+    samples: Vec<DriveSample>,
+    attitude: Option<(f64, f64, f64)>,
+    pwm: Option<(u16, u16)>,
+    /// Autopilot time of the next progress report.
+    pub next_progress: f64,
+    /// Autopilot time of the last excitation step.
+    pub last_step_t: f64,
+}
+
+impl GuidedRun {
+    pub fn new(cfg: &IdentifyConfig, actuator: &ActuatorParams, t0: f64, start: &Pose) -> Self {
+        GuidedRun {
+            exc: Excitation::new(cfg, actuator, t0, start),
+            samples: Vec::new(),
+            attitude: None,
+            pwm: None,
+            next_progress: t0 + cfg.progress_s,
+            last_step_t: f64::NEG_INFINITY,
+        }
+    }
+
+    /// The servo PWM now commanded (recorded with the following samples).
+    pub fn sent(&mut self, pwm: (u16, u16)) {
+        self.pwm = Some(pwm);
+    }
+
+    pub fn on_attitude(&mut self, a: &ATTITUDE_DATA) {
+        let (yaw, rate) = (a.yaw as f64, a.yawspeed as f64);
+        if yaw.is_finite() && rate.is_finite() {
+            self.attitude = Some((a.time_boot_ms as f64 * 1e-3, yaw, rate));
+        }
+    }
+
+    /// A position sample, paired with the latest attitude, becomes a log sample.
+    pub fn on_position(&mut self, frame: Option<&LocalFrame>, p: &GLOBAL_POSITION_INT_DATA) {
+        let (Some(frame), Some((ta, yaw, rate))) = (frame, self.attitude) else {
+            return;
+        };
+        let t = p.time_boot_ms as f64 * 1e-3;
+        if (t - ta).abs() > PAIR_S || self.samples.last().is_some_and(|s| t <= s.t) {
+            return;
+        }
+        let ned = frame.to_ned(&GeoPoint::from_e7(p.lat, p.lon, 0));
+        if !(ned[0].is_finite() && ned[1].is_finite()) {
+            return;
+        }
+        self.samples.push(DriveSample {
+            t,
+            east: ned[1],
+            north: ned[0],
+            psi: yaw_ned_to_psi(yaw),
+            // ATTITUDE's yawspeed is clockwise (NED); the paper's r counter-clockwise.
+            yaw_rate: Some(-rate),
+            vel_en: Some((p.vy as f64 * 0.01, p.vx as f64 * 0.01)),
+            pwm: self.pwm.map(|(s, t)| (s as f64, t as f64)),
+        });
+    }
+
+    pub fn samples(&self) -> usize {
+        self.samples.len()
+    }
+
+    /// The log: times from its first sample, positions from its first fix.
+    pub fn finish(self, end: RunEnd) -> RunResult {
+        let mut samples = self.samples;
+        if let Some(first) = samples.first().copied() {
+            for s in samples.iter_mut() {
+                s.t -= first.t;
+                s.east -= first.east;
+                s.north -= first.north;
+            }
+        }
+        RunResult {
+            end,
+            log: DriveLog {
+                kind: LogKind::Live,
+                samples,
+                params: Default::default(),
+            },
+        }
+    }
+}

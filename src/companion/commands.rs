@@ -11,6 +11,8 @@ use holdfast_core::model::frames::GeoPoint;
 use holdfast_mav::dialect::{MavCmd, MavMessage};
 use holdfast_mav::Address;
 
+use super::guided::IDENTIFY_COMMAND;
+
 /// What a command to holdfast asks.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Command {
@@ -83,7 +85,7 @@ pub fn parse(me: Address, from: Address, m: &MavMessage) -> Option<Request> {
                     reposition(geo, c.param4)
                 }
                 MavCmd::MAV_CMD_COMPONENT_ARM_DISARM => arm(c.param1),
-                MavCmd::MAV_CMD_USER_2 => identify(c.param1),
+                IDENTIFY_COMMAND => identify(c.param1),
                 _ => Command::Unsupported,
             };
             (c.command, what)

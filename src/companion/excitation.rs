@@ -19,6 +19,8 @@ use std::path::PathBuf;
 
 use holdfast_core::actuator::ActuatorParams;
 use holdfast_core::config::{positive, ConfigError};
+use std::f64::consts::{FRAC_PI_2, PI};
+
 use holdfast_core::model::frames::{wrap_pi, Pose};
 use serde::{Deserialize, Serialize};
 
@@ -164,14 +166,14 @@ const LEGS: [Leg; 18] = [
 /// Throttle fractions of the random leg.
 const THROTTLES: [f64; 4] = [0.3, 0.6, 0.9, -0.5];
 
-/// Steering toward the start: full deflection at this heading error (rad) and beyond.
-const BACK_GAIN_RAD: f64 = 0.6;
 /// Steer back beyond this fraction of the radius while moving outward; resume the manoeuvre
-/// once heading within `BACK_DONE_RAD` of the start or inside `BACK_INNER` of the radius.
+/// inside `BACK_INNER` of the radius, or inside `BACK_OUTER` moving toward the start.
 const BACK_OUTER: f64 = 0.7;
 const BACK_INNER: f64 = 0.4;
-const BACK_DONE_RAD: f64 = 0.5;
 const BACK_THROTTLE: f64 = 0.5;
+/// Steering back: astern once the start is this far (rad) behind the beam, ahead again once
+/// it is this far before it.
+const BACK_HYSTERESIS_RAD: f64 = 0.35;
 /// Beyond this multiple of the radius the run ends.
 pub const ABORT_RADIUS: f64 = 1.5;
 
@@ -195,10 +197,22 @@ pub struct Excitation {
     start: (f64, f64),
     scale: f64,
     back: bool,
+    /// Steering back astern (the start behind the beam).
+    back_astern: bool,
     /// The random leg: (until, steering, throttle) of the current hold.
     random: (f64, f64, f64),
     rng: u64,
+    /// Throttle PWM change allowed per second (below the autopilot's MOT_SLEWRATE), and the
+    /// last (time, throttle PWM) sent.
+    slew_pwm_s: f64,
+    last_throttle: Option<(f64, f64)>,
 }
+
+/// The excitation ramps its throttle at this fraction of the autopilot's MOT_SLEWRATE, so the
+/// autopilot's slew limiter (`AP_MotorsUGV::slew_limit_throttle`) never acts and the servo
+/// output is the PWM recorded (nor does Rover flip the steering while the slew holds the
+/// output on the other side of zero).
+const SLEW_MARGIN: f64 = 0.8;
 
 impl Excitation {
     pub fn new(cfg: &IdentifyConfig, actuator: &ActuatorParams, t0: f64, start: &Pose) -> Self {
@@ -210,9 +224,35 @@ impl Excitation {
             t0,
             start: (start.x, start.y),
             back: false,
+            back_astern: false,
             random: (f64::NEG_INFINITY, 0.0, 0.0),
             rng: cfg.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1,
+            slew_pwm_s: f64::INFINITY,
+            last_throttle: None,
         }
+    }
+
+    /// The autopilot's MOT_SLEWRATE (%/s of full throttle per second; 0 = no limit).
+    pub fn set_slew_rate(&mut self, pct_per_s: f64) {
+        let half_range = self.actuator.pwm_max - self.actuator.pwm_trim;
+        self.slew_pwm_s = if pct_per_s > 0.0 && pct_per_s.is_finite() {
+            SLEW_MARGIN * pct_per_s / 100.0 * half_range
+        } else {
+            f64::INFINITY
+        };
+    }
+
+    fn ramp(&mut self, t: f64, throttle_pwm: u16) -> u16 {
+        let want = throttle_pwm as f64;
+        let out = match self.last_throttle {
+            Some((t_prev, prev)) if self.slew_pwm_s.is_finite() => {
+                let step = self.slew_pwm_s * (t - t_prev).max(0.0);
+                want.clamp(prev - step, prev + step)
+            }
+            _ => want,
+        };
+        self.last_throttle = Some((t, out));
+        out.round() as u16
     }
 
     /// Fraction done (0..1) and the phase at autopilot time `t`.
@@ -259,18 +299,15 @@ impl Excitation {
         if !dist.is_finite() || dist > ABORT_RADIUS * r {
             return Drive::OutOfBounds(dist);
         }
-        let to_start = dy.atan2(dx);
-        let heading_err = wrap_pi(to_start - pose.psi);
-        let outward = vel.0 * -dx + vel.1 * -dy > 0.0;
-        if !self.back && dist > BACK_OUTER * r && outward {
+        let inward = vel.0 * dx + vel.1 * dy;
+        if !self.back && dist > BACK_OUTER * r && inward < 0.0 {
             self.back = true;
-        } else if self.back && (dist < BACK_INNER * r || heading_err.abs() < BACK_DONE_RAD) {
+        } else if self.back && (dist < BACK_INNER * r || (dist < BACK_OUTER * r && inward > 0.0)) {
             self.back = false;
         }
         let (steer, throttle, phase) = if self.back {
-            // Steering right (positive) turns clockwise, toward a negative heading error.
-            let s = (-heading_err / BACK_GAIN_RAD).clamp(-1.0, 1.0);
-            (s, BACK_THROTTLE, BACK)
+            let (s, th) = self.toward(dy.atan2(dx) - pose.psi);
+            (s, th, BACK)
         } else {
             let (s, th) = match leg.steer {
                 Steer::Fixed(s) => (s, leg.throttle),
@@ -295,7 +332,30 @@ impl Excitation {
             };
             (s, th, leg.phase)
         };
-        Drive::Pwm(self.pwm(steer, throttle * self.cfg.throttle_max), phase)
+        let (st, th) = self.pwm(steer, throttle * self.cfg.throttle_max);
+        Drive::Pwm((st, self.ramp(t, th)), phase)
+    }
+
+    /// Steering and throttle that push the boat toward a point at body angle `phi` (rad,
+    /// counter-clockwise from the bow): the thrust of azimuth `delta` pushes along `delta`
+    /// forward (steering right gives a force to port, `tau_y > 0`) and along `delta + pi`
+    /// astern. Pushing rather than turning to a heading brings back any hull, also one that
+    /// slides sideways more than it turns.
+    fn toward(&mut self, phi: f64) -> (f64, f64) {
+        let phi = wrap_pi(phi);
+        let max = self.actuator.azimuth_max_deg.to_radians();
+        let limit = if self.back_astern {
+            FRAC_PI_2 - BACK_HYSTERESIS_RAD
+        } else {
+            FRAC_PI_2 + BACK_HYSTERESIS_RAD
+        };
+        self.back_astern = phi.abs() > limit;
+        if self.back_astern {
+            let delta = wrap_pi(phi - PI);
+            ((delta / max).clamp(-1.0, 1.0), -BACK_THROTTLE)
+        } else {
+            ((phi / max).clamp(-1.0, 1.0), BACK_THROTTLE)
+        }
     }
 
     /// Fractions of full steering (positive right) and thrust (negative astern) as servo PWM
@@ -357,30 +417,28 @@ mod tests {
     }
 
     #[test]
-    fn near_the_edge_moving_outward_it_steers_back_toward_the_start() {
+    fn near_the_edge_moving_outward_it_pushes_back_toward_the_start() {
         let mut e = exc(300.0);
-        // 40 m east of the start (radius 50), heading east, moving east: turn around.
-        let p = Pose::new(40.0, 0.0, 0.0);
-        match e.step(11.0, &p, (1.0, 0.0)) {
-            Drive::Pwm((st, th), BACK) => {
-                assert!(th > 1500, "forward");
-                // Heading error pi: full deflection either way.
-                assert!(!(1450..=1550).contains(&st), "{st}");
-            }
+        let pwm = |d: Drive| match d {
+            Drive::Pwm(p, phase) => (p, phase),
             d => panic!("{d:?}"),
-        }
-        // Heading 0.8 rad counter-clockwise of the start's bearing: a right (clockwise) turn.
-        let p = Pose::new(40.0, 0.0, std::f64::consts::PI + 0.8);
-        e.back = true;
-        let Drive::Pwm((st, _), _) = e.step(11.1, &p, (1.0, 0.0)) else {
-            panic!()
         };
-        assert!(st > 1500, "{st}");
-        // Pointing at the start again: the manoeuvre resumes.
-        let p = Pose::new(40.0, 0.0, std::f64::consts::PI);
-        let Drive::Pwm(_, phase) = e.step(11.2, &p, (-1.0, 0.0)) else {
-            panic!()
-        };
+        // 40 m east of the start (radius 50), heading east, moving east: the start is astern,
+        // back toward it straight.
+        let ((st, th), phase) = pwm(e.step(11.0, &Pose::new(40.0, 0.0, 0.0), (1.0, 0.0)));
+        assert_eq!(phase, BACK);
+        assert!(th < 1500 && st == 1500, "{st} {th}");
+        // Heading north, the start to the west, i.e. to port: forward with a force to port
+        // (steering right), which holds until the start is well behind the beam.
+        e.back_astern = false;
+        let north = Pose::new(40.0, 0.0, FRAC_PI_2);
+        let ((st, th), _) = pwm(e.step(11.1, &north, (1.0, 0.0)));
+        assert!(th > 1500 && st > 1800, "{st} {th}");
+        // Outside 0.4 radius, moving toward the start: still steering back at 0.72 radius,
+        // the manoeuvre again at 0.68.
+        let (_, phase) = pwm(e.step(11.2, &Pose::new(36.0, 0.0, PI), (-1.0, 0.0)));
+        assert_eq!(phase, BACK);
+        let (_, phase) = pwm(e.step(11.25, &Pose::new(34.0, 0.0, PI), (-1.0, 0.0)));
         assert_eq!(phase, SURGE);
         assert!(matches!(
             e.step(11.3, &Pose::new(80.0, 0.0, 0.0), (0.0, 0.0)),
@@ -390,6 +448,23 @@ mod tests {
             e.step(11.3, &Pose::new(f64::NAN, 0.0, 0.0), (0.0, 0.0)),
             Drive::OutOfBounds(_)
         ));
+    }
+
+    #[test]
+    fn the_throttle_ramps_below_the_autopilots_slew_rate() {
+        let mut e = exc(300.0);
+        e.set_slew_rate(100.0);
+        let here = Pose::new(0.0, 0.0, 0.0);
+        let (mut t, mut prev, mut max_rate) = (10.0, None::<u16>, 0.0f64);
+        while let Drive::Pwm((_, th), _) = e.step(t, &here, (0.0, 0.0)) {
+            if let Some(p) = prev {
+                max_rate = max_rate.max((th as f64 - p as f64).abs() / 0.1);
+            }
+            prev = Some(th);
+            t += 0.1;
+        }
+        // 100 %/s of 400 us is 400 us/s; the excitation keeps to 80 % of it.
+        assert!(max_rate <= 320.0 + 10.0 && max_rate > 250.0, "{max_rate}");
     }
 
     #[test]

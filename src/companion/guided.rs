@@ -2,9 +2,11 @@
 //! [`Excitation`] it drives and the [`DriveLog`] it records from the raw telemetry (not the
 //! controller's smoothed estimate: the fit wants the measurements) and the servo PWM sent.
 
+use std::collections::BTreeMap;
+
 use holdfast_core::actuator::ActuatorParams;
 use holdfast_core::model::frames::{yaw_ned_to_psi, GeoPoint, LocalFrame, Pose};
-use holdfast_mav::dialect::{ATTITUDE_DATA, GLOBAL_POSITION_INT_DATA};
+use holdfast_mav::dialect::{MavCmd, ATTITUDE_DATA, GLOBAL_POSITION_INT_DATA};
 
 use super::excitation::{Excitation, IdentifyConfig};
 use crate::identify::log::{DriveLog, DriveSample, LogKind};
@@ -12,10 +14,10 @@ use crate::identify::log::{DriveLog, DriveSample, LogKind};
 /// The command that starts (param1 = 1) or stops (param1 = 0) a guided run, addressed to
 /// holdfast's component: MAV_CMD_USER_2 (31011), from the user range, since MAVLink has no
 /// "identify the hull" command.
-pub const IDENTIFY_COMMAND: u32 = 31011;
+pub const IDENTIFY_COMMAND: MavCmd = MavCmd::MAV_CMD_USER_2;
 
-/// Attitude older than this (s) at a position sample is not paired with it.
-const PAIR_S: f64 = 0.15;
+/// A position and an attitude further apart than this (s) are not one instant.
+const PAIR_S: f64 = 0.03;
 
 /// How a guided run ended.
 #[derive(Debug, Clone, PartialEq)]
@@ -31,6 +33,9 @@ pub enum RunEnd {
 pub struct RunResult {
     pub end: RunEnd,
     pub log: DriveLog,
+    /// Autopilot time (s) of the log's first sample, and its position in holdfast's local
+    /// frame (north, east): the log's times and positions are relative to them.
+    pub origin: (f64, f64, f64),
 }
 
 #[derive(Debug, Clone)]
@@ -38,6 +43,7 @@ pub struct GuidedRun {
     pub exc: Excitation,
     samples: Vec<DriveSample>,
     attitude: Option<(f64, f64, f64)>,
+    position: Option<GLOBAL_POSITION_INT_DATA>,
     pwm: Option<(u16, u16)>,
     /// Autopilot time of the next progress report.
     pub next_progress: f64,
@@ -51,6 +57,7 @@ impl GuidedRun {
             exc: Excitation::new(cfg, actuator, t0, start),
             samples: Vec::new(),
             attitude: None,
+            position: None,
             pwm: None,
             next_progress: t0 + cfg.progress_s,
             last_step_t: f64::NEG_INFINITY,
@@ -62,16 +69,26 @@ impl GuidedRun {
         self.pwm = Some(pwm);
     }
 
-    pub fn on_attitude(&mut self, a: &ATTITUDE_DATA) {
+    pub fn on_attitude(&mut self, frame: Option<&LocalFrame>, a: &ATTITUDE_DATA) {
         let (yaw, rate) = (a.yaw as f64, a.yawspeed as f64);
         if yaw.is_finite() && rate.is_finite() {
             self.attitude = Some((a.time_boot_ms as f64 * 1e-3, yaw, rate));
+            self.pair(frame);
         }
     }
 
-    /// A position sample, paired with the latest attitude, becomes a log sample.
     pub fn on_position(&mut self, frame: Option<&LocalFrame>, p: &GLOBAL_POSITION_INT_DATA) {
-        let (Some(frame), Some((ta, yaw, rate))) = (frame, self.attitude) else {
+        self.position = Some(p.clone());
+        self.pair(frame);
+    }
+
+    /// A position and an attitude of the same instant (whichever came second) make a log
+    /// sample; pairing a position with the previous cycle's attitude would put the yaw rate
+    /// a telemetry period late.
+    fn pair(&mut self, frame: Option<&LocalFrame>) {
+        let (Some(frame), Some(p), Some((ta, yaw, rate))) =
+            (frame, self.position.as_ref(), self.attitude)
+        else {
             return;
         };
         let t = p.time_boot_ms as f64 * 1e-3;
@@ -98,10 +115,13 @@ impl GuidedRun {
         self.samples.len()
     }
 
-    /// The log: times from its first sample, positions from its first fix.
-    pub fn finish(self, end: RunEnd) -> RunResult {
+    /// The log: times from its first sample, positions from its first fix; `params` are
+    /// the autopilot's output-chain parameters as read by the audit.
+    pub fn finish(self, end: RunEnd, params: BTreeMap<String, f64>) -> RunResult {
         let mut samples = self.samples;
+        let mut origin = (0.0, 0.0, 0.0);
         if let Some(first) = samples.first().copied() {
+            origin = (first.t, first.north, first.east);
             for s in samples.iter_mut() {
                 s.t -= first.t;
                 s.east -= first.east;
@@ -110,10 +130,11 @@ impl GuidedRun {
         }
         RunResult {
             end,
+            origin,
             log: DriveLog {
                 kind: LogKind::Live,
                 samples,
-                params: Default::default(),
+                params,
             },
         }
     }

@@ -2,3 +2,7 @@
 //! (issue 12). Every log format is read into one [`log::DriveLog`]; the fit works on that.
 
 pub mod log;
+
+// Until the `ident` helper's fit lands: the same call shape (see standin.rs).
+mod standin;
+pub use standin::{identify, Identified, IdentifyError, IdentifyOptions};

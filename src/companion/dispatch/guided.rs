@@ -37,9 +37,9 @@ impl Guided {
         }
     }
 
-    pub(super) fn on_attitude(&mut self, a: &ATTITUDE_DATA) {
+    pub(super) fn on_attitude(&mut self, frame: Option<&LocalFrame>, a: &ATTITUDE_DATA) {
         if let Some(r) = self.run.as_mut() {
-            r.on_attitude(a);
+            r.on_attitude(frame, a);
         }
     }
 }
@@ -56,12 +56,10 @@ impl Companion {
         }
         let ctx = self.context(now);
         if let Some(fix) = ctx.fix {
-            self.guided.pending = Some(GuidedRun::new(
-                &self.cfg.identify,
-                &self.cfg.actuator,
-                ctx.now,
-                &fix,
-            ));
+            let mut run = GuidedRun::new(&self.cfg.identify, &self.cfg.actuator, ctx.now, &fix);
+            run.exc
+                .set_slew_rate(self.audit.value("MOT_SLEWRATE").unwrap_or(100.0));
+            self.guided.pending = Some(run);
         }
         self.event(now, Event::EngageHere, command);
         // Refused: nothing pending survives.
@@ -143,7 +141,35 @@ impl Companion {
         let text = format!("identify: aborted at {:.0}% ({phase}): {why}", 100.0 * frac);
         warn!("{text}");
         self.text(MavSeverity::MAV_SEVERITY_WARNING, &text);
-        self.guided.result = Some(run.finish(RunEnd::Aborted(why)));
+        let params = self.chain_params();
+        self.guided.result = Some(run.finish(RunEnd::Aborted(why), params));
+    }
+
+    /// The autopilot parameters of its MANUAL output chain, as the audit read them, for the
+    /// log (the fit models what the autopilot does between override and servo).
+    fn chain_params(&self) -> std::collections::BTreeMap<String, f64> {
+        let (st, th) = (self.cfg.rc.steering_channel, self.cfg.rc.throttle_channel);
+        let mut names: Vec<String> = [
+            "MOT_SLEWRATE",
+            "MOT_THR_MIN",
+            "MOT_THR_MAX",
+            "MOT_THST_EXPO",
+            "PILOT_STEER_TYPE",
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+        for ch in [st, th] {
+            for k in ["MIN", "TRIM", "MAX"] {
+                names.push(format!("SERVO{ch}_{k}"));
+                names.push(format!("RC{ch}_{k}"));
+            }
+            names.push(format!("RC{ch}_DZ"));
+        }
+        names
+            .into_iter()
+            .filter_map(|n| self.audit.value(&n).map(|v| (n, v)))
+            .collect()
     }
 
     /// The excitation's step, at the controller's cadence on fresh telemetry.
@@ -188,7 +214,8 @@ impl Companion {
             Drive::Done => {
                 let run = self.guided.run.take().expect("checked");
                 let n = run.samples();
-                self.guided.result = Some(run.finish(RunEnd::Complete));
+                let params = self.chain_params();
+                self.guided.result = Some(run.finish(RunEnd::Complete, params));
                 let text = format!("identify: manoeuvre complete, {n} samples");
                 info!("{text}");
                 self.text(MavSeverity::MAV_SEVERITY_NOTICE, &text);

@@ -66,7 +66,7 @@ impl Companion {
             }
             MavMessage::ATTITUDE(a) if from_ap => {
                 self.observe_clock(now, a.time_boot_ms);
-                self.guided.on_attitude(a);
+                self.guided.on_attitude(self.tel.frame(), a);
                 if let Err(e) = self.tel.on_attitude(a) {
                     debug!("ATTITUDE refused: {e}");
                 }

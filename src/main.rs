@@ -21,6 +21,8 @@ enum Command {
     Check(holdfast::companion::cli::CheckArgs),
     /// Run a scenario offline with the paper's controller and write a CSV and plots.
     Simulate(holdfast::simulate::SimulateArgs),
+    /// Drive a guided manoeuvre (--run), record it and fit the vessel model (eq 7-8).
+    Identify(holdfast::identify::run::GuidedArgs),
     /// Print the LQR gain of a configuration.
     Lqr(holdfast::simulate::LqrArgs),
     /// SITL + companion + a scripted operator pressing HOLD; writes a trajectory plot.
@@ -41,6 +43,7 @@ fn main() -> anyhow::Result<()> {
         Command::Check(a) => holdfast::companion::cli::check(a),
         Command::Simulate(a) => holdfast::simulate::run(a),
         Command::Lqr(a) => holdfast::simulate::lqr(a),
+        Command::Identify(a) => holdfast::identify::run::run(a),
         #[cfg(feature = "sim")]
         Command::Demo(a) => holdfast::demo::run(a),
     }

@@ -195,9 +195,12 @@ fn fit_all(
     runs: &[(&'static str, VesselParams, DriveLog, DriveLog)],
     recorded: bool,
 ) -> (f64, f64) {
+    let p = VesselParams::paper();
     let opts = IdentifyOptions {
-        base: VesselParams::paper(),
         actuator: Scenario::quiet(1).sitl.actuator,
+        masses: (p.m11, p.m22, p.m33),
+        coriolis: true,
+        ..IdentifyOptions::default()
     };
     let mut worst = (0.0f64, 0.0f64);
     for (name, truth, truth_side, rec) in runs {

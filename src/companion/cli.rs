@@ -6,7 +6,7 @@ use anyhow::Context;
 
 use super::config::{CompanionConfig, SHIPPED_TOML};
 
-#[derive(Debug, clap::Args)]
+#[derive(Debug, Clone, clap::Args)]
 pub struct RunArgs {
     /// Configuration file; without it, the shipped config/holdfast.toml (embedded in the binary).
     #[arg(long, short)]
@@ -91,7 +91,23 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
         .build()?;
     rt.block_on(async move {
         tracing::info!("holdfast run: {}", cfg.link.address);
-        super::run_until(cfg, shutdown_signal(), None).await
+        // A guided identification run (MAV_CMD_USER_2) is fitted off the control loop.
+        let (tx, mut rx) = tokio::sync::mpsc::unbounded_channel();
+        let fit_cfg = cfg.clone();
+        tokio::spawn(async move {
+            while let Some(r) = rx.recv().await {
+                let cfg = fit_cfg.clone();
+                let out = cfg.identify.out.clone();
+                let fit = move || crate::identify::run::fit_and_write(&r, &cfg, &out);
+                match tokio::task::spawn_blocking(fit).await {
+                    Ok(Ok(text)) => tracing::info!("identify: {text}"),
+                    Ok(Err(e)) => tracing::warn!("identify: {e:#}"),
+                    Err(e) => tracing::warn!("identify: the fit panicked: {e}"),
+                }
+            }
+        });
+        let c = super::Companion::new(cfg)?;
+        super::shell::run(c, shutdown_signal(), None, Some(tx)).await
     })
 }
 
@@ -137,7 +153,7 @@ pub fn check(args: CheckArgs) -> anyhow::Result<()> {
 }
 
 /// Ctrl-C or SIGTERM.
-async fn shutdown_signal() {
+pub(crate) async fn shutdown_signal() {
     #[cfg(unix)]
     {
         use tokio::signal::unix::{signal, SignalKind};

@@ -5,7 +5,7 @@
 use std::collections::BTreeMap;
 
 use holdfast_core::actuator::ActuatorParams;
-use holdfast_core::model::frames::{yaw_ned_to_psi, GeoPoint, LocalFrame, Pose};
+use holdfast_core::model::frames::{wrap_pi, yaw_ned_to_psi, GeoPoint, LocalFrame, Pose};
 use holdfast_mav::dialect::{MavCmd, ATTITUDE_DATA, GLOBAL_POSITION_INT_DATA};
 
 use super::excitation::{Excitation, IdentifyConfig};
@@ -16,8 +16,8 @@ use crate::identify::log::{DriveLog, DriveSample, LogKind};
 /// "identify the hull" command.
 pub const IDENTIFY_COMMAND: MavCmd = MavCmd::MAV_CMD_USER_2;
 
-/// A position and an attitude further apart than this (s) are not one instant.
-const PAIR_S: f64 = 0.03;
+/// Positions waiting for the attitude after them (more: the attitude stream stopped).
+const MAX_PENDING: usize = 8;
 
 /// How a guided run ended.
 #[derive(Debug, Clone, PartialEq)]
@@ -43,7 +43,7 @@ pub struct GuidedRun {
     pub exc: Excitation,
     samples: Vec<DriveSample>,
     attitude: Option<(f64, f64, f64)>,
-    position: Option<GLOBAL_POSITION_INT_DATA>,
+    pending: Vec<GLOBAL_POSITION_INT_DATA>,
     pwm: Option<(u16, u16)>,
     /// Autopilot time of the next progress report.
     pub next_progress: f64,
@@ -57,7 +57,7 @@ impl GuidedRun {
             exc: Excitation::new(cfg, actuator, t0, start),
             samples: Vec::new(),
             attitude: None,
-            position: None,
+            pending: Vec::new(),
             pwm: None,
             next_progress: t0 + cfg.progress_s,
             last_step_t: f64::NEG_INFINITY,
@@ -71,28 +71,51 @@ impl GuidedRun {
 
     pub fn on_attitude(&mut self, frame: Option<&LocalFrame>, a: &ATTITUDE_DATA) {
         let (yaw, rate) = (a.yaw as f64, a.yawspeed as f64);
-        if yaw.is_finite() && rate.is_finite() {
-            self.attitude = Some((a.time_boot_ms as f64 * 1e-3, yaw, rate));
-            self.pair(frame);
+        if !(yaw.is_finite() && rate.is_finite()) {
+            return;
+        }
+        let new = (a.time_boot_ms as f64 * 1e-3, yaw, rate);
+        if let Some(prev) = self.attitude.filter(|p| p.0 < new.0) {
+            for p in std::mem::take(&mut self.pending) {
+                let t = p.time_boot_ms as f64 * 1e-3;
+                if t >= prev.0 && t <= new.0 {
+                    let w = (t - prev.0) / (new.0 - prev.0);
+                    let yaw = prev.1 + w * wrap_pi(new.1 - prev.1);
+                    let rate = prev.2 + w * (new.2 - prev.2);
+                    self.push(frame, &p, yaw, rate);
+                } else if t > new.0 {
+                    self.pending.push(p);
+                }
+            }
+        }
+        self.attitude = Some(new);
+    }
+
+    /// A position becomes a log sample with the attitude of its instant: at once if the
+    /// attitude of that very time is in, else interpolated once the next attitude arrives
+    /// (autopilots schedule their streams apart; pairing with the previous attitude would put
+    /// the yaw rate up to a telemetry period late).
+    pub fn on_position(&mut self, frame: Option<&LocalFrame>, p: &GLOBAL_POSITION_INT_DATA) {
+        let t = p.time_boot_ms as f64 * 1e-3;
+        match self.attitude {
+            Some((ta, yaw, rate)) if (t - ta).abs() < 1e-6 => self.push(frame, p, yaw, rate),
+            _ if self.pending.len() < MAX_PENDING => self.pending.push(p.clone()),
+            _ => {}
         }
     }
 
-    pub fn on_position(&mut self, frame: Option<&LocalFrame>, p: &GLOBAL_POSITION_INT_DATA) {
-        self.position = Some(p.clone());
-        self.pair(frame);
-    }
-
-    /// A position and an attitude of the same instant (whichever came second) make a log
-    /// sample; pairing a position with the previous cycle's attitude would put the yaw rate
-    /// a telemetry period late.
-    fn pair(&mut self, frame: Option<&LocalFrame>) {
-        let (Some(frame), Some(p), Some((ta, yaw, rate))) =
-            (frame, self.position.as_ref(), self.attitude)
-        else {
+    fn push(
+        &mut self,
+        frame: Option<&LocalFrame>,
+        p: &GLOBAL_POSITION_INT_DATA,
+        yaw: f64,
+        rate: f64,
+    ) {
+        let Some(frame) = frame else {
             return;
         };
         let t = p.time_boot_ms as f64 * 1e-3;
-        if (t - ta).abs() > PAIR_S || self.samples.last().is_some_and(|s| t <= s.t) {
+        if self.samples.last().is_some_and(|s| t <= s.t) {
             return;
         }
         let ned = frame.to_ned(&GeoPoint::from_e7(p.lat, p.lon, 0));

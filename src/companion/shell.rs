@@ -5,12 +5,13 @@
 use std::future::Future;
 use std::time::Duration;
 
-use tokio::sync::{oneshot, watch};
+use tokio::sync::{mpsc, oneshot, watch};
 use tokio::time::Instant;
 use tracing::{info, warn};
 
 use super::config::CompanionConfig;
 use super::dispatch::{Companion, CompanionStatus};
+use super::guided::RunResult;
 use super::link::{Link, LinkError};
 use super::time::WallTime;
 
@@ -21,6 +22,8 @@ struct Shell {
     c: Companion,
     epoch: Instant,
     status: Option<watch::Sender<CompanionStatus>>,
+    /// Where a finished guided identification run goes (`holdfast identify --run`).
+    identified: Option<mpsc::UnboundedSender<RunResult>>,
 }
 
 impl Shell {
@@ -28,7 +31,13 @@ impl Shell {
         WallTime(self.epoch.elapsed().as_secs_f64())
     }
 
-    fn publish(&self) {
+    fn publish(&mut self) {
+        if let Some(r) = self.c.take_identify_result() {
+            match &self.identified {
+                Some(tx) if tx.send(r).is_ok() => {}
+                _ => warn!("identify: a guided run ended but nobody takes its log"),
+            }
+        }
         if let Some(tx) = &self.status {
             tx.send_if_modified(|s| {
                 if s != self.c.status() {
@@ -84,14 +93,16 @@ pub async fn run_until(
     stop: impl Future<Output = ()>,
     status: Option<watch::Sender<CompanionStatus>>,
 ) -> anyhow::Result<()> {
-    run(Companion::new(cfg)?, stop, status).await
+    run(Companion::new(cfg)?, stop, status, None).await
 }
 
-/// Run a built companion until `stop` resolves.
+/// Run a built companion until `stop` resolves; the results of guided identification runs
+/// go to `identified`.
 pub async fn run(
     c: Companion,
     stop: impl Future<Output = ()>,
     status: Option<watch::Sender<CompanionStatus>>,
+    identified: Option<mpsc::UnboundedSender<RunResult>>,
 ) -> anyhow::Result<()> {
     // An unusable signing key stops holdfast at start, not at every reconnect.
     if let Some(path) = &c.config().security.signing_key_file {
@@ -103,6 +114,7 @@ pub async fn run(
         c,
         epoch: Instant::now(),
         status,
+        identified,
     };
     tokio::pin!(stop);
     let address = s.c.config().link.address.clone();
@@ -214,6 +226,7 @@ pub async fn check(
         c: Companion::new(cfg)?,
         epoch: Instant::now(),
         status: None,
+        identified: None,
     };
     let deadline = Instant::now() + timeout;
     let mut link =
@@ -277,7 +290,20 @@ impl CompanionHandle {
 /// Start the companion on the current tokio runtime. The companion is built here, so a bad
 /// configuration (or flight log path) fails before anything runs.
 pub fn spawn(cfg: CompanionConfig) -> anyhow::Result<CompanionHandle> {
-    let c = Companion::new(cfg)?;
+    Ok(spawn_companion(Companion::new(cfg)?, None))
+}
+
+/// [`spawn`] a built companion (e.g. one told to [`Companion::identify_when_ready`]); the
+/// logs of its guided identification runs come out of the returned receiver.
+pub fn spawn_identifying(c: Companion) -> (CompanionHandle, mpsc::UnboundedReceiver<RunResult>) {
+    let (tx, rx) = mpsc::unbounded_channel();
+    (spawn_companion(c, Some(tx)), rx)
+}
+
+fn spawn_companion(
+    c: Companion,
+    identified: Option<mpsc::UnboundedSender<RunResult>>,
+) -> CompanionHandle {
     let (stop_tx, stop_rx) = oneshot::channel::<()>();
     let (status_tx, status_rx) = watch::channel(CompanionStatus::default());
     let task = tokio::spawn(async move {
@@ -287,12 +313,13 @@ pub fn spawn(cfg: CompanionConfig) -> anyhow::Result<CompanionHandle> {
                 let _ = stop_rx.await;
             },
             Some(status_tx),
+            identified,
         )
         .await
     });
-    Ok(CompanionHandle {
+    CompanionHandle {
         stop: Some(stop_tx),
         status: status_rx,
         task,
-    })
+    }
 }

@@ -12,27 +12,63 @@ use thiserror::Error;
 
 use super::log::DriveLog;
 
-/// What the fit is told besides the log.
+/// What the fit is told besides the log (the fields of the real `IdentifyOptions`; the
+/// stand-in uses `actuator`, `masses` and `coriolis`).
 #[derive(Debug, Clone, PartialEq)]
 pub struct IdentifyOptions {
-    /// The masses and the Coriolis switch are kept (they only scale external forces).
-    pub base: VesselParams,
     pub actuator: ActuatorParams,
+    pub masses: (f64, f64, f64),
+    pub holdout_fraction: f64,
+    pub window_s: f64,
+    pub rate_hz: f64,
+    pub fit_force: bool,
+    pub coriolis: bool,
+}
+
+impl Default for IdentifyOptions {
+    fn default() -> Self {
+        let shipped = crate::companion::CompanionConfig::shipped();
+        let (actuator, v) = match shipped {
+            Ok(c) => (c.actuator, c.controller.vessel),
+            Err(_) => (ActuatorParams::default(), VesselParams::paper()),
+        };
+        IdentifyOptions {
+            actuator,
+            masses: (v.m11, v.m22, v.m33),
+            holdout_fraction: 0.2,
+            window_s: 20.0,
+            rate_hz: 10.0,
+            fit_force: true,
+            coriolis: v.coriolis,
+        }
+    }
+}
+
+/// The stand-in's report: the samples used.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FitReport {
+    pub samples: usize,
+}
+
+impl FitReport {
+    pub fn table(&self) -> String {
+        format!(
+            "fitted on {} samples (stand-in fit, no uncertainties)\n",
+            self.samples
+        )
+    }
 }
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct Identified {
     pub vessel: VesselParams,
-    /// Samples the fit used.
-    pub samples: usize,
+    pub report: FitReport,
 }
 
 #[derive(Debug, Error)]
 pub enum IdentifyError {
-    #[error("the log has too few driven samples ({0}): no excitation")]
-    TooShort(usize),
-    #[error("the least-squares problem is singular: {0} not excited")]
-    NotExcited(&'static str),
+    #[error("the drive did not excite the boat: {0}")]
+    NotExcited(String),
 }
 
 impl Identified {
@@ -93,20 +129,30 @@ fn solve(
     let y = DVector::from_vec(b);
     let svd = m.svd(true, true);
     if svd.singular_values.min() < 1e-9 * svd.singular_values.max().max(1e-300) {
-        return Err(IdentifyError::NotExcited(what));
+        return Err(IdentifyError::NotExcited(what.into()));
     }
     let x = svd
         .solve(&y, 1e-12)
-        .map_err(|_| IdentifyError::NotExcited(what))?;
+        .map_err(|_| IdentifyError::NotExcited(what.into()))?;
     Ok(x.iter().copied().collect())
 }
 
 pub fn identify(log: &DriveLog, opts: &IdentifyOptions) -> Result<Identified, IdentifyError> {
     let rows = rows(log, &opts.actuator);
     if rows.len() < 20 * WINDOW {
-        return Err(IdentifyError::TooShort(rows.len()));
+        return Err(IdentifyError::NotExcited(format!(
+            "{} driven samples",
+            rows.len()
+        )));
     }
-    let p = &opts.base;
+    let (m11, m22, m33) = opts.masses;
+    let p = &VesselParams {
+        m11,
+        m22,
+        m33,
+        coriolis: opts.coriolis,
+        ..VesselParams::paper()
+    };
     let k = if p.coriolis { 1.0 } else { 0.0 };
     let (mut au, mut bu, mut av, mut bv, mut ar, mut br) =
         (vec![], vec![], vec![], vec![], vec![], vec![]);
@@ -153,6 +199,8 @@ pub fn identify(log: &DriveLog, opts: &IdentifyOptions) -> Result<Identified, Id
             b3: r[2],
             ..*p
         },
-        samples: rows.len(),
+        report: FitReport {
+            samples: rows.len(),
+        },
     })
 }

@@ -1,0 +1,102 @@
+//! `holdfast identify --run`, the binary, against the in-process SITL (sped up 20x) with a
+//! truth hull that is not the paper's: it waits for the arming, drives the guided manoeuvre
+//! (its STATUSTEXT progress seen by the ground station), leaves the boat in HOLD, fits and
+//! writes a `[vessel]` that `holdfast run`'s configuration loads.
+
+mod companion_support;
+
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use companion_support::{sitl_config, spawn_sitl, Kill};
+use holdfast::companion::CompanionConfig;
+use holdfast_core::model::vessel::VesselParams;
+use holdfast_mav::gcs::Gcs;
+use holdfast_mav::RoverMode;
+
+#[test]
+fn identify_run_drives_records_fits_and_writes_the_vessel() {
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(1)
+        .enable_all()
+        .build()
+        .unwrap();
+    let p = VesselParams::paper();
+    let truth = VesselParams {
+        a11: 1.5 * p.a11,
+        a33: 0.7 * p.a33,
+        b1: 1.3 * p.b1,
+        b3: 1.4 * p.b3,
+        ..p
+    };
+    let mut c = sitl_config(20.0);
+    c.vessel = truth;
+    let sitl = rt.block_on(spawn_sitl(c));
+    let tcp = sitl.tcp_addr().unwrap();
+    let dir = std::env::temp_dir().join(format!("holdfast-identify-run-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let out = dir.join("vessel.toml");
+    let wall = Instant::now();
+    let mut holdfast = Kill(
+        Command::new(env!("CARGO_BIN_EXE_holdfast"))
+            .args(["identify", "--run", "--duration", "120", "--radius", "30"])
+            .arg("--out")
+            .arg(&out)
+            .args(["--address", &format!("tcpout:{tcp}")])
+            .args(["--set", "link.reconnect_s=0.2"])
+            .env("RUST_LOG", "info")
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("start holdfast"),
+    );
+    rt.block_on(async {
+        let mut g = Gcs::connect(tcp).await.unwrap();
+        // Not armed yet: holdfast waits. Then arm: it starts by itself (the flag's consent).
+        tokio::time::sleep(Duration::from_millis(500)).await;
+        assert!(!g.saw_text("identify: started"));
+        g.arm_accepted().await.unwrap();
+        g.wait_text("identify: started, 120 s within 30 m")
+            .await
+            .unwrap();
+        g.wait_text("identify: 25%").await.unwrap();
+        g.wait_text("identify: manoeuvre complete").await.unwrap();
+        g.wait_text("identify run complete, HOLD").await.unwrap();
+        g.wait_mode(Some(RoverMode::Hold)).await.unwrap();
+    });
+    let deadline = Instant::now() + Duration::from_secs(60);
+    let status = loop {
+        if let Some(s) = holdfast.0.try_wait().unwrap() {
+            break s;
+        }
+        assert!(Instant::now() < deadline, "holdfast identify did not exit");
+        std::thread::sleep(Duration::from_millis(100));
+    };
+    let stdout = std::io::read_to_string(holdfast.0.stdout.take().unwrap()).unwrap();
+    let stderr = std::io::read_to_string(holdfast.0.stderr.take().unwrap()).unwrap();
+    eprintln!("{stdout}\nwall time {:.1} s", wall.elapsed().as_secs_f64());
+    assert!(status.success(), "{status}: {stdout}\n{stderr}");
+    assert!(
+        stderr.contains("identify: 50%"),
+        "progress on the terminal: {stderr}"
+    );
+    assert!(stdout.contains("wrote"), "{stdout}");
+    // The file is a [vessel] section holdfast run loads (the LQR and predictor accept it).
+    let text = std::fs::read_to_string(&out).unwrap();
+    let cfg = CompanionConfig::from_toml(&text).expect("holdfast run loads it");
+    holdfast_core::control::DpController::new(&cfg.controller).expect("the controller takes it");
+    let v = cfg.controller.vessel;
+    eprintln!("truth {truth:?}\nfit   {v:?}");
+    // Exact sensors, 120 s: the parameters that differ from the paper's are found; 20 %
+    // (the 10 % is for the 300 s run with the real fit, tests/scenario_identify.rs).
+    for (name, t, f) in [
+        ("a11", truth.a11, v.a11),
+        ("a33", truth.a33, v.a33),
+        ("b1", truth.b1, v.b1),
+        ("b3", truth.b3, v.b3),
+    ] {
+        assert!(((f - t) / t).abs() < 0.2, "{name}: truth {t}, fit {f}");
+    }
+    rt.block_on(sitl.shutdown());
+    let _ = std::fs::remove_dir_all(&dir);
+}

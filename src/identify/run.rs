@@ -21,7 +21,7 @@ pub struct GuidedArgs {
     /// overrides, `[identify]` duration and radius, as soon as the boat is armed with a fix.
     #[arg(long)]
     pub run: bool,
-    /// Write the identified [vessel] section here (default: `identify.out`).
+    /// Write the identified `[vessel]` section here (default: `identify.out`).
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Length of the manoeuvre (s); `identify.duration_s`.

@@ -5,54 +5,11 @@
 //! loopback. Needs `./.venv` from `scripts/python-env.sh`: without it this test FAILS, saying
 //! what to run.
 
-use std::io::{BufRead, BufReader};
-use std::path::PathBuf;
 mod companion_support;
 
-use companion_support::{root, venv_python, Kill};
+use companion_support::{root, sitl_binary, sitl_binary_with, venv_python, Kill};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
-
-/// Start the SITL binary if it is there; returns it and its TCP address.
-fn sitl_binary() -> Option<(Kill, String)> {
-    sitl_binary_with(&[])
-}
-
-/// [`sitl_binary`] with more `--set` overrides.
-fn sitl_binary_with(sets: &[String]) -> Option<(Kill, String)> {
-    let bin = PathBuf::from(env!("CARGO_BIN_EXE_holdfast"))
-        .parent()?
-        .join("holdfast-sitl");
-    if !bin.exists() {
-        return None;
-    }
-    let mut child = Kill(
-        Command::new(&bin)
-            .args(["--tcp", "127.0.0.1:0", "--udp", "", "--speedup", "5"])
-            .args([
-                "--set",
-                "sensors.gps_noise_m=0",
-                "--set",
-                "sensors.gps_vel_noise_m_s=0",
-            ])
-            .args(["--set", "sensors.compass_noise_deg=0"])
-            .args(sets.iter().flat_map(|s| ["--set", s.as_str()]))
-            .env("RUST_LOG", "warn")
-            .stdout(Stdio::piped())
-            .spawn()
-            .expect("start holdfast-sitl"),
-    );
-    let mut line = String::new();
-    BufReader::new(child.0.stdout.take().unwrap())
-        .read_line(&mut line)
-        .expect("ready line");
-    let tcp = line
-        .split_whitespace()
-        .find_map(|w| w.strip_prefix("tcp="))
-        .unwrap_or_else(|| panic!("no tcp address in {line:?}"))
-        .to_string();
-    Some((child, tcp))
-}
 
 #[test]
 fn pymavlink_ground_station_presses_hold_and_tunes_holdfast() {

@@ -3,8 +3,9 @@
 //! simulated time.
 #![allow(dead_code)]
 
+use std::io::{BufRead, BufReader};
 use std::path::PathBuf;
-use std::process::{Child, Command};
+use std::process::{Child, Command, Stdio};
 use std::time::Duration;
 
 use holdfast::companion::CompanionConfig;
@@ -226,4 +227,46 @@ pub fn venv_python() -> PathBuf {
         py.display()
     );
     py
+}
+
+/// Start the SITL binary if it is there; returns it and its TCP address.
+pub fn sitl_binary() -> Option<(Kill, String)> {
+    sitl_binary_with(&[])
+}
+
+/// [`sitl_binary`] with more `--set` overrides (`sim.speedup=10` replaces the 5x).
+pub fn sitl_binary_with(sets: &[String]) -> Option<(Kill, String)> {
+    let bin = PathBuf::from(env!("CARGO_BIN_EXE_holdfast"))
+        .parent()?
+        .join("holdfast-sitl");
+    if !bin.exists() {
+        return None;
+    }
+    let mut child = Kill(
+        Command::new(&bin)
+            .args(["--tcp", "127.0.0.1:0", "--udp", ""])
+            .args(["--set", "sim.speedup=5"])
+            .args([
+                "--set",
+                "sensors.gps_noise_m=0",
+                "--set",
+                "sensors.gps_vel_noise_m_s=0",
+            ])
+            .args(["--set", "sensors.compass_noise_deg=0"])
+            .args(sets.iter().flat_map(|s| ["--set", s.as_str()]))
+            .env("RUST_LOG", "warn")
+            .stdout(Stdio::piped())
+            .spawn()
+            .expect("start holdfast-sitl"),
+    );
+    let mut line = String::new();
+    BufReader::new(child.0.stdout.take().unwrap())
+        .read_line(&mut line)
+        .expect("ready line");
+    let tcp = line
+        .split_whitespace()
+        .find_map(|w| w.strip_prefix("tcp="))
+        .unwrap_or_else(|| panic!("no tcp address in {line:?}"))
+        .to_string();
+    Some((child, tcp))
 }

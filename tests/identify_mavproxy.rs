@@ -1,0 +1,231 @@
+//! The MAVProxy `.tlog` path of `holdfast identify` (issue 12): MAVProxy (a real peer, from
+//! `./.venv`) is the ground station of the `holdfast-sitl` binary (or the in-process SITL when
+//! only this package is built), sped up 10x, and records `mav.tlog` while a pymavlink script
+//! (`tests/interop/drive_manoeuvre.py`, through MAVProxy's `--out`) drives the guided run's
+//! manoeuvre in MANUAL with RC_CHANNELS_OVERRIDE as the GCS sysid. The tlog is then read with
+//! pymavlink's own reader, and with `holdfast identify --log` where this build has it.
+
+mod companion_support;
+
+use std::io::Write;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use companion_support::{root, sitl_binary_with, venv_python, Kill};
+use holdfast::companion::excitation::{Drive, Excitation, IdentifyConfig};
+use holdfast_core::actuator::ActuatorParams;
+use holdfast_core::model::frames::Pose;
+use holdfast_core::model::vessel::VesselParams;
+
+const SPEEDUP: f64 = 10.0;
+const DURATION_S: f64 = 300.0;
+
+/// The guided run's manoeuvre as (t, steering, throttle): the excitation with the boat at its
+/// start (the SITL has open water all round: no steering back).
+fn schedule() -> String {
+    let cfg = IdentifyConfig {
+        duration_s: DURATION_S,
+        radius_m: 1e6,
+        ..IdentifyConfig::default()
+    };
+    let mut e = Excitation::new(
+        &cfg,
+        &ActuatorParams::default(),
+        0.0,
+        &Pose::new(0., 0., 0.),
+    );
+    e.set_slew_rate(100.0);
+    let mut out = String::from("t,steering,throttle\n");
+    let mut t = 0.0;
+    while let Drive::Pwm((st, th), _) = e.step(t, &Pose::new(0., 0., 0.), (0.0, 0.0)) {
+        out += &format!("{t:.2},{st},{th}\n");
+        t += 0.1;
+    }
+    out
+}
+
+fn truth() -> VesselParams {
+    let p = VesselParams::paper();
+    VesselParams {
+        a11: 1.5 * p.a11,
+        a22: 0.8 * p.a22,
+        a33: 1.4 * p.a33,
+        b1: 0.8 * p.b1,
+        b2: 1.3 * p.b2,
+        b3: 0.7 * p.b3,
+        ..p
+    }
+}
+
+#[test]
+fn mavproxy_records_a_tlog_of_a_pymavlink_driven_manoeuvre() {
+    let py = venv_python();
+    let mavproxy = py.with_file_name("mavproxy.py");
+    assert!(
+        mavproxy.exists(),
+        "{} is missing: run scripts/python-env.sh",
+        mavproxy.display()
+    );
+    let dir = std::env::temp_dir().join(format!("holdfast-tlog-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let sched = dir.join("schedule.csv");
+    std::fs::write(&sched, schedule()).unwrap();
+    let v = truth();
+    let sets: Vec<String> = [
+        ("a11", v.a11),
+        ("a22", v.a22),
+        ("a33", v.a33),
+        ("b1", v.b1),
+        ("b2", v.b2),
+        ("b3", v.b3),
+    ]
+    .iter()
+    .map(|(k, x)| format!("vessel.{k}={x:?}"))
+    .chain([format!("sim.speedup={SPEEDUP:?}")])
+    .collect();
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(1)
+        .enable_all()
+        .build()
+        .unwrap();
+    let mut in_process = None;
+    let (_sitl_bin, tcp) = match sitl_binary_with(&sets) {
+        Some((k, tcp)) => (Some(k), tcp),
+        None => {
+            eprintln!("holdfast-sitl binary not built: using the in-process SITL");
+            let mut c = holdfast_sitl::SitlConfig::for_tests();
+            c.links.udp = String::new();
+            c.sim.speedup = SPEEDUP;
+            c.sensors.gps_noise_m = 0.0;
+            c.sensors.gps_vel_noise_m_s = 0.0;
+            c.sensors.compass_noise_deg = 0.0;
+            c.vessel = v;
+            let sitl = rt.block_on(holdfast_sitl::Sitl::spawn(c)).expect("SITL");
+            let tcp = sitl.tcp_addr().unwrap().to_string();
+            in_process = Some(sitl);
+            (None, tcp)
+        }
+    };
+    let port = std::net::UdpSocket::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let wall = Instant::now();
+    // MAVProxy writes mav.tlog (and mav.parm) to its working directory.
+    let mut mp = Kill(
+        Command::new(&py)
+            .arg(&mavproxy)
+            .arg(format!("--master=tcp:{tcp}"))
+            .arg(format!("--out=udp:127.0.0.1:{port}"))
+            // MAVProxy asks for its streams again from time to time (REQUEST_DATA_STREAM, 4 Hz
+            // by default), over the script's 10 Hz SET_MESSAGE_INTERVAL.
+            .arg("--streamrate=10")
+            .current_dir(&dir)
+            .stdin(Stdio::piped())
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("start mavproxy"),
+    );
+    let drive = Command::new(&py)
+        .arg(root().join("tests/interop/drive_manoeuvre.py"))
+        .args(["--connect", &format!("udpin:127.0.0.1:{port}")])
+        .arg("--schedule")
+        .arg(&sched)
+        .output()
+        .expect("run drive_manoeuvre.py");
+    let said = String::from_utf8_lossy(&drive.stdout);
+    eprintln!("{said}{}", String::from_utf8_lossy(&drive.stderr));
+    assert!(drive.status.success() && said.contains("PASS"), "{said}");
+    // Let MAVProxy write the last frames, then stop it.
+    std::thread::sleep(Duration::from_millis(500));
+    let _ = writeln!(mp.0.stdin.as_mut().unwrap(), "exit");
+    std::thread::sleep(Duration::from_millis(500));
+    drop(mp);
+    let drive_wall = wall.elapsed().as_secs_f64();
+    let tlog = dir.join("mav.tlog");
+    assert!(tlog.exists(), "no {}", tlog.display());
+    // pymavlink's tlog reader: the frames the fit needs, over the whole manoeuvre in
+    // autopilot time (the tlog's own stamps are MAVProxy's wall clock, 10x compressed).
+    let count = Command::new(&py)
+        .arg("-c")
+        .arg(
+            r#"
+import sys, collections
+from pymavlink import mavutil
+m = mavutil.mavlink_connection(sys.argv[1])
+n = collections.Counter(); t = []
+while True:
+    msg = m.recv_match()
+    if msg is None: break
+    if (msg.get_srcSystem(), msg.get_srcComponent()) != (1, 1): continue
+    n[msg.get_type()] += 1
+    if msg.get_type() == 'ATTITUDE': t.append(msg.time_boot_ms / 1000.0)
+print(n['GLOBAL_POSITION_INT'], n['ATTITUDE'], n['SERVO_OUTPUT_RAW'], n['RC_CHANNELS'], t[-1] - t[0])
+"#,
+        )
+        .arg(&tlog)
+        .output()
+        .expect("pymavlink reads the tlog");
+    let line = String::from_utf8_lossy(&count.stdout);
+    let v: Vec<f64> = line
+        .split_whitespace()
+        .map(|x| x.parse().unwrap())
+        .collect();
+    eprintln!(
+        "tlog: {} GLOBAL_POSITION_INT, {} ATTITUDE, {} SERVO_OUTPUT_RAW, {} RC_CHANNELS over {:.0} s; drive {drive_wall:.1} s wall",
+        v[0], v[1], v[2], v[3], v[4]
+    );
+    // 10 Hz asked: at least 80 % of it over the 300 s manoeuvre.
+    let want = 0.8 * 10.0 * DURATION_S;
+    assert!(v[0] > want && v[1] > want && v[2] > want, "{line}");
+    assert!(v[4] > DURATION_S, "{line}");
+    identify_from_the_tlog(&tlog, &dir);
+    if let Some(s) = in_process {
+        rt.block_on(s.shutdown());
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// `holdfast identify --log mav.tlog` recovers the truth hull, where this build has the
+/// reader (the `ident` helper's `--log`; without it, said and skipped).
+fn identify_from_the_tlog(tlog: &std::path::Path, dir: &std::path::Path) {
+    let help = Command::new(env!("CARGO_BIN_EXE_holdfast"))
+        .args(["identify", "--help"])
+        .output()
+        .unwrap();
+    if !String::from_utf8_lossy(&help.stdout).contains("--log") {
+        eprintln!("this build's holdfast identify has no --log: the tlog fit is not run");
+        return;
+    }
+    let out = dir.join("vessel.toml");
+    let run = Command::new(env!("CARGO_BIN_EXE_holdfast"))
+        .args(["identify", "--log"])
+        .arg(tlog)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let cfg =
+        holdfast::companion::CompanionConfig::from_toml(&std::fs::read_to_string(&out).unwrap())
+            .expect("holdfast run loads it");
+    let (t, f) = (truth(), cfg.controller.vessel);
+    eprintln!("truth {t:?}\nfit   {f:?}");
+    for (name, a, b) in [
+        ("a11", t.a11, f.a11),
+        ("a22", t.a22, f.a22),
+        ("a33", t.a33, f.a33),
+        ("b1", t.b1, f.b1),
+        ("b2", t.b2, f.b2),
+        ("b3", t.b3, f.b3),
+    ] {
+        assert!(((b - a) / a).abs() < 0.10, "{name}: truth {a}, fit {b}");
+    }
+    assert!((f.a23 - t.a23).abs() < 0.02 && (f.a32 - t.a32).abs() < 0.02);
+}

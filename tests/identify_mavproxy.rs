@@ -2,7 +2,8 @@
 //! `./.venv`) is the ground station of the `holdfast-sitl` binary (or the in-process SITL when
 //! only this package is built), sped up 10x, and records `mav.tlog` while a pymavlink script
 //! (`tests/interop/drive_manoeuvre.py`, through MAVProxy's `--out`) drives the guided run's
-//! manoeuvre in MANUAL with RC_CHANNELS_OVERRIDE as the GCS sysid. The tlog is then read with
+//! manoeuvre in MANUAL with RC_CHANNELS_OVERRIDE as the GCS sysid, with the SITL's default
+//! sensor noise and 0.3 m of GPS wander. The tlog is then read with
 //! pymavlink's own reader, and with `holdfast identify --log` where this build has it.
 
 mod companion_support;
@@ -19,6 +20,12 @@ use holdfast_core::model::vessel::VesselParams;
 
 const SPEEDUP: f64 = 10.0;
 const DURATION_S: f64 = 300.0;
+const NOISE: [(&str, f64); 4] = [
+    ("gps_noise_m", 0.2),
+    ("gps_vel_noise_m_s", 0.05),
+    ("compass_noise_deg", 1.0),
+    ("gps_wander_m", 0.3),
+];
 
 /// The guided run's manoeuvre as (t, steering, throttle): the excitation with the boat at its
 /// start (the SITL has open water all round: no steering back).
@@ -82,6 +89,8 @@ fn mavproxy_records_a_tlog_of_a_pymavlink_driven_manoeuvre() {
     .iter()
     .map(|(k, x)| format!("vessel.{k}={x:?}"))
     .chain([format!("sim.speedup={SPEEDUP:?}")])
+    // The SITL's default sensor noise (the helper turns it off) and 0.3 m of GPS wander.
+    .chain(NOISE.iter().map(|(k, x)| format!("sensors.{k}={x:?}")))
     .collect();
     let rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(1)
@@ -96,9 +105,10 @@ fn mavproxy_records_a_tlog_of_a_pymavlink_driven_manoeuvre() {
             let mut c = holdfast_sitl::SitlConfig::for_tests();
             c.links.udp = String::new();
             c.sim.speedup = SPEEDUP;
-            c.sensors.gps_noise_m = 0.0;
-            c.sensors.gps_vel_noise_m_s = 0.0;
-            c.sensors.compass_noise_deg = 0.0;
+            c.sensors.gps_noise_m = NOISE[0].1;
+            c.sensors.gps_vel_noise_m_s = NOISE[1].1;
+            c.sensors.compass_noise_deg = NOISE[2].1;
+            c.sensors.gps_wander_m = NOISE[3].1;
             c.vessel = v;
             let sitl = rt.block_on(holdfast_sitl::Sitl::spawn(c)).expect("SITL");
             let tcp = sitl.tcp_addr().unwrap().to_string();

@@ -88,7 +88,11 @@ pub fn run(a: GuidedArgs) -> anyhow::Result<()> {
     if !a.run {
         anyhow::bail!("holdfast identify needs --run (drive the guided manoeuvre) or --log FILE");
     }
-    let cfg = a.config()?;
+    run_guided(a.config()?)
+}
+
+/// The guided run with a validated configuration (`identify.out` is where the model goes).
+pub fn run_guided(cfg: CompanionConfig) -> anyhow::Result<()> {
     let out = cfg.identify.out.clone();
     let rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)

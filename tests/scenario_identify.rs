@@ -256,7 +256,16 @@ fn a_five_minute_run_recovers_four_truth_hulls_from_what_holdfast_recorded() {
 /// Each abort path lets go as `holdfast run` does (its STATUSTEXT, neutral then 0), ends
 /// the run as aborted with that reason and keeps what was recorded.
 fn aborted(op: Op, reason: &str, hold_after: bool) {
-    let mut s = guided(7, VesselParams::paper(), 120.0).then(20.0, op);
+    aborted_in(
+        guided(7, VesselParams::paper(), 120.0),
+        op,
+        reason,
+        hold_after,
+    )
+}
+
+fn aborted_in(s: Scenario, op: Op, reason: &str, hold_after: bool) {
+    let mut s = s.then(20.0, op);
     s.companion.rc.watch_channels = vec![1, 3, 4];
     let mut sess = s.start().unwrap();
     let r = run_to_result(&mut sess, 40.0).expect("a result");
@@ -302,6 +311,19 @@ fn stale_telemetry_aborts_the_run_and_leaves_hold() {
         "telemetry stale",
         true,
     );
+}
+
+#[test]
+fn a_gps_loss_aborts_the_run_and_leaves_hold() {
+    aborted(Op::SetVehicleParam("SIM_GPS_DISABLE", 1.0), "GPS", true);
+}
+
+/// With FS_GCS_ENABLE set, a silent operator's ground station ends the run as it ends a hold.
+#[test]
+fn a_silent_ground_station_aborts_the_run_and_leaves_hold() {
+    let mut s = guided(8, VesselParams::paper(), 120.0);
+    s.sitl.autopilot.fs_gcs_enable = 1;
+    aborted_in(s, Op::GcsSilent(true), "ground station lost", true);
 }
 
 #[test]

@@ -185,6 +185,10 @@ mod tests {
             [0., 0., 0., 0., 95.0, 1.0, 0.],
         );
         assert_eq!(c(&far), Some(Command::BadPosition));
+        let ident = |p1: f32| long(IDENTIFY_COMMAND, [p1, 0., 0., 0., 0., 0., 0.]);
+        assert_eq!(c(&ident(1.0)), Some(Command::Identify { start: true }));
+        assert_eq!(c(&ident(0.0)), Some(Command::Identify { start: false }));
+        assert_eq!(c(&ident(0.5)), Some(Command::BadArm));
         let other = long(MavCmd::MAV_CMD_DO_SET_MODE, [1.0, 4.0, 0., 0., 0., 0., 0.]);
         assert_eq!(c(&other), Some(Command::Unsupported));
         // Addressed to the autopilot, or broadcast to every component: not ours.

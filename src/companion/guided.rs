@@ -162,3 +162,64 @@ impl GuidedRun {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use holdfast_core::model::frames::GeoPoint;
+
+    fn pos(ms: u32, vx: i16) -> GLOBAL_POSITION_INT_DATA {
+        GLOBAL_POSITION_INT_DATA {
+            time_boot_ms: ms,
+            lat: 423_555_000,
+            lon: -710_880_000,
+            vx,
+            ..Default::default()
+        }
+    }
+
+    fn att(ms: u32, yaw: f32, rate: f32) -> ATTITUDE_DATA {
+        ATTITUDE_DATA {
+            time_boot_ms: ms,
+            yaw,
+            yawspeed: rate,
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn positions_take_the_attitude_of_their_instant() {
+        let frame = LocalFrame::new(GeoPoint::new(42.3555, -71.088, 0.0));
+        let f = Some(&frame);
+        let cfg = IdentifyConfig::default();
+        let mut r = GuidedRun::new(
+            &cfg,
+            &ActuatorParams::default(),
+            0.0,
+            &Pose::new(0., 0., 0.),
+        );
+        // Same instant, attitude first: at once.
+        r.on_attitude(f, &att(1000, 0.0, 0.1));
+        r.sent((1600, 1700));
+        r.on_position(f, &pos(1000, 100));
+        // Position between two attitudes (streams scheduled apart): interpolated.
+        r.on_position(f, &pos(1130, 100));
+        r.on_attitude(f, &att(1200, 0.2, 0.3));
+        let out = r.finish(RunEnd::Complete, BTreeMap::new());
+        let s = &out.log.samples;
+        assert_eq!(s.len(), 2);
+        assert_eq!((s[0].t, out.origin.0), (0.0, 1.0));
+        // NED yaw 0 (north) is psi = pi/2; clockwise yawspeed 0.1 is r = -0.1.
+        assert!((s[0].psi - std::f64::consts::FRAC_PI_2).abs() < 1e-9);
+        assert_eq!(s[0].yaw_rate, Some(-0.1_f32 as f64));
+        assert_eq!(s[0].pwm, Some((1600.0, 1700.0)));
+        // vx is north: 1 m/s.
+        assert_eq!(s[0].vel_en, Some((0.0, 1.0)));
+        let w = 0.65;
+        let yaw = w * 0.2_f32 as f64;
+        assert!((s[1].t - 0.13).abs() < 1e-9);
+        assert!((s[1].psi - (std::f64::consts::FRAC_PI_2 - yaw)).abs() < 1e-6);
+        let rate = 0.1_f32 as f64 + w * (0.3_f32 as f64 - 0.1_f32 as f64);
+        assert!((s[1].yaw_rate.unwrap() + rate).abs() < 1e-6);
+    }
+}

@@ -100,3 +100,67 @@ fn identify_run_drives_records_fits_and_writes_the_vessel() {
     rt.block_on(sitl.shutdown());
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// In `holdfast run`, MAV_CMD_USER_2 (param1 = 1) from the ground station starts the guided
+/// run; at its end holdfast fits it and writes `identify.out`, and goes on running.
+#[test]
+fn user_2_in_holdfast_run_drives_the_run_and_writes_identify_out() {
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(1)
+        .enable_all()
+        .build()
+        .unwrap();
+    let sitl = rt.block_on(spawn_sitl(sitl_config(20.0)));
+    let tcp = sitl.tcp_addr().unwrap();
+    let dir = std::env::temp_dir().join(format!("holdfast-identify-user2-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let out = dir.join("from-user-2.toml");
+    let mut holdfast = Kill(
+        Command::new(env!("CARGO_BIN_EXE_holdfast"))
+            .args(["run", "--address", &format!("tcpout:{tcp}")])
+            .args(["--set", "identify.duration_s=60"])
+            .arg("--set")
+            .arg(format!("identify.out={:?}", out.display().to_string()))
+            .env("RUST_LOG", "warn")
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("start holdfast"),
+    );
+    rt.block_on(async {
+        let mut g = Gcs::connect(tcp).await.unwrap();
+        let holdfast = holdfast_mav::Address::new(1, 191);
+        let cmd = holdfast::companion::guided::IDENTIFY_COMMAND;
+        let p = [1.0, 0., 0., 0., 0., 0., 0.];
+        // Disarmed: refused (retried until holdfast is up). Armed: accepted, driven, HOLD.
+        let mut first = g.command_to(holdfast, cmd, p).await;
+        for _ in 0..20 {
+            if first.is_ok() {
+                break;
+            }
+            tokio::time::sleep(Duration::from_millis(200)).await;
+            first = g.command_to(holdfast, cmd, p).await;
+        }
+        assert_eq!(
+            first.unwrap(),
+            holdfast_mav::dialect::MavResult::MAV_RESULT_DENIED
+        );
+        g.arm_accepted().await.unwrap();
+        let r = g.command_to(holdfast, cmd, p).await.unwrap();
+        assert_eq!(r, holdfast_mav::dialect::MavResult::MAV_RESULT_ACCEPTED);
+        g.wait_text("identify run complete, HOLD").await.unwrap();
+        g.wait_mode(Some(RoverMode::Hold)).await.unwrap();
+    });
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while !out.exists() {
+        assert!(Instant::now() < deadline, "no {}", out.display());
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    std::thread::sleep(Duration::from_millis(200));
+    let text = std::fs::read_to_string(&out).unwrap();
+    CompanionConfig::from_toml(&text).expect("holdfast run loads it");
+    assert!(holdfast.0.try_wait().unwrap().is_none(), "still running");
+    drop(holdfast);
+    rt.block_on(sitl.shutdown());
+    let _ = std::fs::remove_dir_all(&dir);
+}

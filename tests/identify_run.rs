@@ -1,4 +1,4 @@
-//! `holdfast identify --run`, the binary, against the in-process SITL (sped up 20x) with a
+//! `holdfast identify --run`, the binary, against the in-process SITL (sped up 10x) with a
 //! truth hull that is not the paper's: it waits for the arming, drives the guided manoeuvre
 //! (its STATUSTEXT progress seen by the ground station), leaves the boat in HOLD, fits and
 //! writes a `[vessel]` that `holdfast run`'s configuration loads.
@@ -13,6 +13,13 @@ use holdfast::companion::CompanionConfig;
 use holdfast_core::model::vessel::VesselParams;
 use holdfast_mav::gcs::Gcs;
 use holdfast_mav::RoverMode;
+
+/// 10x: at 20x a loaded machine's scheduling stalls can pass the 1 s stale limit (50 ms wall).
+const SPEEDUP: f64 = 10.0;
+/// The stale limit in simulated s: 1 s is 100 ms of wall time at 10x, which a machine running
+/// other test suites at once sometimes stalls for (the run then aborts, correctly, "telemetry
+/// stale"); the abort paths are tested in lock-step (tests/scenario_identify.rs).
+const STALE: [&str; 2] = ["--stale-limit", "3"];
 
 #[test]
 fn identify_run_drives_records_fits_and_writes_the_vessel() {
@@ -29,7 +36,7 @@ fn identify_run_drives_records_fits_and_writes_the_vessel() {
         b3: 1.4 * p.b3,
         ..p
     };
-    let mut c = sitl_config(20.0);
+    let mut c = sitl_config(SPEEDUP);
     c.vessel = truth;
     let sitl = rt.block_on(spawn_sitl(c));
     let tcp = sitl.tcp_addr().unwrap();
@@ -44,6 +51,7 @@ fn identify_run_drives_records_fits_and_writes_the_vessel() {
             .arg(&out)
             .args(["--address", &format!("tcpout:{tcp}")])
             .args(["--set", "link.reconnect_s=0.2"])
+            .args(STALE)
             .env("RUST_LOG", "info")
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())
@@ -87,15 +95,20 @@ fn identify_run_drives_records_fits_and_writes_the_vessel() {
     holdfast_core::control::DpController::new(&cfg.controller).expect("the controller takes it");
     let v = cfg.controller.vessel;
     eprintln!("truth {truth:?}\nfit   {v:?}");
-    // Exact sensors, 120 s: the parameters that differ from the paper's are found; 20 %
-    // (the issue's 10 % is for the 300 s run with the real fit, tests/scenario_identify.rs).
-    for (name, t, f) in [
-        ("a11", truth.a11, v.a11),
-        ("a33", truth.a33, v.a33),
-        ("b1", truth.b1, v.b1),
-        ("b3", truth.b3, v.b3),
+    // The parameters that differ from the paper's are found: each with at most half the
+    // paper's model error. Not the issue's 10 %: a 120 s run in real time (10x) on a loaded
+    // machine varies from run to run (a33 measured 4-15 % off); the 300 s acceptance runs are
+    // the lock-step ones (tests/scenario_identify.rs).
+    for (name, t, f, paper) in [
+        ("a11", truth.a11, v.a11, p.a11),
+        ("a33", truth.a33, v.a33, p.a33),
+        ("b1", truth.b1, v.b1, p.b1),
+        ("b3", truth.b3, v.b3, p.b3),
     ] {
-        assert!(((f - t) / t).abs() < 0.2, "{name}: truth {t}, fit {f}");
+        assert!(
+            (f - t).abs() < 0.5 * (paper - t).abs(),
+            "{name}: truth {t}, fit {f}, paper {paper}"
+        );
     }
     rt.block_on(sitl.shutdown());
     let _ = std::fs::remove_dir_all(&dir);
@@ -110,7 +123,7 @@ fn user_2_in_holdfast_run_drives_the_run_and_writes_identify_out() {
         .enable_all()
         .build()
         .unwrap();
-    let sitl = rt.block_on(spawn_sitl(sitl_config(20.0)));
+    let sitl = rt.block_on(spawn_sitl(sitl_config(SPEEDUP)));
     let tcp = sitl.tcp_addr().unwrap();
     let dir = std::env::temp_dir().join(format!("holdfast-identify-user2-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
@@ -119,6 +132,7 @@ fn user_2_in_holdfast_run_drives_the_run_and_writes_identify_out() {
         Command::new(env!("CARGO_BIN_EXE_holdfast"))
             .args(["run", "--address", &format!("tcpout:{tcp}")])
             .args(["--set", "identify.duration_s=60"])
+            .args(STALE)
             .arg("--set")
             .arg(format!("identify.out={:?}", out.display().to_string()))
             .env("RUST_LOG", "warn")
@@ -132,22 +146,30 @@ fn user_2_in_holdfast_run_drives_the_run_and_writes_identify_out() {
         let holdfast = holdfast_mav::Address::new(1, 191);
         let cmd = holdfast::companion::guided::IDENTIFY_COMMAND;
         let p = [1.0, 0., 0., 0., 0., 0., 0.];
-        // Disarmed: refused (retried until holdfast is up). Armed: accepted, driven, HOLD.
-        let mut first = g.command_to(holdfast, cmd, p).await;
-        for _ in 0..20 {
-            if first.is_ok() {
-                break;
-            }
-            tokio::time::sleep(Duration::from_millis(200)).await;
-            first = g.command_to(holdfast, cmd, p).await;
-        }
+        g.recv_match("holdfast's HEARTBEAT", |h, m| {
+            h.component_id == 191 && matches!(m, holdfast_mav::dialect::MavMessage::HEARTBEAT(_))
+        })
+        .await
+        .unwrap();
+        // Disarmed: refused. Armed: accepted, driven, left in HOLD.
         assert_eq!(
-            first.unwrap(),
+            g.command_to(holdfast, cmd, p).await.unwrap(),
             holdfast_mav::dialect::MavResult::MAV_RESULT_DENIED
         );
         g.arm_accepted().await.unwrap();
-        let r = g.command_to(holdfast, cmd, p).await.unwrap();
-        assert_eq!(r, holdfast_mav::dialect::MavResult::MAV_RESULT_ACCEPTED);
+        // holdfast learns of the arming from the next HEARTBEAT.
+        let mut r = None;
+        for _ in 0..20 {
+            r = Some(g.command_to(holdfast, cmd, p).await.unwrap());
+            if r == Some(holdfast_mav::dialect::MavResult::MAV_RESULT_ACCEPTED) {
+                break;
+            }
+            tokio::time::sleep(Duration::from_millis(100)).await;
+        }
+        assert_eq!(
+            r,
+            Some(holdfast_mav::dialect::MavResult::MAV_RESULT_ACCEPTED)
+        );
         g.wait_text("identify run complete, HOLD").await.unwrap();
         g.wait_mode(Some(RoverMode::Hold)).await.unwrap();
     });

@@ -8,7 +8,7 @@ use super::{identify, read_log, IdentifyOptions};
 use crate::companion::CompanionConfig;
 
 #[derive(Debug, clap::Args)]
-pub struct IdentifyArgs {
+pub struct LogArgs {
     /// The log: a MAVLink .tlog, a DataFlash .bin or holdfast's flight-log CSV (detected from
     /// the content).
     #[arg(long)]
@@ -42,7 +42,7 @@ fn parse_masses(s: &str) -> anyhow::Result<(f64, f64, f64)> {
     }
 }
 
-pub fn run(a: IdentifyArgs) -> anyhow::Result<()> {
+pub fn run(a: LogArgs) -> anyhow::Result<()> {
     let cfg = match &a.config {
         Some(p) => CompanionConfig::load(p)?,
         None => CompanionConfig::shipped()?,

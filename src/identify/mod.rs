@@ -17,6 +17,7 @@ pub mod log;
 pub mod plots;
 pub mod prepare;
 pub mod report;
+pub mod run;
 pub mod tlog;
 
 use std::path::Path;

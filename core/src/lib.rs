@@ -10,6 +10,7 @@
 pub mod actuator;
 pub mod config;
 pub mod control;
+pub mod estimator;
 pub mod model;
 pub mod sim;
 

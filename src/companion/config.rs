@@ -20,7 +20,10 @@ use anyhow::Context;
 
 use holdfast_core::actuator::ActuatorParams;
 use holdfast_core::config::{finite, positive, ConfigError};
-use holdfast_core::control::{parse_with_controller, ControllerConfig};
+use holdfast_core::control::{
+    parse_with_controller, CompensationParams, ControllerConfig, HeadingParams,
+};
+use holdfast_core::estimator::EstimatorParams;
 use holdfast_mav::RoverMode;
 use serde::{Deserialize, Serialize};
 
@@ -143,29 +146,6 @@ impl Default for EngageConfig {
     }
 }
 
-/// `[estimator]`: smoothing of the telemetry before the controller (see
-/// [`super::telemetry::Smoothing`]); 1 = none. The defaults (at the 10 Hz telemetry rate: time
-/// constants of about 1 s for position, 2 s for velocity, 0.5 s for yaw) keep GPS noise of
-/// 0.2 m / 0.05 m/s out of the z2_inf prediction, whose sensitivity to the sway velocity is
-/// several metres per m/s; without them the MCC switches on noise.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct EstimatorConfig {
-    pub position_gain: f64,
-    pub velocity_gain: f64,
-    pub yaw_gain: f64,
-}
-
-impl Default for EstimatorConfig {
-    fn default() -> Self {
-        EstimatorConfig {
-            position_gain: 0.1,
-            velocity_gain: 0.05,
-            yaw_gain: 0.2,
-        }
-    }
-}
-
 /// `[log]`: what holdfast records and reports.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields, default)]
@@ -268,7 +248,11 @@ struct OwnSections {
     #[serde(default)]
     engage: EngageConfig,
     #[serde(default)]
-    estimator: EstimatorConfig,
+    estimator: EstimatorParams,
+    #[serde(default)]
+    compensation: CompensationParams,
+    #[serde(default)]
+    heading: HeadingParams,
     #[serde(default)]
     log: LogConfig,
     #[serde(default)]
@@ -286,7 +270,13 @@ pub struct CompanionConfig {
     pub link: LinkConfig,
     pub rc: RcConfig,
     pub engage: EngageConfig,
-    pub estimator: EstimatorConfig,
+    /// `[estimator]`: the state and disturbance filter's noise model
+    /// ([`holdfast_core::estimator`]).
+    pub estimator: EstimatorParams,
+    /// `[compensation]`: feed-forward and integral action on the estimated force.
+    pub compensation: CompensationParams,
+    /// `[heading]`: hold, weathervane or auto ([`holdfast_core::control::heading`]).
+    pub heading: HeadingParams,
     pub log: LogConfig,
     pub security: SecurityConfig,
 }
@@ -299,7 +289,9 @@ impl Default for CompanionConfig {
             link: LinkConfig::default(),
             rc: RcConfig::default(),
             engage: EngageConfig::default(),
-            estimator: EstimatorConfig::default(),
+            estimator: EstimatorParams::default(),
+            compensation: CompensationParams::default(),
+            heading: HeadingParams::default(),
             log: LogConfig {
                 csv: None,
                 named_value_hz: 2.0,
@@ -336,6 +328,8 @@ impl CompanionConfig {
             rc: own.rc,
             engage: own.engage,
             estimator: own.estimator,
+            compensation: own.compensation,
+            heading: own.heading,
             log: own.log,
             security: own.security,
         };
@@ -365,7 +359,7 @@ impl CompanionConfig {
     }
 
     /// The companion's own sections: `[actuator]`, `[link]`, `[rc]`, `[engage]`,
-    /// `[estimator]`, `[log]`.
+    /// `[estimator]`, `[compensation]`, `[heading]`, `[log]`.
     fn validate_own(&self) -> Result<(), ConfigError> {
         self.actuator.validate("actuator")?;
         self.security.validate()?;
@@ -472,19 +466,9 @@ impl CompanionConfig {
                 "must be <= 5 s (the thruster is held at neutral that long)",
             ));
         }
-        for (key, g) in [
-            ("estimator.position_gain", self.estimator.position_gain),
-            ("estimator.velocity_gain", self.estimator.velocity_gain),
-            ("estimator.yaw_gain", self.estimator.yaw_gain),
-        ] {
-            positive(key, g)?;
-            if g > 1.0 {
-                return Err(ConfigError::invalid(
-                    key,
-                    format!("must be in (0, 1], got {g}"),
-                ));
-            }
-        }
+        self.estimator.validate("estimator")?;
+        self.compensation.validate("compensation")?;
+        self.heading.validate("heading")?;
         finite("log.named_value_hz", self.log.named_value_hz)?;
         if self.log.named_value_hz < 0.0 {
             return Err(ConfigError::invalid("log.named_value_hz", "must be >= 0"));

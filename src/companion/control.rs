@@ -1,12 +1,15 @@
-//! The control step: when fresh telemetry has advanced by a control period, the state of
-//! eq (5) relative to the target goes through the DP law (LQR + MCC, eq 14-24), the command
-//! is made safe and mapped to PWM through the actuator model.
+//! The control step: when fresh telemetry has advanced by a control period, the estimated
+//! state of eq (5) relative to the target (at the goal heading of the heading policy) goes
+//! through the DP law (LQR + MCC, eq 14-24) with the estimated environment
+//! ([`super::station`]), the command is made safe and mapped to PWM through the actuator
+//! model, and what the thruster renders of it drives the estimator.
 
 use holdfast_core::actuator::ActuatorParams;
 use holdfast_core::control::{DpController, DpStep};
-use holdfast_core::model::frames::Pose;
+use holdfast_core::model::frames::{relative_state, Pose};
 use holdfast_core::model::vessel::{State, Tau};
 
+use super::station::{Environment, Station};
 use super::telemetry::Telemetry;
 
 /// One step taken.
@@ -20,6 +23,7 @@ pub struct StepOut {
     pub step: DpStep,
     /// (steering, throttle) PWM.
     pub pwm: (u16, u16),
+    pub env: Environment,
 }
 
 #[derive(Debug, Clone)]
@@ -30,16 +34,29 @@ pub struct ControlLoop {
     last_step_t: f64,
     /// Forward/reverse branch of the thruster for the last command (with hysteresis).
     reverse_thrust: bool,
+    station: Station,
+    /// What the thruster renders of the last command.
+    last_tau: Tau,
 }
 
 impl ControlLoop {
-    pub fn new(ctl: DpController, period: f64) -> Self {
+    pub fn new(ctl: DpController, period: f64, station: Station) -> Self {
         ControlLoop {
             ctl,
             period,
             last_step_t: f64::NEG_INFINITY,
             reverse_thrust: false,
+            station,
+            last_tau: Tau::zeros(),
         }
+    }
+
+    pub fn station(&self) -> &Station {
+        &self.station
+    }
+
+    pub fn station_mut(&mut self) -> &mut Station {
+        &mut self.station
     }
 
     pub fn controller(&self) -> &DpController {
@@ -50,16 +67,21 @@ impl ControlLoop {
         &mut self.ctl
     }
 
-    /// (Re)start about `target`: the MCC's hysteresis and the step spacing start over.
-    pub fn start(&mut self, target: &Pose) {
+    /// (Re)start about `target`: the MCC's hysteresis, the step spacing, the force estimate
+    /// and the integral start over; `hold_heading` keeps the target's heading whatever the
+    /// heading policy (a commanded heading).
+    pub fn start(&mut self, target: &Pose, hold_heading: bool) {
         self.ctl.reset();
         self.ctl.set_goal_heading(target.psi);
+        self.station.start(target.psi, hold_heading);
         self.last_step_t = f64::NEG_INFINITY;
     }
 
-    /// Let go: the next start chooses the thruster branch afresh.
+    /// Let go: the next start chooses the thruster branch afresh; the thruster is at rest.
     pub fn stop(&mut self) {
         self.reverse_thrust = false;
+        self.last_tau = Tau::zeros();
+        self.station.stop();
     }
 
     /// A step about `target` if both samples are newer than the last step, a period has
@@ -80,18 +102,37 @@ impl ControlLoop {
         {
             return None;
         }
-        let est = tel.estimate()?;
+        let (_, pose, nu) = self.station.estimate()?;
+        let dt = if self.last_step_t.is_finite() {
+            t - self.last_step_t
+        } else {
+            self.period
+        };
         self.last_step_t = t;
-        let x = est.relative_to(target);
-        let step = self.ctl.step(&x);
+        let mut env = self.station.advance(dt);
+        let goal = Pose {
+            psi: env.goal_psi,
+            ..*target
+        };
+        self.ctl.set_goal_heading(goal.psi);
+        let x = relative_state(&pose, &nu, &goal);
+        self.station
+            .apply(&mut env, &mut self.ctl, &x, dt, &self.last_tau);
+        let mut step = self.ctl.step(&x);
+        step.tau = self
+            .ctl
+            .saturate(&(step.tau_sf + step.tau_mc + Tau::new(0.0, env.tau_ff[1])));
         let tau = self.safe_tau(&step);
         let pwm = actuator.tau_to_pwm_with_hysteresis(&tau, &mut self.reverse_thrust);
+        self.last_tau = actuator.pwm_to_tau(pwm.0 as f64, pwm.1 as f64);
+        self.station.applied(pwm);
         Some(StepOut {
             t,
-            pose: est.pose,
+            pose,
             x,
             step,
             pwm,
+            env,
         })
     }
 

@@ -8,9 +8,12 @@ use holdfast_core::control::{DpStep, Fallback};
 use holdfast_core::model::frames::Pose;
 use holdfast_core::model::vessel::State;
 
+use super::station::Environment;
+
 pub const HEADER: &str = "t_s,mode,phase,target_x,target_y,target_psi,x_east,y_north,psi,\
 u,v,r,z1,z2,psi_err,tau_x,tau_y,tau_sf_x,tau_sf_y,tau_mc_x,tau_mc_y,pwm_steering,pwm_throttle,\
-z2_inf,lyapunov_v,mcc_on,fallback";
+z2_inf,lyapunov_v,mcc_on,fallback,force_east_n,force_north_n,force_std_n,moment_nm,converged,\
+goal_psi,weathervaning,tau_ff_x,tau_ff_y,tau_i_x";
 
 /// One control step, as logged.
 pub struct Row<'a> {
@@ -22,6 +25,7 @@ pub struct Row<'a> {
     pub x: &'a State,
     pub step: &'a DpStep,
     pub pwm: (u16, u16),
+    pub env: &'a Environment,
 }
 
 pub struct FlightLog {
@@ -52,7 +56,8 @@ impl FlightLog {
         writeln!(
             self.out,
             "{:.3},{},{},{:.4},{:.4},{:.5},{:.4},{:.4},{:.5},{:.5},{:.5},{:.5},{:.4},{:.4},{:.5},\
-{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{},{},{},{},{},{}",
+{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{},{},{},{},{},{},{:.3},{:.3},{:.3},{:.3},{},{:.5},{},\
+{:.5},{:.5},{:.5}",
             r.t,
             r.mode.map(|m| m.to_string()).unwrap_or_default(),
             r.phase,
@@ -79,7 +84,17 @@ impl FlightLog {
             opt(s.z2_inf),
             opt(s.lyapunov_v),
             s.mcc_on as u8,
-            fallback
+            fallback,
+            r.env.force.force_east,
+            r.env.force.force_north,
+            r.env.force_std,
+            r.env.moment,
+            r.env.converged as u8,
+            r.env.goal_psi,
+            r.env.weathervaning as u8,
+            r.env.tau_ff[0],
+            r.env.tau_ff[1],
+            r.env.tau_i,
         )
     }
 
@@ -124,6 +139,7 @@ mod tests {
                 x: &State::zeros(),
                 step: &step,
                 pwm: (1500, 1600),
+                env: &Environment::default(),
             })
             .unwrap();
         }
@@ -131,7 +147,7 @@ mod tests {
         let lines: Vec<_> = text.lines().collect();
         assert_eq!(lines.len(), 2);
         assert_eq!(lines[0].split(',').count(), lines[1].split(',').count());
-        assert!(lines[1].ends_with(",1,not_converging"), "{}", lines[1]);
+        assert!(lines[1].contains(",1,not_converging,"), "{}", lines[1]);
         std::fs::remove_dir_all(dir).ok();
     }
 }

@@ -49,6 +49,7 @@ pub mod params;
 pub mod report;
 pub mod shell;
 pub mod staleness;
+pub mod station;
 pub mod sticks;
 pub mod streams;
 pub mod telemetry;

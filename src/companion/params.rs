@@ -4,7 +4,7 @@
 //! or refused by the controller's own validation is answered with the old value. A change of a
 //! controller parameter re-solves the LQR (eq 14) through `DpController::reconfigure`.
 
-use holdfast_core::control::{ControllerConfig, DpController};
+use holdfast_core::control::{ControllerConfig, DpController, HeadingMode, HeadingParams};
 use holdfast_mav::dialect::{MavMessage, MavParamType, MavSeverity};
 use holdfast_mav::param::{ParamDef, ParamError, ParamRequest, ParamTable};
 use holdfast_mav::Address;
@@ -19,6 +19,8 @@ pub struct Tunables {
     pub rc_deadband_pwm: f64,
     /// What the thruster can give (from `[actuator]`): a tau limit beyond it is refused.
     pub reach: Reach,
+    /// `[heading]`.
+    pub heading: HeadingParams,
 }
 
 /// The command the thruster can produce (eq 8 units): `tau_x` from full reverse to full
@@ -173,6 +175,28 @@ pub static TABLE: ParamTable<Tunables> = ParamTable(&[
     ),
     p!("HF_RC_DZ", "PWM", 1.0, 500.0, "RC stick deadband", |t| t
         .rc_deadband_pwm),
+    ParamDef {
+        name: "HF_HDG_MODE",
+        doc: "heading: 0 hold, 1 weathervane, 2 auto",
+        units: "",
+        min: 0.0,
+        max: 2.0,
+        ty: REAL,
+        get: |t: &Tunables| t.heading.mode.number(),
+        set: |t: &mut Tunables, v: f64| {
+            if let Some(m) = HeadingMode::from_number(v) {
+                t.heading.mode = m;
+            }
+        },
+    },
+    p!(
+        "HF_HDG_SIDE_N",
+        "N",
+        0.1,
+        100.0,
+        "auto: weathervane above this force across",
+        |t| t.heading.auto_side_force_n
+    ),
 ]);
 
 /// `tunables` with `name` set to `value`: the table's range, then the controller's own
@@ -273,6 +297,7 @@ mod tests {
             stale_limit_s: 0.5,
             rc_deadband_pwm: 50.0,
             reach: Reach::of(&holdfast_core::actuator::ActuatorParams::default()),
+            heading: HeadingParams::default(),
         }
     }
 

@@ -1,8 +1,9 @@
 //! Reporting: STATUSTEXT for the operator (and the log), NAMED_VALUE_FLOAT of the control
 //! quantities at `log.named_value_hz`, and the CSV flight log, one row per control step.
 
-use holdfast_core::control::Fallback;
-use holdfast_core::model::frames::{wrap_pi, Pose};
+use holdfast_core::control::{Fallback, HeadingChange};
+use holdfast_core::model::frames::{psi_to_yaw_ned, wrap_2pi, wrap_pi, Pose};
+use nalgebra::Vector2;
 use holdfast_mav::dialect::{MavMessage, MavSeverity};
 use holdfast_mav::msg;
 use tracing::{error, info, warn};
@@ -17,6 +18,7 @@ pub struct Reporter {
     statustext_id: u16,
     fallback: bool,
     mcc_on: bool,
+    mcc_switch_ons: u32,
     log: Option<FlightLog>,
     rows: u64,
 }
@@ -27,6 +29,18 @@ pub fn errors(pose: &Pose, target: &Pose) -> (f64, f64) {
         (pose.x - target.x).hypot(pose.y - target.y),
         wrap_pi(pose.psi - target.psi),
     )
+}
+
+/// The compass direction (deg NED, 0..360) a force `(east, north)` comes from.
+pub fn from_deg(f: &Vector2<f64>) -> f64 {
+    // It comes from the heading opposite to where it pushes.
+    let psi_from = (-f[1]).atan2(-f[0]);
+    wrap_2pi(psi_to_yaw_ned(psi_from)).to_degrees() % 360.0
+}
+
+/// "wind 5.1 N from 047".
+pub fn wind_text(f: &Vector2<f64>) -> String {
+    format!("wind {:.1} N from {:03.0}", f.norm(), from_deg(f).round() % 360.0)
 }
 
 impl Reporter {
@@ -41,6 +55,7 @@ impl Reporter {
             statustext_id: 0,
             fallback: false,
             mcc_on: false,
+            mcc_switch_ons: 0,
             log,
             rows: 0,
         }
@@ -50,10 +65,16 @@ impl Reporter {
         self.mcc_on
     }
 
+    /// Times the MCC switched on in this control run.
+    pub fn mcc_switch_ons(&self) -> u32 {
+        self.mcc_switch_ons
+    }
+
     /// A new control run: the MCC and fallback state start over.
     pub fn start(&mut self) {
         self.fallback = false;
         self.mcc_on = false;
+        self.mcc_switch_ons = 0;
     }
 
     /// STATUSTEXT (chunked beyond 50 characters), also logged at a level from its severity.
@@ -99,12 +120,24 @@ impl Reporter {
         }
         if s.step.mcc_on != self.mcc_on {
             self.mcc_on = s.step.mcc_on;
+            self.mcc_switch_ons += u32::from(s.step.mcc_on);
             let text = if s.step.mcc_on {
                 "holdfast: MCC on"
             } else {
                 "holdfast: MCC off"
             };
             self.text(MavSeverity::MAV_SEVERITY_INFO, text, out);
+        }
+        if let Some(c) = s.env.change {
+            let f = s.env.force;
+            let text = match c {
+                HeadingChange::Weathervaning(m) => format!("{}, weathervaning", wind_text(&m)),
+                HeadingChange::Holding => format!(
+                    "{}, holding heading",
+                    wind_text(&Vector2::new(f.force_east, f.force_north))
+                ),
+            };
+            self.text(MavSeverity::MAV_SEVERITY_INFO, &text, out);
         }
         let (err, hdg) = errors(&s.pose, target);
         let t = s.t;
@@ -116,6 +149,11 @@ impl Reporter {
             }
             if let Some(v) = s.step.lyapunov_v.filter(|v| v.is_finite()) {
                 out.push(msg::named_value(ms, "lyap_V", v));
+            }
+            if s.env.converged {
+                let f = Vector2::new(s.env.force.force_east, s.env.force.force_north);
+                out.push(msg::named_value(ms, "wind_n", f.norm()));
+                out.push(msg::named_value(ms, "wind_from", from_deg(&f)));
             }
             out.push(msg::named_value(ms, "pos_err", err));
             out.push(msg::named_value(ms, "hdg_err", hdg.to_degrees()));
@@ -130,6 +168,7 @@ impl Reporter {
                 x: &s.x,
                 step: &s.step,
                 pwm: s.pwm,
+                env: &s.env,
             };
             // Written out at every step: a hard kill loses at most the step being taken.
             self.rows += 1;

@@ -4,7 +4,8 @@
 //!
 //! Times are the autopilot's `time_boot_ms` in seconds. A sample with a NaN, infinite or
 //! out-of-range field is refused whole and leaves the previous one in place (which then ages
-//! into staleness).
+//! into staleness). The samples are kept as they came: the controller's state is smoothed by
+//! the estimator (`super::station`), which is fed the samples accepted here.
 
 use holdfast_core::model::frames::{
     body_velocity_from_ned, relative_state, wrap_pi, GeoPoint, LocalFrame, Pose,
@@ -68,29 +69,6 @@ const MAX_YAW_RATE: f64 = 10.0;
 /// A jump back in `time_boot_ms` larger than this (s) is an autopilot reboot.
 const REBOOT_JUMP: f64 = 1.0;
 
-/// Gains in `(0, 1]` of the first-order smoothing of each sample with the previous estimate
-/// propagated by the measured rates (velocity for position, yaw rate for yaw): 1 takes every
-/// sample as it is.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Smoothing {
-    pub position: f64,
-    pub velocity: f64,
-    pub yaw: f64,
-}
-
-impl Default for Smoothing {
-    fn default() -> Self {
-        Smoothing {
-            position: 1.0,
-            velocity: 1.0,
-            yaw: 1.0,
-        }
-    }
-}
-
-/// Longest gap (s) across which a smoothed estimate is propagated; after it, restart.
-const MAX_GAP: f64 = 1.0;
-
 /// The plausibility gate: a position further than `JUMP_SPEED * dt + JUMP_MARGIN_M` from the
 /// prediction, or a yaw further than `JUMP_YAW_RATE * dt + JUMP_MARGIN_RAD`, is refused. The
 /// margins cover GPS and compass noise and an EKF's small corrections; the speeds are beyond
@@ -110,7 +88,6 @@ pub struct Telemetry {
     frame: Option<LocalFrame>,
     position: Option<PositionSample>,
     attitude: Option<AttitudeSample>,
-    smoothing: Smoothing,
     /// Refusals in a row by the plausibility gate, of position and of yaw.
     position_jumps: u32,
     yaw_jumps: u32,
@@ -121,13 +98,6 @@ pub struct Telemetry {
 impl Telemetry {
     pub fn new() -> Self {
         Telemetry::default()
-    }
-
-    pub fn with_smoothing(smoothing: Smoothing) -> Self {
-        Telemetry {
-            smoothing,
-            ..Telemetry::default()
-        }
     }
 
     pub fn frame(&self) -> Option<&LocalFrame> {
@@ -210,33 +180,19 @@ impl Telemetry {
         if !(ned[0].is_finite() && ned[1].is_finite()) {
             return Err(Reject::NotFinite("position"));
         }
-        let (mut north, mut east, mut v_north, mut v_east) = (ned[0], ned[1], v_north, v_east);
-        let mut reanchor = false;
+        let (north, east) = (ned[0], ned[1]);
         if let Some(prev) = self.position.filter(|p| t >= p.t) {
             let dt = t - prev.t;
             let off = (north - (prev.north + prev.v_north * dt))
                 .hypot(east - (prev.east + prev.v_east * dt));
             let limit = JUMP_SPEED * dt + JUMP_MARGIN_M;
-            reanchor = Self::gate(
+            Self::gate(
                 &mut self.position_jumps,
                 &mut self.jumped,
                 "position",
                 off,
                 limit,
             )?;
-        }
-        if let Some(prev) = self
-            .position
-            .filter(|p| !reanchor && t - p.t > 0.0 && t - p.t <= MAX_GAP)
-        {
-            let dt = t - prev.t;
-            let (a, b) = (self.smoothing.position, self.smoothing.velocity);
-            v_north = prev.v_north + b * (v_north - prev.v_north);
-            v_east = prev.v_east + b * (v_east - prev.v_east);
-            let pn = prev.north + v_north * dt;
-            let pe = prev.east + v_east * dt;
-            north = pn + a * (north - pn);
-            east = pe + a * (east - pe);
         }
         self.position = Some(PositionSample {
             t,
@@ -267,20 +223,11 @@ impl Telemetry {
         if Self::check_time(self.attitude.map(|a| a.t), t)? {
             self.clear();
         }
-        let mut yaw = yaw;
-        let mut reanchor = false;
         if let Some(prev) = self.attitude.filter(|p| t >= p.t) {
             let dt = t - prev.t;
             let off = wrap_pi(yaw - (prev.yaw + prev.yaw_rate * dt)).abs();
             let limit = JUMP_YAW_RATE * dt + JUMP_MARGIN_RAD;
-            reanchor = Self::gate(&mut self.yaw_jumps, &mut self.jumped, "heading", off, limit)?;
-        }
-        if let Some(prev) = self
-            .attitude
-            .filter(|p| !reanchor && t - p.t > 0.0 && t - p.t <= MAX_GAP)
-        {
-            let pred = prev.yaw + rate * (t - prev.t);
-            yaw = wrap_pi(pred + self.smoothing.yaw * wrap_pi(yaw - pred));
+            Self::gate(&mut self.yaw_jumps, &mut self.jumped, "heading", off, limit)?;
         }
         self.attitude = Some(AttitudeSample {
             t,
@@ -498,39 +445,6 @@ mod tests {
         assert!((wrap_pi(p.psi + FRAC_PI_2)).abs() < 1e-9);
         let back = t.geo_of(&p).unwrap();
         assert!((back.lat_deg - g.lat_deg).abs() < 1e-9);
-    }
-
-    #[test]
-    fn smoothing_follows_a_moving_boat_and_averages_noise() {
-        let mut t = Telemetry::with_smoothing(Smoothing {
-            position: 0.2,
-            velocity: 0.5,
-            yaw: 0.3,
-        });
-        // Moving north at 1 m/s with +-0.2 m alternating position noise.
-        for k in 0..=100u32 {
-            let noise = match k {
-                0 => 0.0,
-                k if k % 2 == 0 => 0.2,
-                _ => -0.2,
-            };
-            let n = k as f64 * 0.1 + noise;
-            t.on_global_position(&gpi(1000 + 100 * k, n, 0.0, 1.0, 0.0))
-                .unwrap();
-            let yaw = if k % 2 == 0 { 0.02 } else { -0.02 };
-            t.on_attitude(&att(1000 + 100 * k, yaw, 0.0)).unwrap();
-        }
-        let p = t.position().unwrap();
-        // No lag on a constant velocity, noise shrunk to a third or less.
-        assert!((p.north - 10.0).abs() < 0.07, "{}", p.north);
-        assert!(t.attitude().unwrap().yaw.abs() < 0.008);
-        // Default: every sample as it is.
-        let mut raw = Telemetry::new();
-        raw.on_global_position(&gpi(1000, 0.0, 0.0, 0.0, 0.0))
-            .unwrap();
-        raw.on_global_position(&gpi(1100, 0.3, 0.0, 0.0, 0.0))
-            .unwrap();
-        assert!((raw.position().unwrap().north - 0.3).abs() < 0.02);
     }
 
     proptest! {

@@ -6,7 +6,9 @@
 pub mod harness;
 pub mod metrics;
 pub mod scenario;
+pub mod wind;
 
 pub use harness::{Harness, LinkFaults, Tamper};
 pub use metrics::{hold_metrics, HoldMetrics};
 pub use scenario::{Op, Outcome, Scenario, Session};
+pub use wind::{WindCase, WindResult};

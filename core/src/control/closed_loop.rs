@@ -1,6 +1,8 @@
 //! The state-feedback closed loop of eq (15), `x_dot = f(x) + B sat(-K x) + d(x)`, with the
 //! command saturation and a known constant disturbance force `d` (Section 3.4), and its
-//! Jacobian for the forward sensitivity of the predictor.
+//! Jacobian for the forward sensitivity of the predictor. A constant `bias` is added to the
+//! state feedback before the saturation: the feed-forward and integral action of
+//! [`super::compensation`], so the predictor simulates the law that actually runs.
 
 use nalgebra::{SMatrix, Vector2};
 
@@ -35,6 +37,8 @@ pub struct ClosedLoop {
     pub limits: TauLimits,
     /// The known force expressed in the goal frame (X along the goal heading).
     pub disturbance: Disturbance,
+    /// Constant command added to `-K x` (feed-forward plus integral action), eq 8 units.
+    pub bias: Tau,
 }
 
 impl ClosedLoop {
@@ -49,12 +53,14 @@ impl ClosedLoop {
             k: gain.k6(),
             limits,
             disturbance,
+            bias: Tau::zeros(),
         }
     }
 
+    /// `-K x` (eq 12) plus the bias.
     #[inline]
     pub fn tau_sf(&self, x: &State) -> Tau {
-        -(self.k * x)
+        self.bias - self.k * x
     }
 
     #[inline]

@@ -3,7 +3,7 @@
 
 use thiserror::Error;
 
-use crate::model::vessel::{State, Tau};
+use crate::model::vessel::{Disturbance, State, Tau};
 
 use super::closed_loop::{saturate, ClosedLoop};
 use super::config::ControllerConfig;
@@ -58,6 +58,7 @@ pub enum Fallback {
 pub struct DpStep {
     /// The saturated command to apply: `sat(tau_SF + tau_MC)` (eq 18).
     pub tau: Tau,
+    /// `-K x` plus the bias of [`DpController::set_environment`].
     pub tau_sf: Tau,
     pub tau_mc: Tau,
     pub z2_inf: Option<f64>,
@@ -115,6 +116,19 @@ impl DpController {
     pub fn set_goal_heading(&mut self, psi_goal: f64) {
         self.goal_heading = psi_goal;
         self.predictor.cl.disturbance = self.cfg.disturbance.rotated(psi_goal);
+    }
+
+    /// The environment the law works in, from an estimate: the force (goal frame, N) the
+    /// predictor includes (Section 3.4) and the constant command added to the state feedback
+    /// (feed-forward and integral action, [`super::compensation`]). The configured known
+    /// disturbance is replaced until the next [`DpController::set_goal_heading`].
+    pub fn set_environment(&mut self, force_goal_frame: Disturbance, bias: Tau) {
+        self.predictor.cl.disturbance = force_goal_frame;
+        self.predictor.cl.bias = if bias.iter().all(|v| v.is_finite()) {
+            bias
+        } else {
+            Tau::zeros()
+        };
     }
 
     /// Replace the configuration (e.g. a parameter change in flight); re-solves the LQR. On

@@ -271,7 +271,8 @@ impl Estimator {
     fn advance(&mut self, t: f64) -> Result<bool, Refused> {
         match self.t {
             None => Ok(false),
-            Some(t0) if t - t0 > MAX_GAP_S => {
+            // A long gap, or the autopilot's clock gone back (a reboot): start again.
+            Some(t0) if t - t0 > MAX_GAP_S || t < t0 - MAX_GAP_S => {
                 self.reset();
                 Ok(false)
             }

@@ -57,16 +57,26 @@ impl Companion {
             }
             MavMessage::GLOBAL_POSITION_INT(p) if from_ap => {
                 self.observe_clock(now, p.time_boot_ms);
-                if let Err(e) = self.tel.on_global_position(p) {
-                    debug!("GLOBAL_POSITION_INT refused: {e}");
+                match self.tel.on_global_position(p) {
+                    Ok(()) => {
+                        if let Some(s) = self.tel.position().copied() {
+                            self.control.station_mut().on_position(&s);
+                        }
+                    }
+                    Err(e) => debug!("GLOBAL_POSITION_INT refused: {e}"),
                 }
                 self.check_jump(now);
                 self.maybe_step();
             }
             MavMessage::ATTITUDE(a) if from_ap => {
                 self.observe_clock(now, a.time_boot_ms);
-                if let Err(e) = self.tel.on_attitude(a) {
-                    debug!("ATTITUDE refused: {e}");
+                match self.tel.on_attitude(a) {
+                    Ok(()) => {
+                        if let Some(s) = self.tel.attitude().copied() {
+                            self.control.station_mut().on_attitude(&s);
+                        }
+                    }
+                    Err(e) => debug!("ATTITUDE refused: {e}"),
                 }
                 self.check_jump(now);
                 self.maybe_step();
@@ -119,6 +129,8 @@ impl Companion {
                     self.control.controller_mut(),
                 ) {
                     self.outbox.extend(a.values);
+                    let heading = self.tunables.heading;
+                    self.control.station_mut().set_heading_params(heading);
                     if let Some((sev, text)) = a.text {
                         self.text(sev, &text);
                     }
@@ -211,6 +223,8 @@ impl Companion {
                     self.text(MavSeverity::MAV_SEVERITY_WARNING, &text);
                     return;
                 }
+                // A commanded heading is held whatever the heading policy.
+                self.hold_heading = yaw_deg.is_finite();
                 match target {
                     Some(t) => Event::Reposition(t),
                     None => Event::EngageHere,
@@ -233,5 +247,6 @@ impl Companion {
             }
         };
         self.event(now, ev, answer);
+        self.hold_heading = false;
     }
 }

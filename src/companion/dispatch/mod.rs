@@ -30,7 +30,8 @@ use super::report::{errors, Reporter};
 use super::staleness;
 use super::sticks::StickWatch;
 use super::streams::Streams;
-use super::telemetry::{Smoothing, Telemetry};
+use super::station::Station;
+use super::telemetry::Telemetry;
 use super::time::{ApClock, WallTime};
 
 mod inbound;
@@ -51,6 +52,8 @@ pub struct Companion {
     control: ControlLoop,
     sm: EngageMachine,
     tel: Telemetry,
+    /// The next engagement keeps its target's heading (a DO_REPOSITION with a heading).
+    hold_heading: bool,
     clock: ApClock,
     live: Liveness,
     commanders: Commanders,
@@ -91,19 +94,27 @@ impl Companion {
                 stale_limit_s: cfg.engage.stale_limit_s,
                 rc_deadband_pwm: cfg.rc.deadband_pwm as f64,
                 reach: params::Reach::of(&cfg.actuator),
+                heading: cfg.heading,
             },
-            control: ControlLoop::new(ctl, cfg.control_period()),
+            control: ControlLoop::new(
+                ctl,
+                cfg.control_period(),
+                Station::new(
+                    cfg.controller.vessel,
+                    cfg.actuator,
+                    cfg.estimator,
+                    cfg.compensation,
+                    cfg.heading,
+                ),
+            ),
             sm: EngageMachine::new(EngageParams {
                 takeover_mode: cfg.engage.takeover_mode,
                 trigger_mode: cfg.engage.trigger_mode,
                 mode_timeout: cfg.engage.mode_timeout_s,
                 max_attempts: 3,
             }),
-            tel: Telemetry::with_smoothing(Smoothing {
-                position: cfg.estimator.position_gain,
-                velocity: cfg.estimator.velocity_gain,
-                yaw: cfg.estimator.yaw_gain,
-            }),
+            tel: Telemetry::new(),
+            hold_heading: false,
             clock: ApClock::new(),
             live: Liveness::new(
                 cfg.link.target_sysid,
@@ -191,6 +202,11 @@ impl Companion {
         self.control.controller()
     }
 
+    /// The estimator, heading policy and compensation.
+    pub fn control_station(&self) -> &Station {
+        self.control.station()
+    }
+
     /// Everything to send since the last call, in order.
     /// Everything to send since the last call, in order, each with the address to send it as
     /// ([`Self::sender_of`]).
@@ -215,7 +231,11 @@ impl Companion {
         let rate = self.clock.rate();
         let fix_problem = self.audit.refusal().or(self.health.problem(now, rate));
         let fix = if self.tel.fresh(ap_now, self.stale_limit()) && fix_problem.is_none() {
-            self.tel.estimate().map(|e| e.pose)
+            // The filtered pose once the estimator runs (a press captures less noise).
+            match self.control.station().estimate() {
+                Some((_, pose, _)) => Some(pose),
+                None => self.tel.estimate().map(|e| e.pose),
+            }
         } else {
             None
         };
@@ -255,7 +275,8 @@ impl Companion {
             match a {
                 Action::Control { target } => {
                     self.neutral_until = None;
-                    self.control.start(&target);
+                    self.control
+                        .start(&target, std::mem::take(&mut self.hold_heading));
                     self.report.start();
                     if let Some(g) = self.tel.geo_of(&target) {
                         info!(
@@ -301,6 +322,9 @@ impl Companion {
         let Some(target) = self.sm.controlling() else {
             return;
         };
+        if let Some(v) = self.audit.value("MOT_SLEWRATE") {
+            self.control.station_mut().set_slewrate(v);
+        }
         let Some(s) = self.control.step(
             &self.tel,
             &target,
@@ -332,6 +356,9 @@ impl Companion {
         st.position_error = Some(err);
         st.heading_error = Some(hdg);
         st.z2_inf = s.step.z2_inf;
+        st.mcc_switch_ons = self.report.mcc_switch_ons();
+        st.force_en = s.env.converged.then_some((s.env.force.force_east, s.env.force.force_north));
+        st.weathervaning = s.env.weathervaning;
     }
 
     /// The operator's ground station, heard before, has been silent for the autopilot's
@@ -407,6 +434,7 @@ impl Companion {
         self.neutral_until = None;
         self.live.lost();
         self.tel.clear();
+        self.control.station_mut().clear();
         self.health.clear();
         self.publish();
     }

@@ -64,6 +64,12 @@ pub struct CompanionStatus {
     pub heading_error: Option<f64>,
     pub z2_inf: Option<f64>,
     pub mcc_on: bool,
+    /// Times the MCC switched on since the engagement (Figure 4's hysteresis crossed upwards).
+    pub mcc_switch_ons: u32,
+    /// The estimated force (east, north; N) once converged.
+    pub force_en: Option<(f64, f64)>,
+    /// The heading policy turns the goal heading bow into the force.
+    pub weathervaning: bool,
     /// The last override sent (steering, throttle), `None` when not overriding.
     pub pwm: Option<(u16, u16)>,
     /// Reconnections after the first connection.

@@ -1,0 +1,302 @@
+//! The heading to hold: the captured or commanded one (the paper's behaviour), or bow into the
+//! mean environmental force (weather-optimal heading), where one stern thruster can balance it.
+//!
+//! With one thruster a steady force across the boat cannot be held at a fixed heading (the
+//! side force and the yaw moment of `tau_y` are tied by `b2`, `b3`, eq 8); bow into the force
+//! it is along the boat, balanced by `tau_x`, and the paper's controller converges again.
+//! The policy:
+//! - `hold`: the captured (or commanded) heading, always;
+//! - `weathervane`: bow into the mean of the converged force estimate, the aim moved only when
+//!   it is off by more than `deadband_deg` (gusts do not swing it), the goal heading turned
+//!   towards the aim at most `rate_deg_s`;
+//! - `auto`: `hold` while the mean force across the held heading is below `auto_side_force_n`,
+//!   weathervane once it is above, back to the held heading below half of it.
+//!
+//! Nothing moves before the estimate has converged (the caller passes `None` until then).
+
+use nalgebra::Vector2;
+use serde::{Deserialize, Serialize};
+
+use crate::config::{positive, ConfigError};
+use crate::model::frames::wrap_pi;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum HeadingMode {
+    Hold,
+    Weathervane,
+    #[default]
+    Auto,
+}
+
+impl HeadingMode {
+    /// The GCS parameter's value (`HF_HDG_MODE`): 0 hold, 1 weathervane, 2 auto.
+    pub fn number(self) -> f64 {
+        match self {
+            HeadingMode::Hold => 0.0,
+            HeadingMode::Weathervane => 1.0,
+            HeadingMode::Auto => 2.0,
+        }
+    }
+
+    pub fn from_number(v: f64) -> Option<HeadingMode> {
+        match v.round() as i64 {
+            0 => Some(HeadingMode::Hold),
+            1 => Some(HeadingMode::Weathervane),
+            2 => Some(HeadingMode::Auto),
+            _ => None,
+        }
+    }
+}
+
+/// `[heading]` of the companion's file.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct HeadingParams {
+    pub mode: HeadingMode,
+    /// `auto` weathervanes above this mean force across the held heading (N).
+    pub auto_side_force_n: f64,
+    /// Below this mean force (N) its direction means nothing: the aim stays.
+    pub min_force_n: f64,
+    /// The aim moves only when the force's direction is further from it than this (deg).
+    pub deadband_deg: f64,
+    /// Fastest turn of the goal heading (deg/s).
+    pub rate_deg_s: f64,
+    /// Time constant of the mean force (s).
+    pub mean_time_s: f64,
+}
+
+impl Default for HeadingParams {
+    fn default() -> Self {
+        HeadingParams {
+            mode: HeadingMode::Auto,
+            auto_side_force_n: 1.5,
+            min_force_n: 1.0,
+            deadband_deg: 5.0,
+            rate_deg_s: 4.0,
+            mean_time_s: 10.0,
+        }
+    }
+}
+
+impl HeadingParams {
+    pub fn validate(&self, section: &str) -> Result<(), ConfigError> {
+        for (k, v) in [
+            ("auto_side_force_n", self.auto_side_force_n),
+            ("min_force_n", self.min_force_n),
+            ("deadband_deg", self.deadband_deg),
+            ("rate_deg_s", self.rate_deg_s),
+            ("mean_time_s", self.mean_time_s),
+        ] {
+            positive(&format!("{section}.{k}"), v)?;
+        }
+        Ok(())
+    }
+}
+
+/// A change the operator is told about.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum HeadingChange {
+    /// Started weathervaning into the mean force `(east, north)` N.
+    Weathervaning(Vector2<f64>),
+    /// Back to the held heading.
+    Holding,
+}
+
+/// The policy's state over one engagement.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HeadingPolicy {
+    pub params: HeadingParams,
+    /// The mode of this engagement (a DO_REPOSITION with a heading asks for `hold`).
+    mode: HeadingMode,
+    /// The captured or commanded heading (paper psi).
+    held: f64,
+    /// The goal heading now.
+    goal: f64,
+    /// Where the goal turns to.
+    aim: f64,
+    mean: Option<Vector2<f64>>,
+    weathervaning: bool,
+}
+
+impl HeadingPolicy {
+    pub fn new(params: HeadingParams) -> Self {
+        HeadingPolicy {
+            params,
+            mode: params.mode,
+            held: 0.0,
+            goal: 0.0,
+            aim: 0.0,
+            mean: None,
+            weathervaning: false,
+        }
+    }
+
+    /// A new engagement about heading `held`; `hold` forces the paper's behaviour for it.
+    pub fn start(&mut self, held: f64, hold: bool) {
+        *self = HeadingPolicy {
+            mode: if hold {
+                HeadingMode::Hold
+            } else {
+                self.params.mode
+            },
+            held,
+            goal: held,
+            aim: held,
+            ..HeadingPolicy::new(self.params)
+        };
+    }
+
+    /// New parameters (a GCS parameter); the engagement's mode follows unless it was forced.
+    pub fn set_params(&mut self, params: HeadingParams) {
+        if self.mode == self.params.mode {
+            self.mode = params.mode;
+        }
+        self.params = params;
+    }
+
+    pub fn mode(&self) -> HeadingMode {
+        self.mode
+    }
+
+    pub fn goal(&self) -> f64 {
+        self.goal
+    }
+
+    pub fn weathervaning(&self) -> bool {
+        self.weathervaning
+    }
+
+    /// The mean force (earth frame, N) the policy works from.
+    pub fn mean_force(&self) -> Option<Vector2<f64>> {
+        self.mean
+    }
+
+    /// Advance by `dt` with the converged force estimate (earth frame `(east, north)`, N), or
+    /// `None` while it has not converged. Returns the goal heading and a change to report.
+    pub fn update(&mut self, dt: f64, force: Option<Vector2<f64>>) -> (f64, Option<HeadingChange>) {
+        let dt = if dt.is_finite() { dt.clamp(0.0, 1.0) } else { 0.0 };
+        if let Some(f) = force.filter(|f| f.iter().all(|v| v.is_finite())) {
+            let a = 1.0 - (-dt / self.params.mean_time_s).exp();
+            self.mean = Some(match self.mean {
+                Some(m) => m + (f - m) * a,
+                None => f,
+            });
+        }
+        let mut change = None;
+        let want = self.wants_weathervane();
+        if want != self.weathervaning {
+            self.weathervaning = want;
+            change = Some(match (want, self.mean) {
+                (true, Some(m)) => HeadingChange::Weathervaning(m),
+                _ => HeadingChange::Holding,
+            });
+            if !want {
+                self.aim = self.held;
+            }
+        }
+        if self.weathervaning {
+            if let Some(m) = self.mean.filter(|m| m.norm() >= self.params.min_force_n) {
+                // Bow into the force: the heading of the vector it comes from.
+                let into = (-m[1]).atan2(-m[0]);
+                if wrap_pi(into - self.aim).abs() > self.params.deadband_deg.to_radians() {
+                    self.aim = into;
+                }
+            }
+        }
+        let step = self.params.rate_deg_s.to_radians() * dt;
+        let off = wrap_pi(self.aim - self.goal);
+        self.goal = wrap_pi(self.goal + off.clamp(-step, step));
+        (self.goal, change)
+    }
+
+    fn wants_weathervane(&self) -> bool {
+        let Some(m) = self.mean else {
+            return self.weathervaning;
+        };
+        match self.mode {
+            HeadingMode::Hold => false,
+            HeadingMode::Weathervane => true,
+            HeadingMode::Auto => {
+                let (s, c) = self.held.sin_cos();
+                let side = (-s * m[0] + c * m[1]).abs();
+                let limit = self.params.auto_side_force_n;
+                if self.weathervaning {
+                    side >= 0.5 * limit
+                } else {
+                    side > limit
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::f64::consts::FRAC_PI_2;
+
+    fn settle(p: &mut HeadingPolicy, f: Vector2<f64>, secs: f64) -> Vec<HeadingChange> {
+        let mut changes = Vec::new();
+        for _ in 0..(secs * 10.0) as usize {
+            if let (_, Some(c)) = p.update(0.1, Some(f)) {
+                changes.push(c);
+            }
+        }
+        changes
+    }
+
+    #[test]
+    fn auto_holds_a_head_on_force_and_weathervanes_a_side_force() {
+        let mut p = HeadingPolicy::new(HeadingParams::default());
+        p.start(0.0, false);
+        // Nothing before convergence.
+        assert_eq!(p.update(0.1, None), (0.0, None));
+        // 5 N from ahead (the boat faces east: the force pushes west).
+        assert!(settle(&mut p, Vector2::new(-5.0, 0.0), 60.0).is_empty());
+        assert_eq!(p.goal(), 0.0);
+        // 5 N from the north (across): weathervane to face north, at most 4 deg/s.
+        p.start(0.0, false);
+        let (g, _) = p.update(0.1, Some(Vector2::new(0.0, -5.0)));
+        assert!(g > 0.0 && g <= 0.4f64.to_radians() + 1e-12, "{g}");
+        let changes = settle(&mut p, Vector2::new(0.0, -5.0), 60.0);
+        assert!((p.goal() - FRAC_PI_2).abs() < 1e-9, "{}", p.goal());
+        assert!(changes.is_empty(), "said once, at the first update");
+        // The force eases to 0.5 N across the held heading: back to it.
+        let c = settle(&mut p, Vector2::new(-2.0, -0.5), 120.0);
+        assert_eq!(c, vec![HeadingChange::Holding]);
+        assert!(p.goal().abs() < 1e-9);
+    }
+
+    #[test]
+    fn gusts_inside_the_deadband_do_not_move_the_aim() {
+        let mut p = HeadingPolicy::new(HeadingParams {
+            mode: HeadingMode::Weathervane,
+            ..HeadingParams::default()
+        });
+        p.start(0.0, false);
+        settle(&mut p, Vector2::new(0.0, -5.0), 60.0);
+        let before = p.goal();
+        // 3 deg off: stays; 20 deg off: follows.
+        let f3 = Vector2::new(5.0 * 3f64.to_radians().sin(), -5.0);
+        settle(&mut p, f3, 60.0);
+        assert_eq!(p.goal(), before);
+        let f20 = Vector2::new(5.0 * 20f64.to_radians().sin(), -5.0);
+        settle(&mut p, f20, 60.0);
+        assert!(wrap_pi(p.goal() - before).abs() > 10f64.to_radians());
+    }
+
+    #[test]
+    fn a_commanded_heading_is_held_whatever_the_force() {
+        let mut p = HeadingPolicy::new(HeadingParams::default());
+        p.start(1.0, true);
+        assert_eq!(p.mode(), HeadingMode::Hold);
+        assert!(settle(&mut p, Vector2::new(0.0, -15.0), 60.0).is_empty());
+        assert_eq!(p.goal(), 1.0);
+        assert_eq!(p.update(f64::NAN, Some(Vector2::new(f64::NAN, 0.0))).0, 1.0);
+        for m in [HeadingMode::Hold, HeadingMode::Weathervane, HeadingMode::Auto] {
+            assert_eq!(HeadingMode::from_number(m.number()), Some(m));
+        }
+        assert_eq!(HeadingMode::from_number(3.0), None);
+    }
+}

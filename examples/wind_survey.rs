@@ -10,12 +10,61 @@ fn main() -> anyhow::Result<()> {
         .map(|a| a.split(',').filter_map(|v| v.parse().ok()).collect())
         .unwrap_or(vec![0.0, 45.0, 90.0, 135.0, 180.0]);
     let mode = args.get(3).cloned().unwrap_or("auto".into());
+    if mode == "chain" {
+        let mut sc = Scenario::hold_while_coasting(1).with_noise();
+        if let Ok(sets) = std::env::var("SET") {
+            let sets: Vec<String> = sets.split_whitespace().map(String::from).collect();
+            sc.companion = holdfast::companion::CompanionConfig::from_toml_with_overrides(
+                holdfast::companion::config::SHIPPED_TOML,
+                &sets,
+            )?;
+        }
+        if let Ok(w) = std::env::var("WANDER") {
+            sc.sitl.sensors.gps_wander_m = w.parse()?;
+        }
+        sc.sitl.output.mot_thr_min = 10.0;
+        sc.sitl.output.rc3_dz = 30;
+        sc.sitl.output.mot_slewrate = 100.0;
+        sc.companion.log.csv = Some("/tmp/chain.csv".into());
+        let out = sc.run()?;
+        println!("{:?}", out.hold_metrics(90.0, (0.5, 5.0)));
+        println!("{:?}", out.texts.iter().map(|t| format!("{:.0}:{}", t.0, t.2)).collect::<Vec<_>>());
+        return Ok(());
+    }
     if mode == "trace" {
         return trace(1, force, rels[0]);
     }
     for rel in rels {
         for seed in 1..=3 {
             let mut base = Scenario::quiet(seed).with_noise();
+            if let Ok(sets) = std::env::var("SET") {
+                let sets: Vec<String> = sets.split_whitespace().map(String::from).collect();
+                base.companion = holdfast::companion::CompanionConfig::from_toml_with_overrides(
+                    holdfast::companion::config::SHIPPED_TOML,
+                    &sets,
+                )?;
+            }
+            if let Ok(d) = std::env::var("DAMP") {
+                let d: f64 = d.parse()?;
+                let v = &mut base.sitl.vessel;
+                v.a11 *= d;
+                v.a22 *= d;
+                v.a33 *= d;
+            }
+            if let Ok(b) = std::env::var("BGAIN") {
+                let b: f64 = b.parse()?;
+                let v = &mut base.sitl.vessel;
+                v.b1 *= b;
+                v.b2 *= b;
+                v.b3 *= b;
+            }
+            if std::env::var("NOISY").is_ok() {
+                base.sitl.sensors.gps_noise_m = 0.7;
+                base.sitl.sensors.compass_noise_deg = 3.0;
+            }
+            if let Ok(w) = std::env::var("WANDER") {
+                base.sitl.sensors.gps_wander_m = w.parse()?;
+            }
             base.companion.heading.mode = match mode.as_str() {
                 "hold" => holdfast_core::control::HeadingMode::Hold,
                 "wv" => holdfast_core::control::HeadingMode::Weathervane,
@@ -25,11 +74,17 @@ fn main() -> anyhow::Result<()> {
                 base.companion.log.csv = Some(format!("/tmp/wind_{force}_{rel}_{seed}.csv").into());
             }
             let t0 = std::time::Instant::now();
-            let r = WindCase::new(base, force, rel, RoverMode::Hold).run()?;
+            let keeper = if std::env::var("LOITER").is_ok() { RoverMode::Loiter } else { RoverMode::Hold };
+            let mut case = WindCase::new(base, force, rel, keeper);
+            if force == 0.0 {
+                case.gust_std_n = 0.0;
+            }
+            let r = case.run()?;
             let m = r.metrics;
             println!(
-                "F {force} rel {rel:>5} seed {seed}: p95 {:.2} max {:.2} rmsH {:.1} offF {:.1}/{:.1} mcc {} act {:.3} [{:.2}s] {:?}",
+                "F {force} rel {rel:>5} seed {seed}: p95 {:.2} max {:.2} rmsH {:.1} offF {:.1}/{:.1} sd {:.1} mcc {} act {:.3} [{:.2}s] {:?}",
                 m.p95_position_m, m.max_position_m, m.rms_heading_deg, r.mean_off_force_deg, r.rms_off_force_deg,
+                (r.rms_off_force_deg.powi(2) - r.mean_off_force_deg.powi(2)).max(0.0).sqrt(),
                 r.mcc_switch_ons, r.throttle_activity, t0.elapsed().as_secs_f64(),
                 r.outcome.texts.iter().filter(|t| t.2.contains("wind")).map(|t| format!("{:.0}:{}", t.0, t.2)).collect::<Vec<_>>()
             );
@@ -41,7 +96,7 @@ fn main() -> anyhow::Result<()> {
 #[allow(dead_code)]
 pub fn trace(seed: u64, force: f64, from: f64) -> anyhow::Result<()> {
     use holdfast::lockstep::Op;
-    let mut s = Scenario::quiet(seed).with_noise().with_wind(force, from, 0.0).with_duration(120.0);
+    let mut s = Scenario::quiet(seed).with_noise().with_wind(force, from, 1.0).with_duration(120.0);
     s.script = vec![
         (1.0, Op::Arm),
         (1.2, Op::Mode(RoverMode::Manual)),

@@ -53,9 +53,10 @@ fn a_stranger_is_refused_and_the_boat_does_not_move() {
         .filter(|t| t.2.contains("from 42/190 refused"))
         .count();
     assert_eq!(refusals, 3, "{:?}", o.texts);
+    let shipped = holdfast::companion::CompanionConfig::shipped().unwrap();
     assert_eq!(
         s.h.companion.controller().config().mcc.t_v,
-        5.0,
+        shipped.controller.mcc.t_v,
         "HF_T_V unchanged"
     );
     // The configured ground station is obeyed.

@@ -141,7 +141,7 @@ impl Default for SensorConfig {
             gps_vel_noise_m_s: 0.05,
             compass_noise_deg: 1.0,
             gps_dropout: false,
-            gps_wander_m: 0.0,
+            gps_wander_m: 0.1,
             gps_wander_tc_s: 300.0,
         }
     }

@@ -5,7 +5,7 @@
 //! model, and what the thruster renders of it drives the estimator.
 
 use holdfast_core::actuator::ActuatorParams;
-use holdfast_core::control::{DpController, DpStep};
+use holdfast_core::control::{cap, DpController, DpStep};
 use holdfast_core::model::frames::{relative_state, Pose};
 use holdfast_core::model::vessel::{State, Tau};
 
@@ -119,6 +119,10 @@ impl ControlLoop {
         self.station
             .apply(&mut env, &mut self.ctl, &x, dt, &self.last_tau);
         let mut step = self.ctl.step(&x);
+        let near = 2.0 * self.ctl.config().mcc.z2_tol2;
+        if step.z2_inf.is_some_and(|z| z.abs() <= near) {
+            step.tau_mc = cap(&step.tau_mc, self.station.compensation().mcc_max);
+        }
         step.tau = self
             .ctl
             .saturate(&(step.tau_sf + step.tau_mc + Tau::new(0.0, env.tau_ff[1])));

@@ -136,6 +136,10 @@ impl Station {
         }
     }
 
+    pub fn compensation(&self) -> &CompensationParams {
+        &self.comp
+    }
+
     pub fn estimator(&self) -> &Estimator {
         &self.est
     }

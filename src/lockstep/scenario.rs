@@ -100,7 +100,8 @@ pub struct Outcome {
 }
 
 impl Scenario {
-    /// The SITL's shipped configuration with exact sensors and no wind, and the companion's
+    /// The SITL's shipped configuration with exact sensors (no noise, no GPS wander) and no
+    /// wind, and the companion's
     /// shipped configuration; nothing scripted.
     pub fn quiet(seed: u64) -> Scenario {
         let mut sitl = SitlConfig::from_toml(crate::demo::SITL_TOML).expect("shipped sitl.toml");
@@ -108,6 +109,7 @@ impl Scenario {
         sitl.sensors.gps_noise_m = 0.0;
         sitl.sensors.gps_vel_noise_m_s = 0.0;
         sitl.sensors.compass_noise_deg = 0.0;
+        sitl.sensors.gps_wander_m = 0.0;
         Scenario {
             sitl,
             companion: CompanionConfig::shipped().expect("shipped holdfast.toml"),
@@ -171,7 +173,8 @@ impl Scenario {
         Ok(s)
     }
 
-    /// With the SITL's shipped sensor noise (GPS, compass) instead of exact sensors.
+    /// With the SITL's shipped sensor noise (GPS noise and wander, compass) instead of exact
+    /// sensors.
     pub fn with_noise(mut self) -> Scenario {
         let d = SitlConfig::from_toml(crate::demo::SITL_TOML).expect("shipped sitl.toml");
         self.sitl.sensors = d.sensors;

@@ -146,11 +146,11 @@ def main():
     for name in ("z2_inf", "pos_err", "hdg_err"):
         check(name in g.named, "NAMED_VALUE_FLOAT %s = %s" % (name, g.named.get(name)))
 
-    check(abs(g.param("HF_T_V") - 5.0) < 1e-6, "HF_T_V reads 5")
+    check(abs(g.param("HF_T_V") - 10.0) < 1e-6, "HF_T_V reads 10 (the shipped value)")
     check(abs(g.param("HF_T_V", 8.0) - 8.0) < 1e-6, "HF_T_V set to 8")
     check(abs(g.param("HF_R_X", 0.0) - 10.0) < 1e-6, "HF_R_X = 0 refused, old value 10 back")
     g.wait_text("refused")
-    check(abs(g.param("HF_T_V", 5.0) - 5.0) < 1e-6, "HF_T_V back to 5")
+    check(abs(g.param("HF_T_V", 10.0) - 10.0) < 1e-6, "HF_T_V back to 10")
 
     deadline = t_engaged + 90000
     while True:

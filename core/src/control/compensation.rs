@@ -10,8 +10,11 @@
 //!
 //! The integral term adds `-K_p1 / T_i * int z1 dt` to `tau_x` (the LQR's own along-track gain,
 //! eq 12, over an integral time), which removes a steady offset the estimate leaves (a biased
-//! estimate, a thrust model error the filter has not yet explained). Anti-windup: it does not
-//! integrate towards a saturated command and is clamped to `integral_limit`.
+//! estimate, a thrust model error the filter has not yet explained). The force estimate is an
+//! integrator of its own (a disturbance observer): a fast `T_i` on top of it makes two
+//! integrators in the loop and a slow along-track oscillation (measured: 20 s gave +-0.5 m at
+//! a period of about a minute), hence the slow default. Anti-windup: it does not integrate
+//! towards a saturated command and is clamped to `integral_limit`.
 
 use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
@@ -31,14 +34,21 @@ pub struct CompensationParams {
     pub integral_time_s: f64,
     /// Largest integral contribution to `tau_x` (eq 8 units).
     pub integral_limit: f64,
+    /// Largest `|tau_MC|` (eq 8 units, Euclidean) while `|z2_inf| <= 2 z2_tol2`, the MCC's
+    /// command scaled down to it. Near a degenerate gradient the pseudoinverse of eq (24)
+    /// asks for several times what the thruster gives (measured: `tau_MC = (3.6, -0.9)` for a
+    /// 0.3 m offset at rest), and the saturated kick swings the heading by 10 deg; capped, the
+    /// MCC takes longer instead. Further out the paper's law is left alone.
+    pub mcc_max: f64,
 }
 
 impl Default for CompensationParams {
     fn default() -> Self {
         CompensationParams {
             feed_forward: true,
-            integral_time_s: 20.0,
+            integral_time_s: 100.0,
             integral_limit: 0.3,
+            mcc_max: 0.3,
         }
     }
 }
@@ -47,6 +57,7 @@ impl CompensationParams {
     pub fn validate(&self, section: &str) -> Result<(), ConfigError> {
         positive(&format!("{section}.integral_time_s"), self.integral_time_s)?;
         positive(&format!("{section}.integral_limit"), self.integral_limit)?;
+        positive(&format!("{section}.mcc_max"), self.mcc_max)?;
         Ok(())
     }
 }
@@ -62,6 +73,19 @@ pub fn feed_forward(vessel: &VesselParams, force_body: &Vector2<f64>, moment: f6
         tau
     } else {
         Tau::zeros()
+    }
+}
+
+/// `tau_mc` scaled down (direction kept) to at most `max` in norm; zero if not finite. For
+/// [`CompensationParams::mcc_max`].
+pub fn cap(tau_mc: &Tau, max: f64) -> Tau {
+    let n = tau_mc.norm();
+    if !n.is_finite() {
+        Tau::zeros()
+    } else if n > max {
+        tau_mc * (max / n)
+    } else {
+        *tau_mc
     }
 }
 

@@ -13,12 +13,20 @@ use super::lqr::LqrWeights;
 
 /// MCC parameters of Section 4: time constant `T_V` of `c_v = -V/T_V` and the hysteresis
 /// thresholds of Figure 4 (off below `z2_tol1`, on above `z2_tol2`).
+///
+/// "The time constant `T_V` need not be constant as long as `T_V(t) > 0`" (Section 4): with
+/// `t_v_min < t_v`, `T_V = max(t_v_min, t_v z2_tol2 / |z2_inf|)` beyond `z2_tol2`
+/// ([`MccParams::t_v_at`]): a large offset (a fast press, a weathervane turn) is closed at
+/// `t_v_min` while near the manifold the MCC is gentle (small heading swings on noise, gusts
+/// and GPS wander). Without `t_v_min`, `T_V = t_v`: the paper's constant.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct MccParams {
     pub t_v: f64,
     pub z2_tol1: f64,
     pub z2_tol2: f64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub t_v_min: Option<f64>,
 }
 
 impl MccParams {
@@ -27,6 +35,17 @@ impl MccParams {
             t_v: 5.0,
             z2_tol1: 0.1,
             z2_tol2: 0.2,
+            t_v_min: None,
+        }
+    }
+
+    /// `T_V` at a prediction `z2_inf` (see the type's documentation).
+    pub fn t_v_at(&self, z2_inf: f64) -> f64 {
+        match self.t_v_min {
+            Some(min) if z2_inf.abs() > self.z2_tol2 => {
+                (self.t_v * self.z2_tol2 / z2_inf.abs()).max(min)
+            }
+            _ => self.t_v,
         }
     }
 
@@ -34,6 +53,15 @@ impl MccParams {
         positive(&format!("{section}.t_v"), self.t_v)?;
         positive(&format!("{section}.z2_tol1"), self.z2_tol1)?;
         positive(&format!("{section}.z2_tol2"), self.z2_tol2)?;
+        if let Some(min) = self.t_v_min {
+            positive(&format!("{section}.t_v_min"), min)?;
+            if min > self.t_v {
+                return Err(ConfigError::invalid(
+                    format!("{section}.t_v_min"),
+                    format!("must be <= t_v ({})", self.t_v),
+                ));
+            }
+        }
         if self.z2_tol2 < self.z2_tol1 {
             return Err(ConfigError::invalid(
                 format!("{section}.z2_tol2"),

@@ -167,7 +167,7 @@ impl DpController {
                 let m = &self.cfg.mcc;
                 let on = self.hysteresis.update(p.z2_inf, m.z2_tol1, m.z2_tol2);
                 let t = if on {
-                    tau_mc_directional(p.z2_inf, &g_dirs, m.t_v)
+                    tau_mc_directional(p.z2_inf, &g_dirs, m.t_v_at(p.z2_inf))
                 } else {
                     Tau::zeros()
                 };

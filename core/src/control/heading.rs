@@ -64,7 +64,19 @@ pub struct HeadingParams {
     pub rate_deg_s: f64,
     /// Time constant of the mean force (s).
     pub mean_time_s: f64,
+    /// Nothing is decided before the estimate has been converged and steady this long (s):
+    /// the first seconds of an engagement (the boat still coasting, the command saturated)
+    /// give a biased force that the covariance does not show, and one weathervane turn on it
+    /// costs metres.
+    pub settle_s: f64,
+    /// Steady: a short mean of the force (time constant [`FAST_MEAN_S`]) within this of the
+    /// long one (N). Further apart, the long mean starts again from the short one and so does
+    /// `settle_s`.
+    pub steady_n: f64,
 }
+
+/// Time constant of the short mean of [`HeadingParams::steady_n`] (s).
+pub const FAST_MEAN_S: f64 = 3.0;
 
 impl Default for HeadingParams {
     fn default() -> Self {
@@ -72,9 +84,11 @@ impl Default for HeadingParams {
             mode: HeadingMode::Auto,
             auto_side_force_n: 1.5,
             min_force_n: 1.0,
-            deadband_deg: 5.0,
+            deadband_deg: 8.0,
             rate_deg_s: 4.0,
-            mean_time_s: 10.0,
+            mean_time_s: 30.0,
+            settle_s: 10.0,
+            steady_n: 1.5,
         }
     }
 }
@@ -87,6 +101,8 @@ impl HeadingParams {
             ("deadband_deg", self.deadband_deg),
             ("rate_deg_s", self.rate_deg_s),
             ("mean_time_s", self.mean_time_s),
+            ("settle_s", self.settle_s),
+            ("steady_n", self.steady_n),
         ] {
             positive(&format!("{section}.{k}"), v)?;
         }
@@ -116,6 +132,9 @@ pub struct HeadingPolicy {
     /// Where the goal turns to.
     aim: f64,
     mean: Option<Vector2<f64>>,
+    fast: Option<Vector2<f64>>,
+    /// How long the estimate has been converged and steady (s).
+    converged_for: f64,
     weathervaning: bool,
 }
 
@@ -128,6 +147,8 @@ impl HeadingPolicy {
             goal: 0.0,
             aim: 0.0,
             mean: None,
+            fast: None,
+            converged_for: 0.0,
             weathervaning: false,
         }
     }
@@ -177,11 +198,20 @@ impl HeadingPolicy {
     pub fn update(&mut self, dt: f64, force: Option<Vector2<f64>>) -> (f64, Option<HeadingChange>) {
         let dt = if dt.is_finite() { dt.clamp(0.0, 1.0) } else { 0.0 };
         if let Some(f) = force.filter(|f| f.iter().all(|v| v.is_finite())) {
-            let a = 1.0 - (-dt / self.params.mean_time_s).exp();
-            self.mean = Some(match self.mean {
-                Some(m) => m + (f - m) * a,
+            let mean = |m: Option<Vector2<f64>>, tc: f64| match m {
+                Some(m) => m + (f - m) * (1.0 - (-dt / tc).exp()),
                 None => f,
-            });
+            };
+            let fast = mean(self.fast, FAST_MEAN_S);
+            let slow = mean(self.mean, self.params.mean_time_s);
+            self.fast = Some(fast);
+            if (fast - slow).norm() > self.params.steady_n {
+                self.mean = Some(fast);
+                self.converged_for = 0.0;
+            } else {
+                self.mean = Some(slow);
+                self.converged_for += dt;
+            }
         }
         let mut change = None;
         let want = self.wants_weathervane();
@@ -211,7 +241,7 @@ impl HeadingPolicy {
     }
 
     fn wants_weathervane(&self) -> bool {
-        let Some(m) = self.mean else {
+        let Some(m) = self.mean.filter(|_| self.converged_for >= self.params.settle_s) else {
             return self.weathervaning;
         };
         match self.mode {
@@ -255,17 +285,34 @@ mod tests {
         // 5 N from ahead (the boat faces east: the force pushes west).
         assert!(settle(&mut p, Vector2::new(-5.0, 0.0), 60.0).is_empty());
         assert_eq!(p.goal(), 0.0);
-        // 5 N from the north (across): weathervane to face north, at most 4 deg/s.
+        // 5 N from the north (across): after settle_s, weathervane to face north, at most
+        // 4 deg/s, said once.
         p.start(0.0, false);
-        let (g, _) = p.update(0.1, Some(Vector2::new(0.0, -5.0)));
-        assert!(g > 0.0 && g <= 0.4f64.to_radians() + 1e-12, "{g}");
+        let early = settle(&mut p, Vector2::new(0.0, -5.0), 9.5);
+        assert!(early.is_empty() && p.goal() == 0.0, "nothing before settle_s");
+        let c = settle(&mut p, Vector2::new(0.0, -5.0), 1.0);
+        assert!(matches!(c[..], [HeadingChange::Weathervaning(_)]), "{c:?}");
+        let g = p.goal();
+        assert!(g > 0.0 && g <= 0.4f64.to_radians() * 5.0 + 1e-12, "{g}");
         let changes = settle(&mut p, Vector2::new(0.0, -5.0), 60.0);
         assert!((p.goal() - FRAC_PI_2).abs() < 1e-9, "{}", p.goal());
-        assert!(changes.is_empty(), "said once, at the first update");
+        assert!(changes.is_empty(), "said once");
         // The force eases to 0.5 N across the held heading: back to it.
         let c = settle(&mut p, Vector2::new(-2.0, -0.5), 120.0);
         assert_eq!(c, vec![HeadingChange::Holding]);
         assert!(p.goal().abs() < 1e-9);
+    }
+
+    #[test]
+    fn a_force_still_settling_decides_nothing() {
+        let mut p = HeadingPolicy::new(HeadingParams::default());
+        p.start(0.0, false);
+        // An estimate decaying from 9 N across to nothing (a transient): no turn.
+        for k in 0..400 {
+            let f = 9.0 * (-(k as f64) * 0.1 / 4.0).exp();
+            assert_eq!(p.update(0.1, Some(Vector2::new(0.0, -f))).1, None, "at {k}");
+        }
+        assert_eq!(p.goal(), 0.0);
     }
 
     #[test]

@@ -10,7 +10,8 @@ use crate::config::{positive, ConfigError};
 #[serde(deny_unknown_fields, default)]
 pub struct EstimatorParams {
     /// Position per sample (m). GLOBAL_POSITION_INT at 10 Hz repeats each 5 Hz GPS fix
-    /// dead-reckoned, so the per-sample figure is larger than the receiver's.
+    /// dead-reckoned, so the per-sample figure is larger than the receiver's; the default
+    /// covers a 0.7 m receiver (with a better one the filter is merely a little slow).
     pub position_noise_m: f64,
     /// Ground velocity per sample (m/s).
     pub velocity_noise_m_s: f64,
@@ -44,15 +45,15 @@ pub struct EstimatorParams {
 impl Default for EstimatorParams {
     fn default() -> Self {
         EstimatorParams {
-            position_noise_m: 0.3,
+            position_noise_m: 0.7,
             velocity_noise_m_s: 0.07,
-            heading_noise_deg: 1.5,
+            heading_noise_deg: 3.0,
             yaw_rate_noise_deg_s: 0.5,
             accel_noise_m_s2: 0.01,
             yaw_accel_noise_deg_s2: 0.5,
             position_walk_m: 0.01,
             heading_walk_deg: 0.05,
-            force_walk_n: 0.5,
+            force_walk_n: 0.2,
             moment_walk_nm: 0.5,
             force_prior_n: 30.0,
             moment_prior_nm: 30.0,

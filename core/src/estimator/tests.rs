@@ -146,7 +146,7 @@ fn refuses_nan_old_and_outliers_and_restarts_after_a_run_of_them() {
             .unwrap();
     }
     assert!(est.pose_nu().0[2].abs() > 3.0);
-    assert_eq!(est.on_position(at(0.5, 0.0)), Err(Refused::Old));
+    assert_eq!(est.on_position(at(2.7, 0.0)), Err(Refused::Old));
     // 50 m off: gated four times, then taken as the new truth.
     for k in 1..REJECTS_TO_RESET {
         let r = est.on_position(at(3.0 + 0.1 * k as f64, 50.0));

@@ -1,7 +1,7 @@
 //! `holdfast.toml`: the controller sections shared with `holdfast simulate` (`[vessel]`,
 //! `[lqr]`, `[mcc]`, `[limits]`, `[predictor]`, `[disturbance]`), the `[actuator]` section
-//! shared with the SITL, and the companion's own `[link]`, `[rc]`, `[engage]`, `[log]` and
-//! `[security]`.
+//! shared with the SITL, and the companion's own `[link]`, `[rc]`, `[engage]`, `[estimator]`,
+//! `[compensation]`, `[heading]`, `[log]` and `[security]`.
 //!
 //! The file is parsed once, by [`holdfast_core::control::parse_with_controller`], the same
 //! function `holdfast simulate` uses: the controller sections go to [`ControllerConfig`] (with

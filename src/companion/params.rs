@@ -317,6 +317,17 @@ mod tests {
     }
 
     #[test]
+    fn the_heading_mode_is_a_parameter() {
+        let n = with_value(&t(), "HF_HDG_MODE", 0.0).unwrap();
+        assert_eq!(n.heading.mode, HeadingMode::Hold);
+        let n = with_value(&n, "HF_HDG_MODE", 1.0).unwrap();
+        assert_eq!(n.heading.mode, HeadingMode::Weathervane);
+        assert!(with_value(&n, "HF_HDG_MODE", 3.0).is_err(), "out of range");
+        let n = with_value(&n, "HF_HDG_SIDE_N", 4.0).unwrap();
+        assert_eq!(n.heading.auto_side_force_n, 4.0);
+    }
+
+    #[test]
     fn invalid_values_are_refused_naming_the_key() {
         let e = with_value(&t(), "HF_R_X", 0.0).unwrap_err().to_string();
         assert!(e.contains("HF_R_X"), "{e}");

@@ -3,9 +3,9 @@
 
 use holdfast_core::control::{Fallback, HeadingChange};
 use holdfast_core::model::frames::{psi_to_yaw_ned, wrap_2pi, wrap_pi, Pose};
-use nalgebra::Vector2;
 use holdfast_mav::dialect::{MavMessage, MavSeverity};
 use holdfast_mav::msg;
+use nalgebra::Vector2;
 use tracing::{error, info, warn};
 
 use super::control::StepOut;
@@ -40,7 +40,11 @@ pub fn from_deg(f: &Vector2<f64>) -> f64 {
 
 /// "wind 5.1 N from 047".
 pub fn wind_text(f: &Vector2<f64>) -> String {
-    format!("wind {:.1} N from {:03.0}", f.norm(), from_deg(f).round() % 360.0)
+    format!(
+        "wind {:.1} N from {:03.0}",
+        f.norm(),
+        from_deg(f).round() % 360.0
+    )
 }
 
 impl Reporter {

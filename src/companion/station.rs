@@ -71,7 +71,7 @@ impl Thruster {
     /// Advance to `t`; the mean `tau` over the interval, `None` for an empty one.
     fn advance(&mut self, a: &ActuatorParams, t: f64) -> Option<Tau> {
         let t0 = *self.t.get_or_insert(t);
-        if !(t > t0) {
+        if t.is_nan() || t <= t0 {
             return None;
         }
         // A gap this long: the thruster has long settled.
@@ -82,7 +82,9 @@ impl Thruster {
         let mut sum = Tau::zeros();
         for _ in 0..n as usize {
             self.throttle_pwm = if slew > 0.0 {
-                self.pwm.1.clamp(self.throttle_pwm - slew, self.throttle_pwm + slew)
+                self.pwm
+                    .1
+                    .clamp(self.throttle_pwm - slew, self.throttle_pwm + slew)
             } else {
                 self.pwm.1
             };

@@ -35,10 +35,9 @@ pub struct CompensationParams {
     /// Largest integral contribution to `tau_x` (eq 8 units).
     pub integral_limit: f64,
     /// Largest `|tau_MC|` (eq 8 units, Euclidean) while `|z2_inf| <= 2 z2_tol2`, the MCC's
-    /// command scaled down to it. Near a degenerate gradient the pseudoinverse of eq (24)
-    /// asks for several times what the thruster gives (measured: `tau_MC = (3.6, -0.9)` for a
-    /// 0.3 m offset at rest), and the saturated kick swings the heading by 10 deg; capped, the
-    /// MCC takes longer instead. Further out the paper's law is left alone.
+    /// command scaled down to it (further out the paper's law is left alone). Near a degenerate gradient the pseudoinverse of eq (24) asks for several times what
+    /// the thruster gives (measured: `tau_MC = (3.6, -0.9)` for a 0.3 m offset at rest), and
+    /// the saturated kick swings the heading by 10 deg; capped, the MCC takes longer instead.
     pub mcc_max: f64,
 }
 
@@ -48,7 +47,7 @@ impl Default for CompensationParams {
             feed_forward: true,
             integral_time_s: 100.0,
             integral_limit: 0.3,
-            mcc_max: 0.3,
+            mcc_max: 0.15,
         }
     }
 }

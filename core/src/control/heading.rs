@@ -67,8 +67,10 @@ pub struct HeadingParams {
     /// Nothing is decided before the estimate has been converged and steady this long (s):
     /// the first seconds of an engagement (the boat still coasting, the command saturated)
     /// give a biased force that the covariance does not show, and one weathervane turn on it
-    /// costs metres.
+    /// costs metres. For a force stronger than `settle_force_n` it is shorter in proportion:
+    /// the drift of waiting grows with the force (15 N across moves the boat 0.4 m/s).
     pub settle_s: f64,
+    pub settle_force_n: f64,
     /// Steady: a short mean of the force (time constant [`FAST_MEAN_S`]) within this of the
     /// long one (N). Further apart, the long mean starts again from the short one and so does
     /// `settle_s`.
@@ -88,6 +90,7 @@ impl Default for HeadingParams {
             rate_deg_s: 4.0,
             mean_time_s: 30.0,
             settle_s: 10.0,
+            settle_force_n: 5.0,
             steady_n: 1.5,
         }
     }
@@ -102,6 +105,7 @@ impl HeadingParams {
             ("rate_deg_s", self.rate_deg_s),
             ("mean_time_s", self.mean_time_s),
             ("settle_s", self.settle_s),
+            ("settle_force_n", self.settle_force_n),
             ("steady_n", self.steady_n),
         ] {
             positive(&format!("{section}.{k}"), v)?;
@@ -196,7 +200,11 @@ impl HeadingPolicy {
     /// Advance by `dt` with the converged force estimate (earth frame `(east, north)`, N), or
     /// `None` while it has not converged. Returns the goal heading and a change to report.
     pub fn update(&mut self, dt: f64, force: Option<Vector2<f64>>) -> (f64, Option<HeadingChange>) {
-        let dt = if dt.is_finite() { dt.clamp(0.0, 1.0) } else { 0.0 };
+        let dt = if dt.is_finite() {
+            dt.clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
         if let Some(f) = force.filter(|f| f.iter().all(|v| v.is_finite())) {
             let mean = |m: Option<Vector2<f64>>, tc: f64| match m {
                 Some(m) => m + (f - m) * (1.0 - (-dt / tc).exp()),
@@ -241,7 +249,11 @@ impl HeadingPolicy {
     }
 
     fn wants_weathervane(&self) -> bool {
-        let Some(m) = self.mean.filter(|_| self.converged_for >= self.params.settle_s) else {
+        let settled = |m: &Vector2<f64>| {
+            let p = &self.params;
+            self.converged_for >= p.settle_s * (p.settle_force_n / m.norm()).min(1.0)
+        };
+        let Some(m) = self.mean.filter(settled) else {
             return self.weathervaning;
         };
         match self.mode {
@@ -289,7 +301,10 @@ mod tests {
         // 4 deg/s, said once.
         p.start(0.0, false);
         let early = settle(&mut p, Vector2::new(0.0, -5.0), 9.5);
-        assert!(early.is_empty() && p.goal() == 0.0, "nothing before settle_s");
+        assert!(
+            early.is_empty() && p.goal() == 0.0,
+            "nothing before settle_s"
+        );
         let c = settle(&mut p, Vector2::new(0.0, -5.0), 1.0);
         assert!(matches!(c[..], [HeadingChange::Weathervaning(_)]), "{c:?}");
         let g = p.goal();
@@ -341,7 +356,11 @@ mod tests {
         assert!(settle(&mut p, Vector2::new(0.0, -15.0), 60.0).is_empty());
         assert_eq!(p.goal(), 1.0);
         assert_eq!(p.update(f64::NAN, Some(Vector2::new(f64::NAN, 0.0))).0, 1.0);
-        for m in [HeadingMode::Hold, HeadingMode::Weathervane, HeadingMode::Auto] {
+        for m in [
+            HeadingMode::Hold,
+            HeadingMode::Weathervane,
+            HeadingMode::Auto,
+        ] {
             assert_eq!(HeadingMode::from_number(m.number()), Some(m));
         }
         assert_eq!(HeadingMode::from_number(3.0), None);

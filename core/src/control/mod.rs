@@ -11,11 +11,11 @@ pub mod lqr;
 pub mod mcc;
 pub mod predictor;
 
+pub use compensation::{cap, feed_forward, CompensationParams, Integral};
 pub use config::{
     parse_with_controller, ControllerConfig, MccParams, PredictorParams, TauLimits,
     CONTROLLER_SECTIONS,
 };
-pub use compensation::{cap, feed_forward, CompensationParams, Integral};
 pub use dp::{DpController, DpStep, Fallback};
 pub use heading::{HeadingChange, HeadingMode, HeadingParams, HeadingPolicy};
 pub use lqr::{lqr_gain, Gain, LqrError, LqrWeights};

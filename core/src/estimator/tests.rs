@@ -91,7 +91,10 @@ fn estimates_a_steady_force_and_converges() {
     assert!(est.moment().abs() < 2.0, "moment {}", est.moment());
     let (pose, nu) = est.pose_nu();
     let pos_err = (pose[0] - boat.eta[0]).hypot(pose[1] - boat.eta[1]);
-    assert!(pos_err < 0.15, "position off by {pos_err:.3} m (GPS noise 0.2 m)");
+    assert!(
+        pos_err < 0.15,
+        "position off by {pos_err:.3} m (GPS noise 0.2 m)"
+    );
     assert!(wrap_pi(pose[2] - boat.eta[2]).abs() < 1f64.to_radians());
     assert!((nu - boat.nu).amax() < 0.03, "{nu:?} vs {:?}", boat.nu);
 }
@@ -108,7 +111,10 @@ fn a_thrust_model_error_shows_up_as_force_along_the_boat() {
     let (est, boat) = run(Disturbance::default(), truth, 60.0);
     let (_, nu) = est.pose_nu();
     assert!((nu - boat.nu).amax() < 0.03, "{nu:?} vs {:?}", boat.nu);
-    assert!(est.moment().abs() > 0.1, "the extra yaw authority is a moment");
+    assert!(
+        est.moment().abs() > 0.1,
+        "the extra yaw authority is a moment"
+    );
 }
 
 #[test]
@@ -142,8 +148,11 @@ fn refuses_nan_old_and_outliers_and_restarts_after_a_run_of_them() {
     for k in 1..=20 {
         est.on_position(at(1.0 + 0.1 * k as f64, 0.0)).unwrap();
         // The heading wraps at pi without an innovation of 2 pi.
-        est.on_heading(hd(1.0 + 0.1 * k as f64, if k % 2 == 0 { 3.13 } else { -3.13 }))
-            .unwrap();
+        est.on_heading(hd(
+            1.0 + 0.1 * k as f64,
+            if k % 2 == 0 { 3.13 } else { -3.13 },
+        ))
+        .unwrap();
     }
     assert!(est.pose_nu().0[2].abs() > 3.0);
     assert_eq!(est.on_position(at(2.7, 0.0)), Err(Refused::Old));

@@ -28,9 +28,9 @@ use super::liveness::Liveness;
 use super::params::{self, Tunables};
 use super::report::{errors, Reporter};
 use super::staleness;
+use super::station::Station;
 use super::sticks::StickWatch;
 use super::streams::Streams;
-use super::station::Station;
 use super::telemetry::Telemetry;
 use super::time::{ApClock, WallTime};
 
@@ -357,7 +357,10 @@ impl Companion {
         st.heading_error = Some(hdg);
         st.z2_inf = s.step.z2_inf;
         st.mcc_switch_ons = self.report.mcc_switch_ons();
-        st.force_en = s.env.converged.then_some((s.env.force.force_east, s.env.force.force_north));
+        st.force_en = s
+            .env
+            .converged
+            .then_some((s.env.force.force_east, s.env.force.force_north));
         st.weathervaning = s.env.weathervaning;
     }
 

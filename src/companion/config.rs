@@ -639,8 +639,9 @@ mod tests {
     fn shipped_config_parses() {
         let c = CompanionConfig::shipped().unwrap();
         assert_eq!(c.controller.vessel, VesselParams::paper());
-        // The shipped tolerances are wider than the paper's simulation (GPS noise, see docs).
-        assert!(c.controller.mcc.z2_tol1 > ControllerConfig::paper().mcc.z2_tol1);
+        // The shipped switch-on tolerance is wider than the paper's simulation (GPS noise and
+        // wander, gusts; see docs), the switch-off one the paper's (the estimator smooths).
+        assert!(c.controller.mcc.z2_tol2 > ControllerConfig::paper().mcc.z2_tol2);
     }
 
     #[test]

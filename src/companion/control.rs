@@ -37,6 +37,9 @@ pub struct ControlLoop {
     station: Station,
     /// What the thruster renders of the last command.
     last_tau: Tau,
+    /// The MCC's current run began (or has been) beyond `2 z2_tol2`: it is closing a real
+    /// offset and is not capped.
+    mcc_far: bool,
 }
 
 impl ControlLoop {
@@ -48,6 +51,7 @@ impl ControlLoop {
             reverse_thrust: false,
             station,
             last_tau: Tau::zeros(),
+            mcc_far: false,
         }
     }
 
@@ -75,6 +79,7 @@ impl ControlLoop {
         self.ctl.set_goal_heading(target.psi);
         self.station.start(target.psi, hold_heading);
         self.last_step_t = f64::NEG_INFINITY;
+        self.mcc_far = false;
     }
 
     /// Let go: the next start chooses the thruster branch afresh; the thruster is at rest.
@@ -119,8 +124,12 @@ impl ControlLoop {
         self.station
             .apply(&mut env, &mut self.ctl, &x, dt, &self.last_tau);
         let mut step = self.ctl.step(&x);
+        // The cap of `compensation.mcc_max` is for MCC runs started near the manifold (by
+        // noise, wander, a gust); a run that began far out closes its offset at full strength.
         let near = 2.0 * self.ctl.config().mcc.z2_tol2;
-        if step.z2_inf.is_some_and(|z| z.abs() <= near) {
+        let far = step.z2_inf.is_some_and(|z| z.abs() > near);
+        self.mcc_far = step.mcc_on && (self.mcc_far || far);
+        if !self.mcc_far {
             step.tau_mc = cap(&step.tau_mc, self.station.compensation().mcc_max);
         }
         step.tau = self

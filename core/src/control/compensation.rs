@@ -34,8 +34,9 @@ pub struct CompensationParams {
     pub integral_time_s: f64,
     /// Largest integral contribution to `tau_x` (eq 8 units).
     pub integral_limit: f64,
-    /// Largest `|tau_MC|` (eq 8 units, Euclidean) while `|z2_inf| <= 2 z2_tol2`, the MCC's
-    /// command scaled down to it (further out the paper's law is left alone). Near a degenerate gradient the pseudoinverse of eq (24) asks for several times what
+    /// Largest `|tau_MC|` (eq 8 units, Euclidean) in an MCC run that stayed within
+    /// `|z2_inf| <= 2 z2_tol2`, the MCC's command scaled down to it (a run that began or went
+    /// further out is the paper's law). Near a degenerate gradient the pseudoinverse of eq (24) asks for several times what
     /// the thruster gives (measured: `tau_MC = (3.6, -0.9)` for a 0.3 m offset at rest), and
     /// the saturated kick swings the heading by 10 deg; capped, the MCC takes longer instead.
     pub mcc_max: f64,

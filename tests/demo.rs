@@ -1,6 +1,7 @@
 //! The README's main command, `holdfast demo`, as a user runs it: the real binary, SITL and
 //! companion in-process over loopback, a scripted operator pressing HOLD; it must hold and
-//! write its plot.
+//! write its plot. The hold is 110 s: after the demo's hard press (turning at speed) holdfast
+//! settles 38-75 s later (measured over seven runs at 20x), and the last 30 s are judged.
 
 use std::process::Command;
 
@@ -8,7 +9,7 @@ use std::process::Command;
 fn demo_holds_and_writes_the_plot() {
     let out_dir = std::env::temp_dir().join(format!("holdfast-demo-{}", std::process::id()));
     let out = Command::new(env!("CARGO_BIN_EXE_holdfast"))
-        .args(["demo", "--speedup", "20", "--hold-seconds", "80", "--out"])
+        .args(["demo", "--speedup", "20", "--hold-seconds", "110", "--out"])
         .arg(&out_dir)
         .env("RUST_LOG", "warn")
         .output()
@@ -27,8 +28,8 @@ fn demo_holds_and_writes_the_plot() {
     let csv = std::fs::read_to_string(out_dir.join("truth.csv")).unwrap();
     let rows = csv.lines().count() - 1;
     assert!(
-        rows > 640,
-        "{rows} truth samples over about 92 s (at most one per 0.1 s)"
+        rows > 940,
+        "{rows} truth samples over about 122 s (at most one per 0.1 s)"
     );
 }
 

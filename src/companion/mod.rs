@@ -54,6 +54,7 @@ pub mod report;
 pub mod rival;
 pub mod shell;
 pub mod staleness;
+pub mod station;
 pub mod sticks;
 pub mod streams;
 pub mod telemetry;

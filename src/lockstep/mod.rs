@@ -7,7 +7,9 @@ pub mod drive;
 pub mod harness;
 pub mod metrics;
 pub mod scenario;
+pub mod wind;
 
 pub use harness::{Harness, LinkFaults, Tamper};
 pub use metrics::{hold_metrics, HoldMetrics};
 pub use scenario::{Op, Outcome, Scenario, Session};
+pub use wind::{WindCase, WindResult};

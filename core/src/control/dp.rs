@@ -3,10 +3,10 @@
 
 use thiserror::Error;
 
-use crate::model::vessel::{State, Tau};
+use crate::model::vessel::{Disturbance, State, Tau};
 
 use super::closed_loop::{saturate, ClosedLoop};
-use super::config::ControllerConfig;
+use super::config::{ControllerConfig, MccParams};
 use super::lqr::{lqr_gain, Gain, LqrError};
 use super::mcc::{mcc_directions, mcc_move, Hysteresis, MccMove};
 use super::predictor::{PredictError, Predictor};
@@ -59,6 +59,7 @@ pub struct DpStep {
     /// The saturated command to apply: `sat(tau_SF + tau_MC)` (eq 18), saturated keeping the
     /// MCC's rate ([`super::mcc::saturate_keeping_rate`]).
     pub tau: Tau,
+    /// `-K x` plus the bias of [`DpController::set_environment`].
     pub tau_sf: Tau,
     /// The MCC's part of the applied command, `tau - tau_SF` (zero when it is off or yields).
     pub tau_mc: Tau,
@@ -119,6 +120,19 @@ impl DpController {
         self.predictor.cl.disturbance = self.cfg.disturbance.rotated(psi_goal);
     }
 
+    /// The environment the law works in, from an estimate: the force (goal frame, N) the
+    /// predictor includes (Section 3.4) and the constant command added to the state feedback
+    /// (feed-forward and integral action, [`super::compensation`]). The configured known
+    /// disturbance is replaced until the next [`DpController::set_goal_heading`].
+    pub fn set_environment(&mut self, force_goal_frame: Disturbance, bias: Tau) {
+        self.predictor.cl.disturbance = force_goal_frame;
+        self.predictor.cl.bias = if bias.iter().all(|v| v.is_finite()) {
+            bias
+        } else {
+            Tau::zeros()
+        };
+    }
+
     /// Replace the configuration (e.g. a parameter change in flight); re-solves the LQR. On
     /// error the controller is unchanged.
     pub fn reconfigure(&mut self, cfg: &ControllerConfig) -> Result<(), ControlError> {
@@ -155,7 +169,12 @@ impl DpController {
             Ok((p, g_dirs)) => {
                 let m = &self.cfg.mcc;
                 let mv = if self.hysteresis.update(p.z2_inf, m.z2_tol1, m.z2_tol2) {
-                    mcc_move(&self.predictor, x, p.z2_inf, &g_dirs, m)
+                    // T_V shortened for large offsets (Section 4 allows a varying T_V).
+                    let m = MccParams {
+                        t_v: m.t_v_at(p.z2_inf),
+                        ..*m
+                    };
+                    mcc_move(&self.predictor, x, p.z2_inf, &g_dirs, &m)
                 } else {
                     MccMove::Yield
                 };

@@ -69,8 +69,13 @@ impl Companion {
             MavMessage::GLOBAL_POSITION_INT(p) if from_ap => {
                 self.observe_clock(now, p.time_boot_ms);
                 self.guided.on_position(self.tel.frame(), p);
-                if let Err(e) = self.tel.on_global_position(p) {
-                    debug!("GLOBAL_POSITION_INT refused: {e}");
+                match self.tel.on_global_position(p) {
+                    Ok(()) => {
+                        if let Some(s) = self.tel.position().copied() {
+                            self.control.station_mut().on_position(&s);
+                        }
+                    }
+                    Err(e) => debug!("GLOBAL_POSITION_INT refused: {e}"),
                 }
                 self.check_jump(now);
                 self.maybe_step();
@@ -78,8 +83,13 @@ impl Companion {
             MavMessage::ATTITUDE(a) if from_ap => {
                 self.observe_clock(now, a.time_boot_ms);
                 self.guided.on_attitude(self.tel.frame(), a);
-                if let Err(e) = self.tel.on_attitude(a) {
-                    debug!("ATTITUDE refused: {e}");
+                match self.tel.on_attitude(a) {
+                    Ok(()) => {
+                        if let Some(s) = self.tel.attitude().copied() {
+                            self.control.station_mut().on_attitude(&s);
+                        }
+                    }
+                    Err(e) => debug!("ATTITUDE refused: {e}"),
                 }
                 self.check_jump(now);
                 self.maybe_step();
@@ -130,6 +140,8 @@ impl Companion {
                     self.control.controller_mut(),
                 ) {
                     self.outbox.extend(a.values);
+                    let heading = self.tunables.heading;
+                    self.control.station_mut().set_heading_params(heading);
                     if let Some((sev, text)) = a.text {
                         self.text(sev, &text);
                     }
@@ -241,6 +253,8 @@ impl Companion {
                     self.text(MavSeverity::MAV_SEVERITY_WARNING, &text);
                     return;
                 }
+                // A commanded heading is held whatever the heading policy.
+                self.hold_heading = yaw_deg.is_finite();
                 match target {
                     Some(t) => Event::Reposition(t),
                     None => Event::EngageHere,
@@ -265,5 +279,6 @@ impl Companion {
             }
         };
         self.event(now, ev, answer);
+        self.hold_heading = false;
     }
 }

@@ -127,7 +127,10 @@ fn mavproxy_typed_by_hand_sees_holdfast_hold_and_disengage() {
     con.expect("NAMED_VALUE_FLOAT {");
     con.type_line("set target_component 191");
     con.type_line("param fetch");
-    con.expect("Received 17 parameters");
+    con.expect(&format!(
+        "Received {} parameters",
+        holdfast::companion::params::TABLE.len()
+    ));
     con.type_line("param set HF_T_V 8");
     con.expect("AP: holdfast: HF_T_V set");
     con.type_line("param set HF_TAUX_MAX 1000");

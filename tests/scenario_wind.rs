@@ -274,9 +274,9 @@ fn acceptance_head_on_in_hold() {
     }
 }
 
-/// 15 N from any direction in `auto`: p95 <= 1.5 m.
+/// 15 N from any direction in `auto`: p95 <= 1.5 m. Met since the MCC keeps eq (24)'s rate at
+/// saturation (issue 13), with no margin: 1.50 m at 135 deg seed 1.
 #[test]
-#[ignore = "issue 11 not met across the force: the drift before and during the turn is not recovered by 60 s"]
 fn acceptance_fifteen_newtons_auto() {
     for rel in [0.0, 45.0, 90.0, 135.0, 180.0] {
         for seed in SEEDS {

@@ -227,20 +227,20 @@ fn identify_from_the_tlog(tlog: &std::path::Path, dir: &std::path::Path) {
             .expect("holdfast run loads it");
     let (t, f) = (truth(), cfg.controller.vessel);
     eprintln!("truth {t:?}\nfit   {f:?}");
-    // Surge and yaw within the 10 %; the sway channel (a22, b2) within 25 % and the
-    // couplings within 0.1, as in tests/identify_sitl.rs: the 10 % / 0.02 there is not
-    // met yet (a23 off by about 0.05 on this drive).
+    // Surge and yaw within the 10 %; the sway channel (a22, b2) within 15 % and the
+    // couplings within 0.05: the 10 % / 0.02 is not met yet on this drive (measured
+    // a22 7.4 % off, a23 0.032).
     for (name, a, b, tol) in [
         ("a11", t.a11, f.a11, 0.10),
-        ("a22", t.a22, f.a22, 0.25),
+        ("a22", t.a22, f.a22, 0.15),
         ("a33", t.a33, f.a33, 0.10),
         ("b1", t.b1, f.b1, 0.10),
-        ("b2", t.b2, f.b2, 0.25),
+        ("b2", t.b2, f.b2, 0.15),
         ("b3", t.b3, f.b3, 0.10),
     ] {
         assert!(((b - a) / a).abs() < tol, "{name}: truth {a}, fit {b}");
     }
     for (name, a, b) in [("a23", t.a23, f.a23), ("a32", t.a32, f.a32)] {
-        assert!((b - a).abs() < 0.1, "{name}: truth {a}, fit {b}");
+        assert!((b - a).abs() < 0.05, "{name}: truth {a}, fit {b}");
     }
 }

@@ -68,9 +68,9 @@ fn errors(id: &Identified, v: &VesselParams) -> ([f64; 6], [f64; 2]) {
     )
 }
 
-/// Surge and yaw (a11, a33, b1, b3) within the issue's 10 %; the sway parameters (a22, b2)
-/// within 25 % and a23, a32 within 0.1 absolute (the issue asks for 10 % and 0.02: not met
-/// on every hull yet, see the report and docs/identify.md).
+/// Surge and yaw (a11, a33, b1, b3) within the issue's 10 %, a22 within 15 %, b2 within 25 %
+/// and a23, a32 within 0.04 absolute (the issue asks for 10 % and 0.02: not met on every hull
+/// yet; measured worst a22 9.0 %, b2 19.4 %, a23/a32 0.027, see docs/identify.md).
 #[test]
 fn four_hulls_are_recovered_from_a_tlog() {
     let mut bad = Vec::new();
@@ -82,15 +82,15 @@ fn four_hulls_are_recovered_from_a_tlog() {
             "hull {k}: rel a11 a22 a33 b1 b2 b3 {rel:.3?}, abs a23 a32 {abs:.3?}\n{}",
             id.report.table()
         );
-        let tol = [0.10, 0.25, 0.10, 0.10, 0.25, 0.10];
+        let tol = [0.10, 0.15, 0.10, 0.10, 0.25, 0.10];
         for (i, (e, t)) in rel.iter().zip(tol).enumerate() {
             if *e > t {
                 bad.push(format!("hull {k} param {i}: {e:.3} > {t}"));
             }
         }
         for (i, e) in abs.iter().enumerate() {
-            if *e > 0.1 {
-                bad.push(format!("hull {k} cross {i}: {e:.3} > 0.1"));
+            if *e > 0.04 {
+                bad.push(format!("hull {k} cross {i}: {e:.3} > 0.04"));
             }
         }
         let h = id.report.held_out.expect("a held-out part");
@@ -115,10 +115,11 @@ fn hold_p95(truth: VesselParams, model: VesselParams, seed: u64) -> f64 {
 /// truth model, same seeds (hold_while_coasting with noise and wander), for every hull.
 ///
 /// Not met since the MCC's saturation change of issue 13 (which made the truth-model holds
-/// better: hull 1 seed 1 1.445 -> 0.571 m): hull 1 seed 1 holds at 1.008 m with the identified
-/// model (its a23 is 0.038 off); the other seven pairs are within 20 %. Issue 12 stays open.
+/// better: hull 1 seed 1 1.445 -> 0.571 m): hull 1 seed 1 holds at 1.102 m with the identified
+/// model, hull 0 seed 1 at 0.639 m (truth 0.476), hull 3 seed 2 at 0.547 m (truth 0.397); the
+/// other five pairs are within 20 %. Issue 12 stays open.
 #[test]
-#[ignore = "issue 12: hull 1 seed 1, identified 1.008 m vs truth 0.571 m (needs the sway coupling fitted better)"]
+#[ignore = "issue 12: hull 1 seed 1 1.102 m vs 0.571 m, hull 0 seed 1 0.639 vs 0.476, hull 3 seed 2 0.547 vs 0.397"]
 fn holding_with_the_identified_model_is_as_good_as_with_the_truth() {
     let mut bad = Vec::new();
     for k in 0..4 {

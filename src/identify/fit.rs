@@ -2,7 +2,8 @@
 
 use holdfast_core::control::{ControllerConfig, DpController};
 use holdfast_core::ident::{
-    equation_error, output_error, simulate_window, Estimate, FitConfig, Param, Series,
+    equation_error, integral_equation_error, output_error, simulate_window, Estimate, FitConfig,
+    Param, Series,
 };
 use holdfast_core::model::frames::{relative_state, wrap_pi, Pose};
 use holdfast_core::model::vessel::VesselParams;
@@ -20,6 +21,11 @@ const MIN_TAU_X: f64 = 0.05;
 const MIN_TAU_Y: f64 = 0.02;
 const MIN_SPEED: f64 = 0.1;
 const MIN_YAW_RATE: f64 = 0.02;
+/// How long before its timestamp a logged PWM acted, in log sample intervals: a command
+/// that changes at any instant, sampled, changed on average half an interval earlier. (Chosen
+/// on the held-out part among 0, 0.25 .. 1 instead, the held-out error told 0.5 from 0.75
+/// apart by 1.7 % only and made tests/identify_sitl.rs's hull 2 worse.)
+const COMMAND_LEAD: f64 = 0.5;
 /// The output error is kept when its held-out error is below this fraction of the equation
 /// error's.
 const OE_MARGIN: f64 = 0.9;
@@ -170,12 +176,49 @@ pub fn run(log: &DriveLog, opts: &IdentifyOptions) -> Result<Identified, Identif
             opts.rate_hz
         )));
     }
+    // The velocity's age, given, or else chosen by how well the fit predicts the held-out
+    // position and heading (measured quantities that it does not change): none, or the one
+    // the log's holding of each value implies (a log at the fix rate cannot tell its phase).
+    let lags = match opts.velocity_lag_s {
+        Some(l) => vec![l],
+        None => {
+            let age = prepare::log_velocity_age(log, MIN_RUN_S);
+            if age > 1e-3 {
+                vec![0.0, age]
+            } else {
+                vec![0.0]
+            }
+        }
+    };
+    let track = |id: &Identified| {
+        id.report
+            .held_out
+            .map(|h| h.rms_position_m + h.rms_heading_deg.to_radians() * 3.0)
+            .unwrap_or(f64::INFINITY)
+    };
+    let mut best: Option<Identified> = None;
+    for &lag in &lags {
+        let id = run_with_timing(log, opts, lag, COMMAND_LEAD)?;
+        if best.as_ref().is_none_or(|b| track(&id) < track(b)) {
+            best = Some(id);
+        }
+    }
+    best.ok_or_else(|| IdentifyError::Rejected("no estimate".into()))
+}
+
+fn run_with_timing(
+    log: &DriveLog,
+    opts: &IdentifyOptions,
+    velocity_lag_s: f64,
+    command_lead: f64,
+) -> Result<Identified, IdentifyError> {
     let segs = prepare::segments(
         log,
         opts.rate_hz,
         &opts.actuator,
         MIN_RUN_S,
-        opts.velocity_lag_s,
+        velocity_lag_s,
+        command_lead,
     );
     if segs.is_empty() {
         return Err(LogError::Missing(format!(
@@ -199,21 +242,49 @@ pub fn run(log: &DriveLog, opts: &IdentifyOptions) -> Result<Identified, Identif
         window_s: opts.window_s,
         max_iterations: 30,
     };
-    let ee = equation_error(&fit, &cfg)?;
+    // Two equation-error estimates: the differential form differentiates the velocities
+    // (through a 2 s smoothing), the integral form's 1 s windows take the noise of their end
+    // points. Neither predicts better on every drive; the held-out part judges.
+    let score = |h: &Option<HeldOut>| {
+        h.map(|h| h.rms_velocity_m_s + h.rms_yaw_rate_deg_s.to_radians() * 3.0)
+            .unwrap_or(f64::INFINITY)
+    };
+    let mut candidates = Vec::new();
+    let mut first_err = None;
+    for (name, est) in [
+        ("equation error (differential)", equation_error(&fit, &cfg)),
+        (
+            "equation error (integral)",
+            integral_equation_error(&fit, &cfg),
+        ),
+    ] {
+        match est {
+            Ok(e) => {
+                let ho = held_out(&held, &e, &cfg);
+                tracing::debug!(name, score = score(&ho), "equation-error candidate");
+                candidates.push((name, e, ho));
+            }
+            Err(e) => first_err = first_err.or(Some(e)),
+        }
+    }
+    let Some(ie_best) = (0..candidates.len())
+        .min_by(|&a, &b| score(&candidates[a].2).total_cmp(&score(&candidates[b].2)))
+    else {
+        return Err(first_err
+            .map(IdentifyError::from)
+            .unwrap_or_else(|| IdentifyError::Rejected("no estimate".into())));
+    };
+    let (ee_name, ee, ho_ee) = candidates.swap_remove(ie_best);
     let oe = output_error(&fit, &cfg, &ee)?;
     // The output error's short windows start from measured (noisy) states, which biases the
     // sway parameters on some hulls (tests/identify_sitl.rs); it is kept only when it predicts
     // the held-out part clearly better (it minimises that very kind of error, so a small win
     // is no evidence).
-    let score = |h: &Option<HeldOut>| {
-        h.map(|h| h.rms_velocity_m_s + h.rms_yaw_rate_deg_s.to_radians() * 3.0)
-            .unwrap_or(f64::INFINITY)
-    };
-    let (ho_ee, ho_oe) = (held_out(&held, &ee, &cfg), held_out(&held, &oe, &cfg));
+    let ho_oe = held_out(&held, &oe, &cfg);
     let (best, ho, chosen) = if score(&ho_oe) < OE_MARGIN * score(&ho_ee) {
         (&oe, ho_oe, "output error")
     } else {
-        (&ee, ho_ee, "equation error")
+        (&ee, ho_ee, ee_name)
     };
     let params = reports(best, &cfg);
     let mut warnings: Vec<String> = params
@@ -249,6 +320,8 @@ pub fn run(log: &DriveLog, opts: &IdentifyOptions) -> Result<Identified, Identif
         fit_s: fit.iter().map(Series::duration).sum(),
         total_s,
         iterations: oe.iterations,
+        velocity_lag_s,
+        command_lead,
     };
     Ok(Identified {
         vessel,
@@ -270,7 +343,8 @@ pub fn held_out_windows(
         opts.rate_hz,
         &opts.actuator,
         MIN_RUN_S,
-        opts.velocity_lag_s,
+        id.report.velocity_lag_s,
+        id.report.command_lead,
     );
     let (_, held) = split(segs, opts.holdout_fraction);
     let v = &id.vessel;

@@ -78,8 +78,9 @@ pub struct IdentifyOptions {
     /// Include the Coriolis terms of eq (7).
     pub coriolis: bool,
     /// How late the log's ground velocity is (s): a GPS velocity held for its fix period
-    /// (5 Hz) and sampled at 10 Hz is on average 0.05 s old.
-    pub velocity_lag_s: f64,
+    /// (5 Hz) and sampled at 10 Hz is on average 0.05 s old. `None`: estimated from how long
+    /// the log holds each velocity.
+    pub velocity_lag_s: Option<f64>,
 }
 
 impl Default for IdentifyOptions {
@@ -98,7 +99,7 @@ impl Default for IdentifyOptions {
             rate_hz: 10.0,
             fit_force: true,
             coriolis: v.coriolis,
-            velocity_lag_s: 0.05,
+            velocity_lag_s: None,
         }
     }
 }

@@ -109,14 +109,16 @@ struct Thruster<'a> {
 }
 
 impl Thruster<'_> {
-    /// Advance `dt` with the PWM held; returns the mean `tau` over the step.
-    fn step(&mut self, (steering, throttle): (f64, f64), dt: f64) -> Tau {
+    /// Advance `dt` from `t0` with the PWM `pwm_at(t)` of each sub-step's midpoint; returns
+    /// the mean `tau` over the step.
+    fn step(&mut self, pwm_at: &mut dyn FnMut(f64) -> (f64, f64), t0: f64, dt: f64) -> Tau {
         let a = self.a;
         let h = dt / SUBSTEPS as f64;
-        let cmd_t = a.throttle_pwm_to_thrust(throttle);
-        let cmd_d = a.steering_pwm_to_azimuth(steering);
         let mut sum = Tau::zeros();
-        for _ in 0..SUBSTEPS {
+        for k in 0..SUBSTEPS {
+            let (steering, throttle) = pwm_at(t0 + (k as f64 + 0.5) * h);
+            let cmd_t = a.throttle_pwm_to_thrust(throttle);
+            let cmd_d = a.steering_pwm_to_azimuth(steering);
             if a.thrust_time_constant > 0.0 {
                 self.thrust += (cmd_t - self.thrust) * (1.0 - (-h / a.thrust_time_constant).exp());
             } else {
@@ -162,8 +164,54 @@ fn runs(samples: &[DriveSample], min_s: f64) -> Vec<Vec<DriveSample>> {
     out
 }
 
+/// How much older than its sample a logged ground velocity is, on average (s): a fix held
+/// over several samples is half its hold time old, less the half interval any sample is
+/// (0 for velocities that change at every sample, or that the log lacks).
+fn velocity_age(run: &[DriveSample]) -> f64 {
+    let changes = run
+        .windows(2)
+        .filter(|w| w[1].vel_en != w[0].vel_en)
+        .count();
+    if changes == 0 || run.iter().any(|s| s.vel_en.is_none()) {
+        return 0.0;
+    }
+    let hold = (run[run.len() - 1].t - run[0].t) / changes as f64;
+    (0.5 * (hold - median_interval(run))).clamp(0.0, 1.0)
+}
+
+/// [`velocity_age`] over the stretches of `log` used for the fit, weighted by duration.
+pub fn log_velocity_age(log: &DriveLog, min_s: f64) -> f64 {
+    let (mut sum, mut total) = (0.0, 0.0);
+    for r in runs(&log.samples, min_s) {
+        let d = r[r.len() - 1].t - r[0].t;
+        sum += velocity_age(&r) * d;
+        total += d;
+    }
+    if total > 0.0 {
+        sum / total
+    } else {
+        0.0
+    }
+}
+
+/// The median time between a run's samples (s).
+fn median_interval(run: &[DriveSample]) -> f64 {
+    let mut d: Vec<f64> = run.windows(2).map(|w| w[1].t - w[0].t).collect();
+    if d.is_empty() {
+        return 0.0;
+    }
+    let mid = d.len() / 2;
+    *d.select_nth_unstable_by(mid, f64::total_cmp).1
+}
+
 /// Resample one run to `rate_hz`.
-fn resample(run: &[DriveSample], rate_hz: f64, a: &ActuatorParams, velocity_lag_s: f64) -> Series {
+fn resample(
+    run: &[DriveSample],
+    rate_hz: f64,
+    a: &ActuatorParams,
+    velocity_lag_s: f64,
+    command_lead: f64,
+) -> Series {
     let dt = 1.0 / rate_hz;
     // Unwrapped heading.
     let mut psi = Vec::with_capacity(run.len());
@@ -203,7 +251,20 @@ fn resample(run: &[DriveSample], rate_hz: f64, a: &ActuatorParams, velocity_lag_
         })
     };
     // Settle the thruster on the first command.
-    thruster.step(run[0].pwm.unwrap_or((a.pwm_trim, a.pwm_trim)), 5.0);
+    let trim = (a.pwm_trim, a.pwm_trim);
+    let first = run[0].pwm.unwrap_or(trim);
+    thruster.step(&mut |_| first, 0.0, 5.0);
+    // A logged PWM is a sample of a command that changed somewhere in the interval before
+    // it (or earlier still, when the log's clock is the receiver's): each is taken to act
+    // `lead` intervals before its timestamp.
+    let lead = command_lead * median_interval(run);
+    let mut jp = 0;
+    let mut pwm_at = move |tt: f64| -> (f64, f64) {
+        while jp + 1 < run.len() && run[jp + 1].t - lead <= tt {
+            jp += 1;
+        }
+        run[jp].pwm.unwrap_or(trim)
+    };
     for i in 0..n {
         let t = run[0].t + i as f64 * dt;
         while j + 2 < run.len() && run[j + 1].t <= t {
@@ -240,28 +301,27 @@ fn resample(run: &[DriveSample], rate_hz: f64, a: &ActuatorParams, velocity_lag_
         out.north.push(lerp(s0.north, s1.north, f));
         out.psi.push(p);
         out.nu.push(Vector3::new(nu[0], nu[1], nu[2]));
-        // The PWM held since the last sample at or before t.
-        let pwm = if f >= 1.0 { s1.pwm } else { s0.pwm };
-        out.tau
-            .push(thruster.step(pwm.unwrap_or((a.pwm_trim, a.pwm_trim)), dt));
+        out.tau.push(thruster.step(&mut pwm_at, t, dt));
     }
     out
 }
 
 /// The log as uniform series, one per stretch without gaps of at least `min_s` seconds. The
-/// ground velocity is taken `velocity_lag_s` after each instant: a GPS reports the velocity
-/// of its fix, held until the next (on average half a fix period late), and rotating it with
-/// the current heading in a turn would show a side slip that is not there.
+/// ground velocity is taken `velocity_lag_s` after each instant: a GPS reports the velocity of its fix, held until the
+/// next (on average half a fix period late), and rotating it with the current heading in a
+/// turn would show a side slip that is not there. Each logged PWM acts from `command_lead`
+/// of the log's median sample interval before its timestamp.
 pub fn segments(
     log: &DriveLog,
     rate_hz: f64,
     a: &ActuatorParams,
     min_s: f64,
     velocity_lag_s: f64,
+    command_lead: f64,
 ) -> Vec<Series> {
     runs(&log.samples, min_s)
         .iter()
-        .map(|r| resample(r, rate_hz, a, velocity_lag_s))
+        .map(|r| resample(r, rate_hz, a, velocity_lag_s, command_lead))
         .collect()
 }
 

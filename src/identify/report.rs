@@ -52,13 +52,15 @@ pub struct HeldOut {
 #[derive(Debug, Clone, PartialEq)]
 pub struct FitReport {
     /// The estimate kept (a11 ... b3, force_east, force_north): of the two below, the one
-    /// that predicts the held-out part better.
+    /// that predicts the held-out part better (the output error only when clearly better).
     pub params: Vec<ParamReport>,
-    /// The equation-error estimate (least squares).
+    /// The equation-error estimate (least squares): of the differential and the integral
+    /// form, the one that predicts the held-out part better.
     pub equation_error: Vec<ParamReport>,
     /// The output-error estimate refined from it (Levenberg-Marquardt).
     pub output_error: Vec<ParamReport>,
-    /// Which one is kept: "equation error" or "output error".
+    /// Which one is kept: "equation error (differential)", "equation error (integral)" or
+    /// "output error".
     pub chosen: &'static str,
     /// `None` when nothing was held out.
     pub held_out: Option<HeldOut>,
@@ -67,6 +69,10 @@ pub struct FitReport {
     pub fit_s: f64,
     pub total_s: f64,
     pub iterations: usize,
+    /// The age of the log's ground velocity the fit assumed (s).
+    pub velocity_lag_s: f64,
+    /// How long before its timestamp each logged PWM was taken to act (log intervals).
+    pub command_lead: f64,
 }
 
 impl FitReport {

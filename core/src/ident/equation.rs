@@ -14,7 +14,7 @@ use super::{active, solve_normal, Estimate, FitConfig, FitError, Series, Theta, 
 const SMOOTH_HALF_S: f64 = 1.0;
 
 /// One regression row: regressors, left-hand side, which equation (0 u, 1 v, 2 r).
-type Row = (SVector<f64, N_PARAMS>, f64, usize);
+pub(crate) type Row = (SVector<f64, N_PARAMS>, f64, usize);
 
 fn rows(s: &Series, cfg: &FitConfig) -> Vec<Row> {
     let n = s.len();
@@ -111,6 +111,18 @@ pub fn equation_error(segments: &[Series], cfg: &FitConfig) -> Result<Estimate, 
         s.check()?;
         all.extend(rows(s, cfg));
     }
+    let m = ((SMOOTH_HALF_S / segments.first().map_or(0.1, |s| s.dt)).round() as usize).max(1);
+    weighted_least_squares(&all, cfg, 4 * m)
+}
+
+/// Two-pass least squares on `rows` (regressors, left-hand side, equation 0 u / 1 v / 2 r):
+/// the second pass weights each equation by the inverse residual variance of the first. The
+/// covariance is inflated by [`inflation`] over `max_lag` rows.
+pub(crate) fn weighted_least_squares(
+    all: &[Row],
+    cfg: &FitConfig,
+    max_lag: usize,
+) -> Result<Estimate, FitError> {
     let act = active(cfg);
     if all.len() < 3 * 4 * act.len() {
         return Err(FitError::Series(super::SeriesError::TooShort {
@@ -118,19 +130,18 @@ pub fn equation_error(segments: &[Series], cfg: &FitConfig) -> Result<Estimate, 
             need: 4 * act.len(),
         }));
     }
-    let m = ((SMOOTH_HALF_S / segments.first().map_or(0.1, |s| s.dt)).round() as usize).max(1);
     let mut w = [1.0; 3];
     let mut est = None;
     for _pass in 0..2 {
         let mut jtj = nalgebra::SMatrix::<f64, N_PARAMS, N_PARAMS>::zeros();
         let mut jty = SVector::<f64, N_PARAMS>::zeros();
-        for (phi, y, k) in &all {
+        for (phi, y, k) in all {
             jtj += phi * phi.transpose() * w[*k];
             jty += phi * (*y * w[*k]);
         }
         let (theta, inv) = solve_normal(&jtj, &jty, &act)?;
         let mut res: [Vec<f64>; 3] = Default::default();
-        for (phi, y, k) in &all {
+        for (phi, y, k) in all {
             res[*k].push(y - phi.dot(&theta));
         }
         let rms = res
@@ -140,7 +151,7 @@ pub fn equation_error(segments: &[Series], cfg: &FitConfig) -> Result<Estimate, 
             .map(|k| res[k].iter().map(|x| x * x).sum::<f64>() * w[k])
             .sum();
         let dof = (all.len() - act.len()).max(1) as f64;
-        let inflate = (0..3).map(|k| inflation(&res[k], 4 * m)).sum::<f64>() / 3.0;
+        let inflate = (0..3).map(|k| inflation(&res[k], max_lag)).sum::<f64>() / 3.0;
         est = Some(Estimate {
             theta: Theta::from(theta),
             covariance: inv * (chi2 / dof * inflate),

@@ -1,15 +1,18 @@
 //! Identification of the vessel model of eq (7)-(8) from a drive: the parameters
 //! `a11, a22, a23, a32, a33, b1, b2, b3` (and a constant external force) with the masses
 //! `m11, m22, m33` given, first by least squares on the equation error (accelerations from
-//! smoothed differentiation, [`equation_error`]), then by Levenberg-Marquardt on the output
+//! smoothed differentiation, [`equation_error`], or in integral form over short windows,
+//! [`integral_equation_error`]), then by Levenberg-Marquardt on the output
 //! error of the body velocities simulated over windows from the measured `tau`
 //! ([`output_error`]). Pure: plain data in, estimates out.
 
 mod equation;
+mod integral;
 mod output;
 mod series;
 
 pub use equation::equation_error;
+pub use integral::integral_equation_error;
 pub use output::{output_error, simulate_window, WindowSim};
 pub use series::{hann_smooth, savitzky_golay, Series, SeriesError};
 

@@ -147,3 +147,36 @@ fn a_drive_without_steering_is_singular() {
         Err(FitError::Singular(_))
     ));
 }
+
+#[test]
+fn integral_equation_error_recovers_a_noise_free_model() {
+    let v = truth();
+    let s = generate(&v, (0.0, 0.0), 300.0, 0.0);
+    let e = integral_equation_error(&[s], &FitConfig::default()).unwrap();
+    assert_close(&e, &v, (0.0, 0.0), 0.01, 0.002);
+}
+
+#[test]
+fn integral_equation_error_recovers_a_noisy_model_with_a_force() {
+    let v = truth();
+    let force = (6.0, -4.0);
+    let s = generate(&v, force, 300.0, 0.03);
+    let e = integral_equation_error(&[s], &FitConfig::default()).unwrap();
+    assert_close(&e, &v, force, 0.1, 0.02);
+    for p in Param::ALL {
+        assert!(e.std(p).is_finite() && e.std(p) > 0.0, "{}", p.name());
+    }
+}
+
+#[test]
+fn a_drive_without_steering_is_singular_in_integral_form_too() {
+    let v = truth();
+    let mut s = generate(&v, (0.0, 0.0), 100.0, 0.0);
+    for t in &mut s.tau {
+        t[1] = 0.0;
+    }
+    assert!(matches!(
+        integral_equation_error(&[s], &FitConfig::default()),
+        Err(FitError::Singular(_))
+    ));
+}

@@ -179,7 +179,9 @@ fn velocity_age(run: &[DriveSample]) -> f64 {
     (0.5 * (hold - median_interval(run))).clamp(0.0, 1.0)
 }
 
-/// [`velocity_age`] over the stretches of `log` used for the fit, weighted by duration.
+/// How old the log's ground velocity is on average (s), over the stretches of `log` used for
+/// the fit, weighted by duration: a fix held over several samples is half its hold time old,
+/// less the half interval any sample is.
 pub fn log_velocity_age(log: &DriveLog, min_s: f64) -> f64 {
     let (mut sum, mut total) = (0.0, 0.0);
     for r in runs(&log.samples, min_s) {

@@ -4,7 +4,7 @@
 //! with the truth model on the same seeds (judged on the simulator's truth).
 
 use holdfast::identify::{identify, parse_log, Identified, IdentifyError, IdentifyOptions};
-use holdfast::lockstep::drive::{manoeuvre, record};
+use holdfast::lockstep::drive::{manoeuvre, record, Recording};
 use holdfast::lockstep::Scenario;
 use holdfast_core::model::VesselParams;
 use holdfast_sitl::SitlConfig;
@@ -39,16 +39,23 @@ fn sitl(v: VesselParams, seed: u64) -> SitlConfig {
     c
 }
 
-fn identify_hull(k: usize) -> Identified {
-    let rec = record(
+fn record_hull(k: usize) -> Recording {
+    record(
         &sitl(hull(k), 7 + k as u64),
         &manoeuvre(300.0, k as u64),
         300.0,
         10.0,
     )
-    .unwrap();
-    let log = parse_log(&rec.tlog).unwrap();
+    .unwrap()
+}
+
+fn identify_bytes(bytes: &[u8]) -> Identified {
+    let log = parse_log(bytes).unwrap();
     identify(&log, &IdentifyOptions::default()).unwrap()
+}
+
+fn identify_hull(k: usize) -> Identified {
+    identify_bytes(&record_hull(k).tlog)
 }
 
 /// Relative errors of a11, a22, a33, b1, b2, b3 and absolute errors of a23, a32.
@@ -71,13 +78,18 @@ fn errors(id: &Identified, v: &VesselParams) -> ([f64; 6], [f64; 2]) {
 /// Surge and yaw (a11, a33, b1, b3) within the issue's 10 %, a22 within 15 %, b2 within 25 %
 /// and a23, a32 within 0.04 absolute (the issue asks for 10 % and 0.02: not met on every hull
 /// yet; measured worst a22 9.0 %, b2 19.4 %, a23/a32 0.027, see docs/identify.md).
+///
+/// The same drive's DataFlash `.bin`, as the SITL writes it like ArduPilot's SD card, is held
+/// to the same bounds.
 #[test]
-fn four_hulls_are_recovered_from_a_tlog() {
+fn four_hulls_are_recovered_from_a_tlog_and_the_autopilots_bin() {
     let mut bad = Vec::new();
-    for k in 0..4 {
+    for (k, kind) in (0..4).flat_map(|k| [(k, "tlog"), (k, "bin")]) {
         let v = hull(k);
-        let id = identify_hull(k);
+        let rec = record_hull(k);
+        let id = identify_bytes(if kind == "tlog" { &rec.tlog } else { &rec.bin });
         let (rel, abs) = errors(&id, &v);
+        let k = format!("{k} ({kind})");
         eprintln!(
             "hull {k}: rel a11 a22 a33 b1 b2 b3 {rel:.3?}, abs a23 a32 {abs:.3?}\n{}",
             id.report.table()

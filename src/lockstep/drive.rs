@@ -21,6 +21,8 @@ pub type Stick = (f64, (u16, u16));
 #[derive(Debug, Clone)]
 pub struct Recording {
     pub tlog: Vec<u8>,
+    /// The autopilot's DataFlash log of the same drive, as its SD card would hold it.
+    pub bin: Vec<u8>,
     /// The truth at 10 Hz.
     pub truth: Vec<Truth>,
 }
@@ -82,6 +84,7 @@ pub fn record(
     stream_hz: f64,
 ) -> anyhow::Result<Recording> {
     let mut h = Harness::new(sitl, CompanionConfig::shipped()?)?;
+    h.vehicle.start_dataflash();
     let ap = Address::AUTOPILOT;
     let gcs = h.gcs();
     let mut out = Vec::new();
@@ -141,5 +144,10 @@ pub fn record(
             truth.push(h.truth());
         }
     }
-    Ok(Recording { tlog: out, truth })
+    let bin = h.vehicle.dataflash().map(|d| d.take()).unwrap_or_default();
+    Ok(Recording {
+        tlog: out,
+        bin,
+        truth,
+    })
 }

@@ -179,14 +179,16 @@ fn the_cli_writes_a_vessel_holdfast_run_loads() {
     let log = dir.join("drive.tlog");
     std::fs::write(&log, &rec.tlog).unwrap();
     let out = dir.join("vessel.toml");
-    run(LogArgs {
-        log: log.clone(),
-        out: Some(out.clone()),
-        plots: Some(dir.join("plots")),
-        config: None,
-        masses: None,
-        holdout: 0.2,
-    })
+    run(
+        LogArgs {
+            log: log.clone(),
+            out: Some(out.clone()),
+            plots: Some(dir.join("plots")),
+            masses: None,
+            holdout: 0.2,
+        },
+        &CompanionConfig::shipped().unwrap(),
+    )
     .unwrap();
     let vessel = std::fs::read_to_string(&out).unwrap();
     let start = SHIPPED_TOML.find("[vessel]").unwrap();

@@ -495,11 +495,13 @@ mod tests {
             b
         });
         assert!(ts.abs_diff(now_timestamp()) < 100_000, "timestamp is now");
-        // Recompute with an independent SHA-256 over the frame bytes.
-        let m = v2_raw(&f).unwrap();
-        let mut sig = [0u8; 6];
-        m.calculate_signature(&KEY, &mut sig);
-        assert_eq!(&f[f.len() - 6..], &sig);
+        // Recompute with an independent SHA-256 over the key and the frame bytes from the
+        // magic byte to the timestamp (the MAVLink 2 signing spec).
+        use sha2::{Digest, Sha256};
+        let mut h = Sha256::new();
+        h.update(KEY);
+        h.update(&f[..f.len() - 6]);
+        assert_eq!(&f[f.len() - 6..], &h.finalize()[..6]);
         // The CRC was recomputed with the flag set: the frame decodes.
         let d = frames::decode_datagram(&f);
         assert_eq!(d.len(), 1);

@@ -169,9 +169,16 @@ impl Audit {
     /// A PARAM_VALUE from the autopilot.
     pub fn on_value(&mut self, m: &holdfast_mav::dialect::PARAM_VALUE_DATA) {
         let name = msg::text(&m.param_id);
-        if self.names.contains(&name) && m.param_value.is_finite() {
-            self.values.insert(name, m.param_value as f64);
+        let value = m.param_value as f64;
+        // A ground station's parameter download passes ~1000 of these: only a new value of an
+        // audited parameter changes the verdict (and the stamp the MANUAL chain follows).
+        if !self.names.contains(&name)
+            || !value.is_finite()
+            || self.values.get(&name) == Some(&value)
+        {
+            return;
         }
+        self.values.insert(name, value);
         if self.names.iter().all(|n| self.values.contains_key(n)) {
             self.done = true;
         }

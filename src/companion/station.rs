@@ -142,24 +142,8 @@ impl Station {
         &self.comp
     }
 
-    pub fn estimator(&self) -> &Estimator {
-        &self.est
-    }
-
-    pub fn heading(&self) -> &HeadingPolicy {
-        &self.heading
-    }
-
     pub fn set_heading_params(&mut self, p: HeadingParams) {
         self.heading.set_params(p);
-    }
-
-    /// The vessel model changed (a parameter): the estimate starts again.
-    pub fn set_vessel(&mut self, vessel: VesselParams) {
-        if vessel != self.vessel {
-            self.vessel = vessel;
-            self.est.reconfigure(vessel, *self.est.params());
-        }
     }
 
     /// Samples gone (a reboot, a lost link).

@@ -19,9 +19,6 @@ pub struct LogArgs {
     /// Write PNG plots of the held-out fit here.
     #[arg(long)]
     pub plots: Option<PathBuf>,
-    /// The config whose `[actuator]` and masses the fit uses; without it, the shipped one.
-    #[arg(long, short)]
-    pub config: Option<PathBuf>,
     /// Masses m11,m22,m33 (kg, kg, kg m^2) instead of the config's.
     #[arg(long, value_name = "M11,M22,M33")]
     pub masses: Option<String>,
@@ -42,26 +39,17 @@ fn parse_masses(s: &str) -> anyhow::Result<(f64, f64, f64)> {
     }
 }
 
-pub fn run(a: LogArgs) -> anyhow::Result<()> {
-    let cfg = match &a.config {
-        Some(p) => CompanionConfig::load(p)?,
-        None => CompanionConfig::shipped()?,
-    };
-    let v = cfg.controller.vessel;
-    let masses = match &a.masses {
-        Some(m) => parse_masses(m)?,
-        None => (v.m11, v.m22, v.m33),
-    };
+/// Fit `a.log` with the actuator and masses of `cfg` (the companion's configuration, `--set`
+/// applied, as `holdfast run` reads it).
+pub fn run(a: LogArgs, cfg: &CompanionConfig) -> anyhow::Result<()> {
     if !(0.0..=0.9).contains(&a.holdout) {
         anyhow::bail!("--holdout {}: must be within 0..0.9", a.holdout);
     }
-    let opts = IdentifyOptions {
-        actuator: cfg.actuator,
-        masses,
-        holdout_fraction: a.holdout,
-        coriolis: v.coriolis,
-        ..IdentifyOptions::default()
-    };
+    let mut opts = super::run::options(cfg);
+    opts.holdout_fraction = a.holdout;
+    if let Some(m) = &a.masses {
+        opts.masses = parse_masses(m)?;
+    }
     let log = read_log(&a.log).with_context(|| format!("log {}", a.log.display()))?;
     tracing::info!(
         "{:?} log: {} samples over {:.0} s",

@@ -100,14 +100,17 @@ pub fn fit_and_write(r: &RunResult, cfg: &CompanionConfig, out: &Path) -> anyhow
 
 pub fn run(a: IdentifyArgs) -> anyhow::Result<()> {
     if let Some(log) = a.log {
-        return super::cli::run(super::cli::LogArgs {
-            log,
-            out: a.out,
-            plots: a.plots,
-            config: a.link.config,
-            masses: a.masses,
-            holdout: a.holdout,
-        });
+        let cfg = a.link.config()?;
+        return super::cli::run(
+            super::cli::LogArgs {
+                log,
+                out: a.out,
+                plots: a.plots,
+                masses: a.masses,
+                holdout: a.holdout,
+            },
+            &cfg,
+        );
     }
     if !a.run {
         anyhow::bail!("holdfast identify needs --log FILE (fit a drive's log) or --run (drive the guided manoeuvre)");

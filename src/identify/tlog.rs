@@ -14,6 +14,7 @@ use std::collections::BTreeMap;
 
 use holdfast_core::model::frames::{wrap_pi, yaw_ned_to_psi, GeoPoint, LocalFrame};
 use holdfast_mav::dialect::{MavAutopilot, MavMessage, MavType};
+use holdfast_mav::{msg, RoverMode};
 use mavlink::{MavHeader, MavlinkVersion, Message};
 
 use super::log::{DriveLog, DriveSample, LogError, LogKind};
@@ -24,8 +25,6 @@ const STX_V2: u8 = 0xFD;
 /// Timestamps before 2000-01-01 or after 2100 are not a tlog's.
 const T_MIN_US: u64 = 946_684_800_000_000;
 const T_MAX_US: u64 = 4_102_444_800_000_000;
-/// Rover's MANUAL custom mode.
-const MANUAL: u32 = 0;
 
 /// One record: the ground station's timestamp (us) and the frame.
 pub type Record = (u64, MavHeader, MavMessage);
@@ -151,13 +150,7 @@ pub fn read(bytes: &[u8]) -> Result<DriveLog, LogError> {
     let mut params = BTreeMap::new();
     for (_, h, m) in &recs {
         if let (true, MavMessage::PARAM_VALUE(p)) = (h.system_id == ap, m) {
-            let name: String = p
-                .param_id
-                .iter()
-                .take_while(|&&c| c != 0)
-                .map(|&c| c as char)
-                .collect();
-            params.insert(name, p.param_value as f64);
+            params.insert(msg::text(&p.param_id), p.param_value as f64);
         }
     }
     let servo_ch = |function: f64, default: usize| {
@@ -253,7 +246,7 @@ pub fn read(bytes: &[u8]) -> Result<DriveLog, LogError> {
                     None => continue,
                 };
                 let pwm = servo_at(t).or_else(|| {
-                    rc.filter(|_| mode == Some(MANUAL))
+                    rc.filter(|_| mode == Some(RoverMode::Manual.number()))
                         .map(|(s, t)| chain.servo_for_rc(s, t))
                 });
                 let s = DriveSample {

@@ -163,6 +163,8 @@ mod tests {
         }
         assert!((i.tau_x - p.integral_limit).abs() < 1e-12, "clamped");
         x[ix::Z1] = f64::NAN;
-        assert_eq!(i.update(&p, 0.3, &x, 0.1, &Tau::zeros(), &limits), i.tau_x);
+        let before = i.tau_x;
+        assert_eq!(i.update(&p, 0.3, &x, 0.1, &Tau::zeros(), &limits), before);
+        assert_eq!(i.tau_x, before, "a NaN state leaves the integral alone");
     }
 }

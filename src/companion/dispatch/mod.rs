@@ -216,12 +216,6 @@ impl Companion {
         self.control.controller()
     }
 
-    /// The estimator, heading policy and compensation.
-    pub fn control_station(&self) -> &Station {
-        self.control.station()
-    }
-
-    /// Everything to send since the last call, in order.
     /// Everything to send since the last call, in order, each with the address to send it as
     /// ([`Self::sender_of`]).
     pub fn take_outbox(&mut self) -> Vec<(Address, MavMessage)> {

@@ -283,6 +283,9 @@ fn default_boat_with_centred_sticks_never_failsafes() {
     s.gcs_heartbeat = true;
     s.driving = Some(1700);
     s.run_until(20.0);
+    // Armed and driven (a disarmed boat's outputs stay at trim): the quiet is not a boat
+    // that never started.
+    assert!(s.throttle_pwm() > 1500.0, "{}", s.throttle_pwm());
     s.driving = None;
     s.run_until(40.0);
     assert!(s.texts.is_empty(), "{:?}", s.texts);

@@ -301,6 +301,71 @@ impl ActuatorParams {
     }
 }
 
+/// The thruster's dynamic response to the PWM it is sent: the thrust follows
+/// [`ActuatorParams::throttle_pwm_to_thrust`] with the first-order lag `thrust_time_constant`
+/// (exact for a command held over the step), the azimuth follows
+/// [`ActuatorParams::steering_pwm_to_azimuth`] at most `azimuth_rate_deg_s`. The SITL's
+/// physics is this; the companion's estimator and the identification replay it to know the
+/// force the boat felt. MOT_SLEWRATE comes before it, in the autopilot: [`slew_toward`].
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ThrusterResponse {
+    /// Thrust (tau units) after the lag.
+    pub thrust: f64,
+    /// Azimuth (rad, positive = turn right) after the rate limit.
+    pub azimuth: f64,
+}
+
+impl ThrusterResponse {
+    /// Advance `dt` s with the PWM `(steering, throttle)` held; returns the `tau` at the end.
+    /// A time constant of 0 (or an azimuth rate of 0) means no lag (no limit). A `dt` that is
+    /// not finite and positive leaves the state as it is; a non-finite PWM is trim.
+    pub fn step(
+        &mut self,
+        a: &ActuatorParams,
+        steering_pwm: f64,
+        throttle_pwm: f64,
+        dt: f64,
+    ) -> Tau {
+        if dt.is_finite() && dt > 0.0 {
+            let thrust = a.throttle_pwm_to_thrust(throttle_pwm);
+            self.thrust = if a.thrust_time_constant > 0.0 {
+                self.thrust + (thrust - self.thrust) * (1.0 - (-dt / a.thrust_time_constant).exp())
+            } else {
+                thrust
+            };
+            let azimuth = a.steering_pwm_to_azimuth(steering_pwm);
+            let max = a.azimuth_rate_deg_s.to_radians() * dt;
+            self.azimuth = if max > 0.0 {
+                self.azimuth + (azimuth - self.azimuth).clamp(-max, max)
+            } else {
+                azimuth
+            };
+        }
+        self.tau(a)
+    }
+
+    /// The `tau` of the present thrust and azimuth.
+    pub fn tau(&self, a: &ActuatorParams) -> Tau {
+        a.thrust_azimuth_to_tau(self.thrust, self.azimuth)
+    }
+}
+
+/// One step of a slew-rate limit (`AP_MotorsUGV::slew_limit_throttle`, MOT_SLEWRATE): from
+/// `prev` towards `target` by at most `rate_per_s * dt`. A rate that is not positive (0 is
+/// ArduPilot's "no limit") or a non-finite `prev` gives `target`; a `dt` that is not finite
+/// and positive gives `prev`.
+pub fn slew_toward(prev: f64, target: f64, rate_per_s: f64, dt: f64) -> f64 {
+    if rate_per_s.is_nan() || rate_per_s <= 0.0 || !prev.is_finite() {
+        return target;
+    }
+    let step = if dt.is_finite() && dt > 0.0 {
+        rate_per_s * dt
+    } else {
+        0.0
+    };
+    target.clamp(prev - step, prev + step)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -515,5 +580,76 @@ mod hysteresis_tests {
                 "steering {st} for a 0.004 command"
             );
         }
+    }
+}
+
+#[cfg(test)]
+mod response_tests {
+    use super::*;
+
+    #[test]
+    fn thrust_lags_by_its_time_constant_and_azimuth_moves_at_its_rate() {
+        let a = ActuatorParams::default();
+        let mut r = ThrusterResponse::default();
+        let dt = 0.01;
+        let steps = (a.thrust_time_constant / dt).round() as usize;
+        for _ in 0..steps {
+            r.step(&a, a.pwm_max, a.pwm_max, dt);
+        }
+        // One time constant: 1 - 1/e of the step.
+        let want = a.thrust_forward_max * (1.0 - (-1.0f64).exp());
+        assert!((r.thrust - want).abs() < 1e-9, "{} vs {want}", r.thrust);
+        let moved = a.azimuth_rate_deg_s.to_radians() * a.thrust_time_constant;
+        assert!(moved < a.azimuth_max(), "the rate limit is what binds here");
+        assert!((r.azimuth - moved).abs() < 1e-9, "{} vs {moved}", r.azimuth);
+        for _ in 0..1000 {
+            r.step(&a, a.pwm_max, a.pwm_max, dt);
+        }
+        assert!((r.thrust - a.thrust_forward_max).abs() < 1e-6);
+        assert!((r.azimuth - a.azimuth_max()).abs() < 1e-12);
+        let tau = r.tau(&a);
+        assert!((tau - a.pwm_to_tau(a.pwm_max, a.pwm_max)).norm() < 1e-6);
+    }
+
+    #[test]
+    fn zero_lag_and_zero_rate_follow_the_command_at_once() {
+        let a = ActuatorParams {
+            thrust_time_constant: 0.0,
+            azimuth_rate_deg_s: 0.0,
+            ..Default::default()
+        };
+        let mut r = ThrusterResponse::default();
+        let tau = r.step(&a, a.pwm_min, 1700.0, 0.01);
+        assert_eq!(tau, a.pwm_to_tau(a.pwm_min, 1700.0));
+    }
+
+    #[test]
+    fn bad_input_is_neutral_and_bad_steps_change_nothing() {
+        let a = ActuatorParams::default();
+        let mut r = ThrusterResponse::default();
+        r.step(&a, 1800.0, 1800.0, 0.5);
+        let before = r;
+        for dt in [0.0, -1.0, f64::NAN, f64::INFINITY] {
+            r.step(&a, a.pwm_max, a.pwm_max, dt);
+            assert_eq!(r, before, "dt {dt}");
+        }
+        for _ in 0..500 {
+            r.step(&a, f64::NAN, f64::INFINITY, 0.01);
+        }
+        assert!(r.thrust.abs() < 1e-6 && r.azimuth.abs() < 1e-12, "{r:?}");
+    }
+
+    #[test]
+    fn slew_limits_each_step_and_zero_means_none() {
+        assert_eq!(slew_toward(1500.0, 1900.0, 400.0, 0.01), 1504.0);
+        assert_eq!(slew_toward(1500.0, 1100.0, 400.0, 0.01), 1496.0);
+        assert_eq!(slew_toward(1500.0, 1502.0, 400.0, 0.01), 1502.0);
+        assert_eq!(slew_toward(1500.0, 1900.0, 0.0, 0.01), 1900.0);
+        assert_eq!(slew_toward(1500.0, 1900.0, f64::NAN, 0.01), 1900.0);
+        assert_eq!(slew_toward(f64::NAN, 1900.0, 400.0, 0.01), 1900.0);
+        for dt in [0.0, -1.0, f64::NAN] {
+            assert_eq!(slew_toward(1500.0, 1900.0, 400.0, dt), 1500.0, "dt {dt}");
+        }
+        assert_eq!(slew_toward(1500.0, 1900.0, f64::INFINITY, 0.01), 1900.0);
     }
 }

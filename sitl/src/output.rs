@@ -20,6 +20,7 @@
 //! simplified controller reverses its own steering astern, standing in for `output_regular`'s
 //! ground-speed reversal), MOT_REV_DELAY, MOT_SAFE_DISARM (always 0: trim when disarmed).
 
+use holdfast_core::actuator::slew_toward;
 use holdfast_core::config::ConfigError;
 use serde::{Deserialize, Serialize};
 
@@ -220,12 +221,7 @@ impl OutputChain {
 
     /// `get_slew_limited_throttle`: MOT_SLEWRATE %/s from the previous output.
     fn slew_limited(&self, throttle: f64, dt: f64) -> f64 {
-        let rate = self.params.mot_slewrate;
-        if rate <= 0.0 {
-            return throttle;
-        }
-        let step = rate * dt;
-        throttle.clamp(self.throttle_prev - step, self.throttle_prev + step)
+        slew_toward(self.throttle_prev, throttle, self.params.mot_slewrate, dt)
     }
 
     /// `Mode::get_pilot_input` then `get_pilot_desired_steering_and_throttle`: RC PWM of

@@ -3,7 +3,7 @@
 //! azimuth rate limit), with disturbances and sensors. Pure: no clock, no socket; time only
 //! advances through [`Physics::step`], so a benchmark can run it as fast as the CPU allows.
 
-use holdfast_core::actuator::ActuatorParams;
+use holdfast_core::actuator::{ActuatorParams, ThrusterResponse};
 use holdfast_core::model::frames::{body_velocity_to_ned, psi_to_yaw_ned, wrap_pi, yaw_ned_to_psi};
 use holdfast_core::model::vessel::{eta_dot, Disturbance, Tau, VesselParams};
 use nalgebra::{Vector2, Vector3};
@@ -61,8 +61,7 @@ pub struct Physics {
     steps: u64,
     eta: Vector3<f64>,
     nu: Vector3<f64>,
-    thrust: f64,
-    azimuth: f64,
+    thruster: ThrusterResponse,
     gust: Vector2<f64>,
     steering_pwm: f64,
     throttle_pwm: f64,
@@ -89,8 +88,7 @@ impl Physics {
             steps: 0,
             eta: Vector3::new(0.0, 0.0, yaw_ned_to_psi(yaw)),
             nu: Vector3::zeros(),
-            thrust: 0.0,
-            azimuth: 0.0,
+            thruster: ThrusterResponse::default(),
             gust: Vector2::zeros(),
             steering_pwm: c.actuator.pwm_trim,
             throttle_pwm: c.actuator.pwm_trim,
@@ -146,18 +144,7 @@ impl Physics {
     pub fn step(&mut self) {
         let dt = self.dt;
         // Actuators: first-order thrust lag, rate-limited azimuth.
-        let a = &self.actuator;
-        let thrust_cmd = a.throttle_pwm_to_thrust(self.throttle_pwm);
-        let az_cmd = a.steering_pwm_to_azimuth(self.steering_pwm);
-        if a.thrust_time_constant > 0.0 {
-            self.thrust +=
-                (thrust_cmd - self.thrust) * (1.0 - (-dt / a.thrust_time_constant).exp());
-        } else {
-            self.thrust = thrust_cmd;
-        }
-        let max_step = a.azimuth_rate_deg_s.to_radians() * dt;
-        self.azimuth += (az_cmd - self.azimuth).clamp(-max_step, max_step);
-        let tau = a.thrust_azimuth_to_tau(self.thrust, self.azimuth);
+        let tau = (self.thruster).step(&self.actuator, self.steering_pwm, self.throttle_pwm, dt);
 
         // Gusts: first-order Gauss-Markov per axis, held over the step.
         let d = &self.environment;
@@ -259,14 +246,13 @@ impl Physics {
     }
 
     pub fn truth(&self) -> Truth {
-        let a = &self.actuator;
         Truth {
             t: self.time(),
             eta: self.eta,
             nu: self.nu,
-            thrust: self.thrust,
-            azimuth: self.azimuth,
-            tau: a.thrust_azimuth_to_tau(self.thrust, self.azimuth),
+            thrust: self.thruster.thrust,
+            azimuth: self.thruster.azimuth,
+            tau: self.thruster.tau(&self.actuator),
             force_en: self.constant_force() + self.gust,
             steering_pwm: self.steering_pwm,
             throttle_pwm: self.throttle_pwm,

@@ -43,36 +43,44 @@ pub struct LinkFaults {
     pub down_until: f64,
 }
 
-/// A man in the middle on the companion's link that corrupts what the autopilot says, from
-/// simulated time `from` on: its `time_boot_ms` frozen or shifted (a reboot looks like a shift
-/// back), its position shifted by `jump_m` (north, east).
+/// A man in the middle on the companion's link that corrupts what the autopilot says from the
+/// moment [`Harness::tamper`] is called: its `time_boot_ms` frozen there or shifted (a reboot
+/// looks like a shift back), its position shifted by `jump_m` (north, east).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Tamper {
-    pub from: f64,
     pub freeze_clock: bool,
     pub clock_shift_s: f64,
     pub jump_m: (f64, f64),
 }
 
-impl Tamper {
+/// A [`Tamper`] and the simulated time (s) it started.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Tampering {
+    tamper: Tamper,
+    from: f64,
+}
+
+impl Tampering {
     fn time(&self, ms: u32) -> u32 {
-        let ms = if self.freeze_clock {
-            ms.min((self.from * 1e3) as u32)
+        let Tampering { tamper, from } = self;
+        let ms = if tamper.freeze_clock {
+            ms.min((from * 1e3) as u32)
         } else {
             ms
         };
-        (ms as f64 + self.clock_shift_s * 1e3).clamp(0.0, u32::MAX as f64) as u32
+        (ms as f64 + tamper.clock_shift_s * 1e3).clamp(0.0, u32::MAX as f64) as u32
     }
 
     fn apply(&self, frame: &holdfast_core::model::frames::LocalFrame, m: &mut MavMessage) {
+        let jump_m = self.tamper.jump_m;
         match m {
             MavMessage::GLOBAL_POSITION_INT(p) => {
                 p.time_boot_ms = self.time(p.time_boot_ms);
-                if self.jump_m != (0.0, 0.0) {
+                if jump_m != (0.0, 0.0) {
                     let geo = GeoPoint::from_e7(p.lat, p.lon, p.alt);
                     let mut ned = frame.to_ned(&geo);
-                    ned[0] += self.jump_m.0;
-                    ned[1] += self.jump_m.1;
+                    ned[0] += jump_m.0;
+                    ned[1] += jump_m.1;
                     let (lat, lon, _) = frame.from_ned(&ned).to_e7();
                     (p.lat, p.lon) = (lat, lon);
                 }
@@ -95,7 +103,7 @@ pub struct Harness {
     rng: Rng,
     pub faults: LinkFaults,
     /// Corruption of what reaches the companion; `None` = none.
-    pub tamper: Option<Tamper>,
+    tampering: Option<Tampering>,
     /// The ground station sends its 1 Hz HEARTBEAT (false: the operator's laptop is gone).
     pub gcs_heartbeats: bool,
     /// The companion runs (false: killed, as by kill -9: nothing more from it).
@@ -130,7 +138,7 @@ impl Harness {
             router: Router::default(),
             rng: Rng::stream(sitl.sim.seed, 17),
             faults: LinkFaults::default(),
-            tamper: None,
+            tampering: None,
             gcs_heartbeats: true,
             companion_alive: true,
             gcs: Address::new(255, COMPID_GCS),
@@ -150,6 +158,14 @@ impl Harness {
     /// Simulated time (s).
     pub fn t(&self) -> f64 {
         self.vehicle.physics.time()
+    }
+
+    /// Corrupt what reaches the companion from now on (replacing any earlier [`Tamper`]).
+    pub fn tamper(&mut self, tamper: Tamper) {
+        self.tampering = Some(Tampering {
+            tamper,
+            from: self.t(),
+        });
     }
 
     pub fn truth(&self) -> Truth {
@@ -283,7 +299,7 @@ impl Harness {
             .is_some_and(|(at, _)| *at <= now.secs())
         {
             let (_, (h, mut m)) = self.to_companion.pop_front().expect("checked");
-            if let Some(tp) = self.tamper.filter(|tp| now.secs() >= tp.from) {
+            if let Some(tp) = &self.tampering {
                 tp.apply(self.vehicle.frame(), &mut m);
             }
             self.companion.on_message(now, &h, &m);

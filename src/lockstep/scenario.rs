@@ -379,7 +379,7 @@ impl Runner {
                     tracing::error!("restarting the companion: {e:#}");
                 }
             }
-            Op::Tamper(tp) => h.tamper = Some(Tamper { from: h.t(), ..*tp }),
+            Op::Tamper(tp) => h.tamper(*tp),
         }
     }
 

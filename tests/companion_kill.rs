@@ -1,13 +1,14 @@
 //! kill -9 of the real `holdfast` process while it drives the boat: nothing releases the
 //! overrides, so the autopilot (the in-process SITL) must stop the thruster by itself after
 //! RC_OVERRIDE_TIME (3 s, simulated), then slews the throttle to trim (MOT_SLEWRATE). The
-//! flight log, written out at every control step, ends within a step or so of the kill.
+//! flight log, written out every `FLUSH_PERIOD_S`, ends at most that long before the kill.
 
 mod companion_support;
 
 use std::process::{Command, Stdio};
 
 use companion_support::*;
+use holdfast::companion::flightlog::FLUSH_PERIOD_S;
 use holdfast_mav::RoverMode;
 use mavlink::dialects::ardupilotmega::*;
 
@@ -44,8 +45,9 @@ async fn kill_9_leaves_the_thruster_to_rc_override_time() {
     child.kill().expect("SIGKILL");
     let t_kill = sitl.truth().t;
     child.wait().unwrap();
-    // The flight log's last row: a control step of the last 0.1 s before the kill (plus the
-    // scheduling between reading the SITL's time and the signal landing, at 4x).
+    // The flight log's last row written out: a control step at most one flush period and a
+    // control step before the kill (plus the scheduling between reading the SITL's time and
+    // the signal landing, at 4x).
     let text = std::fs::read_to_string(&csv).unwrap();
     let last: f64 = text
         .lines()
@@ -54,7 +56,7 @@ async fn kill_9_leaves_the_thruster_to_rc_override_time() {
         .and_then(|t| t.parse().ok())
         .expect("a last row");
     assert!(
-        last >= t_before - 0.1 - 0.1 && last <= t_kill + 0.05,
+        last >= t_before - FLUSH_PERIOD_S - 0.1 - 0.1 && last <= t_kill + 0.05,
         "last row at {last:.2} s, killed between {t_before:.2} and {t_kill:.2} s"
     );
     let _ = std::fs::remove_file(&csv);

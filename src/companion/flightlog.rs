@@ -1,4 +1,4 @@
-//! The CSV flight log: one row per control step.
+//! The CSV flight log: one row per control step, written out every [`FLUSH_PERIOD_S`].
 
 use std::fs::File;
 use std::io::{BufWriter, Write};
@@ -28,8 +28,15 @@ pub struct Row<'a> {
     pub env: &'a Environment,
 }
 
+/// How often (s of the rows' autopilot time) buffered rows are written out: a kill -9 loses
+/// at most the rows of this long; a release ([`FlightLog::flush`]), a shutdown or dropping
+/// the log loses none.
+pub const FLUSH_PERIOD_S: f64 = 1.0;
+
 pub struct FlightLog {
     out: BufWriter<File>,
+    /// The time of the row last written out.
+    flushed_t: Option<f64>,
 }
 
 fn opt(v: Option<f64>) -> String {
@@ -43,10 +50,27 @@ impl FlightLog {
         }
         let mut out = BufWriter::new(File::create(path)?);
         writeln!(out, "{HEADER}")?;
-        Ok(FlightLog { out })
+        Ok(FlightLog {
+            out,
+            flushed_t: None,
+        })
     }
 
+    /// Add a row; written out when [`FLUSH_PERIOD_S`] has passed since the last one written
+    /// out (or the time went back).
     pub fn write(&mut self, r: &Row) -> std::io::Result<()> {
+        self.format(r)?;
+        let due = self
+            .flushed_t
+            .is_none_or(|f| r.t - f >= FLUSH_PERIOD_S || r.t < f || r.t.is_nan());
+        if due {
+            self.out.flush()?;
+            self.flushed_t = Some(r.t);
+        }
+        Ok(())
+    }
+
+    fn format(&mut self, r: &Row) -> std::io::Result<()> {
         let s = r.step;
         let fallback = match s.fallback {
             None => "",
@@ -148,6 +172,55 @@ mod tests {
         assert_eq!(lines.len(), 2);
         assert_eq!(lines[0].split(',').count(), lines[1].split(',').count());
         assert!(lines[1].contains(",1,not_converging,"), "{}", lines[1]);
+        std::fs::remove_dir_all(dir).ok();
+    }
+
+    /// Rows at `ts` (one control step each), written to a fresh log at `path`.
+    fn write_rows(log: &mut FlightLog, ts: &[f64]) {
+        let step = DpStep {
+            tau: Tau::zeros(),
+            tau_sf: Tau::zeros(),
+            tau_mc: Tau::zeros(),
+            z2_inf: None,
+            lyapunov_v: None,
+            mcc_on: false,
+            fallback: None,
+        };
+        for &t in ts {
+            log.write(&Row {
+                t,
+                mode: Some(0),
+                phase: "engaged",
+                target: &Pose::default(),
+                pose: &Pose::default(),
+                x: &State::zeros(),
+                step: &step,
+                pwm: (1500, 1500),
+                env: &Environment::default(),
+            })
+            .unwrap();
+        }
+    }
+
+    #[test]
+    fn rows_are_written_out_every_period_and_all_on_drop() {
+        let dir =
+            std::env::temp_dir().join(format!("holdfast-flightlog-flush-{}", std::process::id()));
+        let path = dir.join("log.csv");
+        let on_disk = || std::fs::read_to_string(&path).unwrap().lines().count() - 1;
+        let mut log = FlightLog::create(&path).unwrap();
+        write_rows(&mut log, &[10.0, 10.1, 10.2]);
+        assert_eq!(on_disk(), 1, "only the first row is out before the period");
+        write_rows(&mut log, &[10.0 + FLUSH_PERIOD_S]);
+        assert_eq!(on_disk(), 4, "the period has passed");
+        write_rows(&mut log, &[11.5, 3.0]);
+        assert_eq!(on_disk(), 6, "time went back (a reboot): out at once");
+        write_rows(&mut log, &[3.1]);
+        log.flush().unwrap();
+        assert_eq!(on_disk(), 7, "flush (a release)");
+        write_rows(&mut log, &[3.2, 3.3]);
+        drop(log);
+        assert_eq!(on_disk(), 9, "nothing lost when the log is dropped");
         std::fs::remove_dir_all(dir).ok();
     }
 }

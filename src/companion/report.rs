@@ -174,16 +174,15 @@ impl Reporter {
                 pwm: s.pwm,
                 env: &s.env,
             };
-            // Written out at every step: a hard kill loses at most the step being taken.
             self.rows += 1;
-            if let Err(e) = log.write(&row).and_then(|_| log.flush()) {
+            if let Err(e) = log.write(&row) {
                 error!("flight log: {e}; logging stops");
                 self.log = None;
             }
         }
     }
 
-    /// Write out the flight log (at every release, so a crash loses little).
+    /// Write out the flight log (at every release, so that a hold is on disk once it ends).
     pub fn flush(&mut self) {
         if let Some(log) = &mut self.log {
             if let Err(e) = log.flush() {

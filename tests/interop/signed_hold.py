@@ -16,9 +16,8 @@ Exit 0 and print PASS on success; exit 1 with the failed check otherwise.
 """
 import argparse
 import math
-import sys
 
-from gcs_hold import AUTOPILOT, HOLD, HOLDFAST, MANUAL, Fail, Gcs, check, mavutil
+from gcs_hold import AUTOPILOT, HOLD, HOLDFAST, MANUAL, WALL_TIMEOUT, Gcs, check, run, src
 
 
 def metres(a, b):
@@ -35,24 +34,13 @@ def main():
     ap.add_argument("--expect", required=True, choices=["hold", "ignored"])
     ap.add_argument("--radius", type=float, default=3.0)
     a = ap.parse_args()
-    g = Gcs(a.connect)
-    g.m.setup_signing(bytes.fromhex(a.key), sign_outgoing=True)
-    mav = mavutil.mavlink
-    g.m.mav.heartbeat_send(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0, 0)
-    g.recv(["HEARTBEAT"], lambda h: g.src(h) == AUTOPILOT, "autopilot HEARTBEAT")
-    check(g.command(AUTOPILOT, mav.MAV_CMD_SET_MESSAGE_INTERVAL, 33, 100000) == 0,
-          "signed command obeyed (GLOBAL_POSITION_INT at 10 Hz)")
-    check(g.command(AUTOPILOT, mav.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0, "armed")
-    check(g.command(AUTOPILOT, mav.MAV_CMD_DO_SET_MODE, 1, MANUAL) == 0, "MANUAL")
-    end = g.sim_ms + 5000
-    while g.sim_ms < end:
-        g.m.mav.rc_channels_override_send(1, 1, 1550, 65535, 1750, 65535, 65535, 65535, 65535, 65535)
-        g.recv(["GLOBAL_POSITION_INT"])
-    g.m.mav.rc_channels_override_send(1, 1, 0, 65535, 0, 65535, 65535, 65535, 65535, 65535)
-    pos = g.recv(["GLOBAL_POSITION_INT"])
-    check(abs(pos.vx) + abs(pos.vy) > 20, "moving (%d, %d cm/s)" % (pos.vx, pos.vy))
+    g = Gcs(a.connect, WALL_TIMEOUT, key=bytes.fromhex(a.key))
+    g.heartbeat()
+    g.recv(["HEARTBEAT"], lambda h: src(h) == AUTOPILOT, "autopilot HEARTBEAT")
+    # Every command of the drive is signed: each one ACCEPTED is a signed command obeyed.
+    g.drive_away()
     heard_before = len(g.texts)
-    check(g.command(AUTOPILOT, mav.MAV_CMD_DO_SET_MODE, 1, HOLD) == 0, "HOLD pressed")
+    check(g.set_mode(HOLD) == 0, "HOLD pressed")
     pressed = g.recv(["GLOBAL_POSITION_INT"])
 
     if a.expect == "hold":
@@ -67,16 +55,16 @@ def main():
         check(n >= 100, "%d positions over 20 s" % n)
         check(worst <= a.radius, "held within %.2f m of the press for 20 s (<= %.1f)"
               % (worst, a.radius))
-        hb = g.recv(["HEARTBEAT"], lambda h: g.src(h) == AUTOPILOT, "autopilot HEARTBEAT")
+        hb = g.recv(["HEARTBEAT"], lambda h: src(h) == AUTOPILOT, "autopilot HEARTBEAT")
         check(hb.custom_mode == MANUAL, "holdfast still driving in MANUAL")
     else:
         start, modes, own = g.sim_ms, set(), 0
         last = pressed
         while g.sim_ms < start + 20000:
             m = g.recv(["HEARTBEAT", "GLOBAL_POSITION_INT", "STATUSTEXT", "NAMED_VALUE_FLOAT"])
-            if g.src(m) == HOLDFAST:
+            if src(m) == HOLDFAST:
                 own += 1
-            elif m.get_type() == "HEARTBEAT" and g.src(m) == AUTOPILOT:
+            elif m.get_type() == "HEARTBEAT" and src(m) == AUTOPILOT:
                 modes.add(m.custom_mode)
             elif m.get_type() == "GLOBAL_POSITION_INT":
                 last = m
@@ -89,8 +77,4 @@ def main():
 
 
 if __name__ == "__main__":
-    try:
-        main()
-    except Fail as e:
-        print("FAIL:", e, flush=True)
-        sys.exit(1)
+    run(main)

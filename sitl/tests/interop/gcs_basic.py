@@ -12,66 +12,8 @@ Exit 0 and print PASS on success; exit 1 with the failed check otherwise.
 """
 import argparse
 import math
-import os
-import sys
-import time
 
-os.environ.setdefault("MAVLINK20", "1")
-from pymavlink import mavutil  # noqa: E402
-
-WALL_TIMEOUT = 60.0
-
-
-class Fail(Exception):
-    pass
-
-
-def check(cond, what):
-    if not cond:
-        raise Fail(what)
-    print("ok:", what, flush=True)
-
-
-class Gcs:
-    def __init__(self, url):
-        self.m = mavutil.mavlink_connection(url, source_system=255, source_component=190)
-        self.sim_ms = 0
-
-    def recv(self, types, cond=lambda m: True, what=None):
-        deadline = time.monotonic() + WALL_TIMEOUT
-        while time.monotonic() < deadline:
-            msg = self.m.recv_match(blocking=True, timeout=1.0)
-            if msg is None:
-                continue
-            t = msg.get_type()
-            if t == "BAD_DATA":
-                continue
-            if hasattr(msg, "time_boot_ms"):
-                self.sim_ms = max(self.sim_ms, msg.time_boot_ms)
-            if t in types and cond(msg):
-                return msg
-        raise Fail("timed out waiting for %s" % (what or types))
-
-    def command(self, cmd, *params):
-        p = list(params) + [0.0] * (7 - len(params))
-        self.m.mav.command_long_send(1, 1, cmd, 0, *p)
-        ack = self.recv(["COMMAND_ACK"], lambda a: a.command == cmd, "COMMAND_ACK %d" % cmd)
-        return ack.result
-
-    def set_mode(self, mode):
-        return self.command(mavutil.mavlink.MAV_CMD_DO_SET_MODE, 1, mode)
-
-    def set_interval(self, msg_id, hz):
-        return self.command(mavutil.mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 1e6 / hz)
-
-    def override(self, steering, throttle):
-        u = 65535
-        self.m.mav.rc_channels_override_send(1, 1, steering, u, throttle, u, u, u, u, u)
-
-    def param_set(self, name, value):
-        self.m.mav.param_set_send(1, 1, name.encode(), value, mavutil.mavlink.MAV_PARAM_TYPE_REAL32)
-        self.recv(["PARAM_VALUE"], lambda p: p.param_id == name and abs(p.param_value - value) < 1e-6,
-                  "PARAM_VALUE %s=%s" % (name, value))
+from mavpeer import ACCEPTED, Fail, Gcs, check, mavutil, run
 
 
 def c_div(a, b):
@@ -121,7 +63,6 @@ def main():
     ap.add_argument("--connect", required=True)
     args = ap.parse_args()
     g = Gcs(args.connect)
-    ACCEPTED = mavutil.mavlink.MAV_RESULT_ACCEPTED
 
     hb = g.recv(["HEARTBEAT"], lambda h: h.get_srcSystem() == 1 and h.get_srcComponent() == 1, "autopilot HEARTBEAT")
     check(hb.type == mavutil.mavlink.MAV_TYPE_SURFACE_BOAT, "heartbeat type SURFACE_BOAT")
@@ -233,8 +174,4 @@ def main():
 
 
 if __name__ == "__main__":
-    try:
-        main()
-    except Fail as e:
-        print("FAIL:", e, flush=True)
-        sys.exit(1)
+    run(main)

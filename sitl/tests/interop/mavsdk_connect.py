@@ -8,13 +8,13 @@ Prints PASS on success, exit 1 with FAIL otherwise (naming the health fields not
 """
 import argparse
 import asyncio
-import sys
 
 from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
 from mavsdk.asyncio.plugins.action import ActionAsync
 from mavsdk.asyncio.plugins.info import InfoAsync
 from mavsdk.asyncio.plugins.param import ParamAsync
 from mavsdk.asyncio.plugins.telemetry import FlightMode, TelemetryAsync
+from mavpeer import Fail, check, run
 
 HEALTH_FIELDS = (
     "is_gyrometer_calibration_ok",
@@ -26,16 +26,6 @@ HEALTH_FIELDS = (
     "is_armable",
 )
 INT_PARAMS = {"FRAME_CLASS", "SYSID_THISMAV", "SYSID_MYGCS", "INITIAL_MODE", "LOIT_TYPE", "CRUISE_THROTTLE"}
-
-
-class Fail(Exception):
-    pass
-
-
-def check(cond, what):
-    if not cond:
-        raise Fail(what)
-    print("ok:", what, flush=True)
 
 
 async def first(get, cond, what, timeout=30.0):
@@ -113,8 +103,4 @@ async def main():
 
 
 if __name__ == "__main__":
-    try:
-        asyncio.run(main())
-    except Fail as e:
-        print("FAIL:", e, flush=True)
-        sys.exit(1)
+    run(lambda: asyncio.run(main()))

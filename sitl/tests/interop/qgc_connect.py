@@ -24,14 +24,10 @@ Usage: qgc_connect.py --connect tcp:127.0.0.1:5760 --params 65
 Exit 0 and print PASS on success; exit 1 with FAIL: ... otherwise.
 """
 import argparse
-import os
-import sys
 import time
 
-os.environ.setdefault("MAVLINK20", "1")
-from pymavlink import mavutil  # noqa: E402
+from mavpeer import M, Fail, check, connect, run
 
-M = mavutil.mavlink
 MISSION_TYPES = (
     ("MISSION", M.MAV_MISSION_TYPE_MISSION),
     ("FENCE", M.MAV_MISSION_TYPE_FENCE),
@@ -39,19 +35,9 @@ MISSION_TYPES = (
 )
 
 
-class Fail(Exception):
-    pass
-
-
-def check(cond, what):
-    if not cond:
-        raise Fail(what)
-    print("ok:", what, flush=True)
-
-
 class Qgc:
     def __init__(self, url, step_timeout):
-        self.m = mavutil.mavlink_connection(url, source_system=255, source_component=190)
+        self.m = connect(url)
         self.step_timeout = step_timeout
         self.step = "start"
         self.last_hb = 0.0
@@ -218,8 +204,4 @@ def main():
 
 
 if __name__ == "__main__":
-    try:
-        main()
-    except Fail as e:
-        print("FAIL:", e, flush=True)
-        sys.exit(1)
+    run(main)

@@ -13,33 +13,12 @@ Usage: signing.py --connect tcp:127.0.0.1:5760 --key HEX64 [--target 1/1] [--com
 Exit 0 and print PASS on success; exit 1 with the failed check otherwise.
 """
 import argparse
-import os
-import sys
 import time
 
-os.environ.setdefault("MAVLINK20", "1")
-from pymavlink import mavutil  # noqa: E402
+from mavpeer import ACCEPTED, M, Fail, check, connect, run
 
-ARM = mavutil.mavlink.MAV_CMD_COMPONENT_ARM_DISARM
-VERSION = mavutil.mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES
-ACCEPTED = mavutil.mavlink.MAV_RESULT_ACCEPTED
-
-
-class Fail(Exception):
-    pass
-
-
-def check(cond, what):
-    if not cond:
-        raise Fail(what)
-    print("ok:", what, flush=True)
-
-
-def connect(url, key=None, sysid=255):
-    m = mavutil.mavlink_connection(url, source_system=sysid, source_component=190)
-    if key is not None:
-        m.setup_signing(key, sign_outgoing=True)
-    return m
+ARM = M.MAV_CMD_COMPONENT_ARM_DISARM
+VERSION = M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES
 
 
 def wait(m, types, cond, seconds):
@@ -149,8 +128,4 @@ def main():
 
 
 if __name__ == "__main__":
-    try:
-        main()
-    except Fail as e:
-        print("FAIL:", e, flush=True)
-        sys.exit(1)
+    run(main)

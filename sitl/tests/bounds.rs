@@ -10,22 +10,13 @@
 #![cfg(target_os = "linux")]
 
 use std::collections::HashSet;
-use std::io::{BufRead, BufReader};
 use std::net::{SocketAddr, UdpSocket};
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use holdfast_mav::dialect::*;
+use holdfast_testkit::SitlProcess;
 use mavlink::MavHeader;
-
-struct Kill(Child);
-
-impl Drop for Kill {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
 
 /// Sender ids sent: every (sysid, compid) pair, 65,536 of them, cycled over 200,000
 /// HEARTBEATs (a MAVLink address has 16 bits, so 200,000 cannot all be distinct).
@@ -112,30 +103,17 @@ fn heartbeat(sysid: u8, compid: u8, seq: u8) -> Vec<u8> {
 /// must come back to the idle baseline (within `CPU_FACTOR` and `CPU_SLACK_TICKS`).
 #[test]
 fn flood_of_senders_and_ports_keeps_memory_and_idle_cpu_bounded() {
-    let mut sitl = Kill(
-        Command::new(env!("CARGO_BIN_EXE_holdfast-sitl"))
-            .args(["--tcp", "", "--udp", "127.0.0.1:0", "--speedup", "1"])
-            .args([
-                "--set",
-                &format!("links.udp_peer_timeout_s={PEER_TIMEOUT_S}"),
-            ])
-            .env("RUST_LOG", "warn")
-            .stdout(Stdio::piped())
-            .stderr(Stdio::null())
-            .spawn()
-            .expect("start holdfast-sitl"),
-    );
-    let pid = sitl.0.id();
-    let mut line = String::new();
-    BufReader::new(sitl.0.stdout.take().unwrap())
-        .read_line(&mut line)
-        .expect("ready line");
-    let udp: SocketAddr = line
-        .split_whitespace()
-        .find_map(|w| w.strip_prefix("udp="))
-        .unwrap_or_else(|| panic!("no udp address in {line:?}"))
-        .parse()
-        .unwrap();
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_holdfast-sitl"));
+    cmd.args(["--tcp", "", "--udp", "127.0.0.1:0", "--speedup", "1"])
+        .args([
+            "--set",
+            &format!("links.udp_peer_timeout_s={PEER_TIMEOUT_S}"),
+        ])
+        .env("RUST_LOG", "warn")
+        .stderr(Stdio::null());
+    let mut sitl = SitlProcess::spawn(cmd);
+    let pid = sitl.child.0.id();
+    let udp: SocketAddr = sitl.addr("udp").parse().unwrap();
 
     std::thread::sleep(Duration::from_millis(100));
     let idle_before = idle_ticks(pid);
@@ -194,7 +172,7 @@ fn flood_of_senders_and_ports_keeps_memory_and_idle_cpu_bounded() {
     let rss_after = rss_mib(pid);
     let drops = udp_drops(udp.port());
     assert!(
-        sitl.0.try_wait().unwrap().is_none(),
+        sitl.child.0.try_wait().unwrap().is_none(),
         "holdfast-sitl exited during the flood"
     );
     // Still serving: a new peer gets telemetry.

@@ -13,15 +13,11 @@ fn param_set(name: &str, v: f32) -> MavMessage {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn telemetry_stall_stops_streams_but_not_heartbeat() {
     let sitl = spawn(quiet_config(20.0)).await;
-    let mut g = Gcs::tcp(sitl.tcp_addr().unwrap(), Address::new(255, 190))
-        .await
-        .unwrap();
-    g.wait_heartbeat().await.unwrap();
-    assert_eq!(
+    let mut g = gcs(&sitl).await;
+    accepted(
         g.set_rate(GLOBAL_POSITION_INT_DATA::ID, 10.0)
             .await
             .unwrap(),
-        MavResult::MAV_RESULT_ACCEPTED
     );
     g.position().await.unwrap();
     g.send(&param_set("SIM_TLM_STALL", 5.0)).await.unwrap();
@@ -50,14 +46,8 @@ async fn telemetry_stall_stops_streams_but_not_heartbeat() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn gps_dropout_reports_no_fix_and_refuses_loiter() {
     let sitl = spawn(quiet_config(20.0)).await;
-    let mut g = Gcs::tcp(sitl.tcp_addr().unwrap(), Address::new(255, 190))
-        .await
-        .unwrap();
-    g.wait_heartbeat().await.unwrap();
-    assert_eq!(
-        g.set_rate(GPS_RAW_INT_DATA::ID, 10.0).await.unwrap(),
-        MavResult::MAV_RESULT_ACCEPTED
-    );
+    let mut g = gcs(&sitl).await;
+    accepted(g.set_rate(GPS_RAW_INT_DATA::ID, 10.0).await.unwrap());
     g.recv_match("3D fix", |_, m| {
         matches!(m, MavMessage::GPS_RAW_INT(r) if r.fix_type == GpsFixType::GPS_FIX_TYPE_3D_FIX)
     })
@@ -92,19 +82,13 @@ async fn gps_dropout_reports_no_fix_and_refuses_loiter() {
         g.set_mode(RoverMode::Guided).await.unwrap(),
         MavResult::MAV_RESULT_FAILED
     );
-    assert_eq!(
-        g.set_mode(RoverMode::Hold).await.unwrap(),
-        MavResult::MAV_RESULT_ACCEPTED
-    );
+    accepted(g.set_mode(RoverMode::Hold).await.unwrap());
     g.send(&param_set("SIM_GPS_DISABLE", 0.0)).await.unwrap();
     g.recv_match("fix back", |_, m| {
         matches!(m, MavMessage::GPS_RAW_INT(r) if r.fix_type == GpsFixType::GPS_FIX_TYPE_3D_FIX)
     })
     .await.unwrap();
-    assert_eq!(
-        g.set_mode(RoverMode::Loiter).await.unwrap(),
-        MavResult::MAV_RESULT_ACCEPTED
-    );
+    accepted(g.set_mode(RoverMode::Loiter).await.unwrap());
     sitl.shutdown().await;
 }
 
@@ -176,10 +160,7 @@ async fn latency_delays_packets_by_simulated_time() {
     let mut c = quiet_config(20.0);
     c.links.tcp_latency_ms = 2000.0;
     let sitl = spawn(c).await;
-    let mut g = Gcs::tcp(sitl.tcp_addr().unwrap(), Address::new(255, 190))
-        .await
-        .unwrap();
-    g.wait_heartbeat().await.unwrap();
+    let mut g = gcs(&sitl).await;
     for _ in 0..5 {
         let MavMessage::ATTITUDE(a) = g
             .recv_match("ATTITUDE", |_, m| matches!(m, MavMessage::ATTITUDE(_)))

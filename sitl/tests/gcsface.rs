@@ -80,11 +80,10 @@ async fn shared_channel_rates_are_the_channels() {
         let mut b = Gcs::tcp(addr, Address::new(255, 190)).await.unwrap();
         a.wait_heartbeat().await.unwrap();
         b.wait_heartbeat().await.unwrap();
-        assert_eq!(
+        accepted(
             a.set_rate(GLOBAL_POSITION_INT_DATA::ID, 10.0)
                 .await
                 .unwrap(),
-            MavResult::MAV_RESULT_ACCEPTED
         );
         a.drain();
         let n = positions_in(&mut a, 2000).await;
@@ -115,16 +114,10 @@ async fn shared_channel_rates_are_the_channels() {
 #[tokio::test]
 async fn connect_sequence_version_missions_timesync() {
     let sitl = spawn(quiet_config(20.0)).await;
-    let mut g = Gcs::tcp(sitl.tcp_addr().unwrap(), Address::new(255, 190))
-        .await
-        .unwrap();
-    g.wait_heartbeat().await.unwrap();
+    let mut g = gcs(&sitl).await;
     let mut p = [0.0; 7];
     p[0] = AUTOPILOT_VERSION_DATA::ID as f32;
-    assert_eq!(
-        g.command(MavCmd::MAV_CMD_REQUEST_MESSAGE, p).await.unwrap(),
-        MavResult::MAV_RESULT_ACCEPTED
-    );
+    accepted(g.command(MavCmd::MAV_CMD_REQUEST_MESSAGE, p).await.unwrap());
     let MavMessage::AUTOPILOT_VERSION(v) = g
         .recv_match("AUTOPILOT_VERSION", |_, m| {
             matches!(m, MavMessage::AUTOPILOT_VERSION(_))
@@ -140,11 +133,10 @@ async fn connect_sequence_version_missions_timesync() {
         .contains(MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_MISSION_INT));
     let mut p = [0.0; 7];
     p[0] = 1.0;
-    assert_eq!(
+    accepted(
         g.command(MavCmd::MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, p)
             .await
             .unwrap(),
-        MavResult::MAV_RESULT_ACCEPTED
     );
 
     // TIMESYNC: tc1 = our time (ns), ts1 echoed.

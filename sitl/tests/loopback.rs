@@ -26,7 +26,7 @@ async fn heartbeat_is_rover_boat_and_arming_sets_the_flag() {
         "custom + manual input, disarmed"
     );
     assert_eq!(hb.system_status, MavState::MAV_STATE_ACTIVE);
-    assert_eq!(g.arm(true).await.unwrap(), MavResult::MAV_RESULT_ACCEPTED);
+    accepted(g.arm(true).await.unwrap());
     g.drain();
     let hb = g.wait_heartbeat().await.unwrap();
     let hb = if hb.base_mode.bits() & 128 == 0 {
@@ -35,10 +35,7 @@ async fn heartbeat_is_rover_boat_and_arming_sets_the_flag() {
         hb
     };
     assert_eq!(hb.base_mode.bits(), 1 | 64 | 128);
-    assert_eq!(
-        g.set_mode(RoverMode::Hold).await.unwrap(),
-        MavResult::MAV_RESULT_ACCEPTED
-    );
+    accepted(g.set_mode(RoverMode::Hold).await.unwrap());
     g.drain();
     let mut hb = g.wait_heartbeat().await.unwrap();
     if hb.custom_mode != 4 {
@@ -46,17 +43,14 @@ async fn heartbeat_is_rover_boat_and_arming_sets_the_flag() {
     }
     assert_eq!((hb.custom_mode, hb.base_mode.bits()), (4, 1 | 128));
     assert_eq!(hb.system_status, MavState::MAV_STATE_STANDBY);
-    assert_eq!(g.arm(false).await.unwrap(), MavResult::MAV_RESULT_ACCEPTED);
+    accepted(g.arm(false).await.unwrap());
     sitl.shutdown().await;
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn mode_refusals_and_unsupported_commands() {
     let sitl = spawn(quiet_config(20.0)).await;
-    let mut g = Gcs::tcp(sitl.tcp_addr().unwrap(), Address::new(255, 190))
-        .await
-        .unwrap();
-    g.wait_heartbeat().await.unwrap();
+    let mut g = gcs(&sitl).await;
     assert_eq!(
         g.set_mode(RoverMode::Auto).await.unwrap(),
         MavResult::MAV_RESULT_FAILED,
@@ -103,10 +97,7 @@ async fn mode_refusals_and_unsupported_commands() {
     }))
     .await
     .unwrap();
-    assert_eq!(
-        g.ack(MavCmd::MAV_CMD_DO_SET_MODE).await.unwrap(),
-        MavResult::MAV_RESULT_ACCEPTED
-    );
+    accepted(g.ack(MavCmd::MAV_CMD_DO_SET_MODE).await.unwrap());
     // Deprecated SET_MODE still works (no ACK).
     g.send(&MavMessage::SET_MODE(SET_MODE_DATA {
         custom_mode: 0,
@@ -130,37 +121,18 @@ async fn manual_override_moves_the_boat_and_hold_stops_it() {
     // Never lapse here, so a slow test client cannot make the override drop out.
     c.autopilot.rc_override_time = -1.0;
     let sitl = spawn(c).await;
-    let mut g = Gcs::tcp(sitl.tcp_addr().unwrap(), Address::new(255, 190))
-        .await
-        .unwrap();
-    g.wait_heartbeat().await.unwrap();
-    assert_eq!(
+    let mut g = gcs(&sitl).await;
+    accepted(
         g.set_rate(GLOBAL_POSITION_INT_DATA::ID, 10.0)
             .await
             .unwrap(),
-        MavResult::MAV_RESULT_ACCEPTED
     );
-    assert_eq!(
-        g.set_rate(SERVO_OUTPUT_RAW_DATA::ID, 10.0).await.unwrap(),
-        MavResult::MAV_RESULT_ACCEPTED
-    );
-    assert_eq!(g.arm(true).await.unwrap(), MavResult::MAV_RESULT_ACCEPTED);
-    assert_eq!(
-        g.set_mode(RoverMode::Manual).await.unwrap(),
-        MavResult::MAV_RESULT_ACCEPTED
-    );
+    accepted(g.set_rate(SERVO_OUTPUT_RAW_DATA::ID, 10.0).await.unwrap());
+    accepted(g.arm(true).await.unwrap());
+    accepted(g.set_mode(RoverMode::Manual).await.unwrap());
     let p0 = g.position().await.unwrap();
     g.send(&rc(1500, 1900)).await.unwrap();
-    let s = g
-        .recv_match(
-            "servo3 at 1900",
-            |_, m| matches!(m, MavMessage::SERVO_OUTPUT_RAW(s) if s.servo3_raw == 1900),
-        )
-        .await
-        .unwrap();
-    let MavMessage::SERVO_OUTPUT_RAW(s) = s else {
-        unreachable!()
-    };
+    let s = servo_until(&mut g, "servo3 at 1900", |s| s.servo3_raw == 1900).await;
     assert_eq!(s.servo1_raw, 1500);
     // Drive north (initial heading) until 5 m away.
     let p1 = loop {
@@ -177,10 +149,7 @@ async fn manual_override_moves_the_boat_and_hold_stops_it() {
     assert!(de.abs() < 0.5, "straight north: {de}");
     assert!(p1.vx > 50, "moving north at {} cm/s", p1.vx);
     // HOLD: thrust stops and overrides are ignored.
-    assert_eq!(
-        g.set_mode(RoverMode::Hold).await.unwrap(),
-        MavResult::MAV_RESULT_ACCEPTED
-    );
+    accepted(g.set_mode(RoverMode::Hold).await.unwrap());
     g.send(&rc(1900, 1900)).await.unwrap();
     let t_hold = g.sim_ms;
     loop {
@@ -213,15 +182,9 @@ async fn overrides_lapse_after_rc_override_time_and_respect_sysid() {
     c.output.rc3_dz = 0;
     c.output.mot_slewrate = 0.0;
     let sitl = spawn(c).await;
-    let mut g = Gcs::tcp(sitl.tcp_addr().unwrap(), Address::new(255, 190))
-        .await
-        .unwrap();
-    g.wait_heartbeat().await.unwrap();
-    assert_eq!(
-        g.set_rate(SERVO_OUTPUT_RAW_DATA::ID, 20.0).await.unwrap(),
-        MavResult::MAV_RESULT_ACCEPTED
-    );
-    assert_eq!(g.arm(true).await.unwrap(), MavResult::MAV_RESULT_ACCEPTED);
+    let mut g = gcs(&sitl).await;
+    accepted(g.set_rate(SERVO_OUTPUT_RAW_DATA::ID, 20.0).await.unwrap());
+    accepted(g.arm(true).await.unwrap());
     // A companion with another sysid is not the GCS: ignored.
     let mut other = Gcs::tcp(sitl.tcp_addr().unwrap(), Address::new(42, 191))
         .await
@@ -229,28 +192,10 @@ async fn overrides_lapse_after_rc_override_time_and_respect_sysid() {
     other.send(&rc(1500, 1700)).await.unwrap();
     // The GCS sends one override and stops.
     g.send(&rc(1600, 1800)).await.unwrap();
-    let s = g
-        .recv_match(
-            "servo3 1800",
-            |_, m| matches!(m, MavMessage::SERVO_OUTPUT_RAW(s) if s.servo3_raw == 1800),
-        )
-        .await
-        .unwrap();
-    let MavMessage::SERVO_OUTPUT_RAW(s) = s else {
-        unreachable!()
-    };
+    let s = servo_until(&mut g, "servo3 1800", |s| s.servo3_raw == 1800).await;
     let t_on = s.time_usec / 1000;
     assert_eq!(s.servo1_raw, 1600);
-    let s = g
-        .recv_match(
-            "servo3 back to 1500",
-            |_, m| matches!(m, MavMessage::SERVO_OUTPUT_RAW(s) if s.servo3_raw == 1500),
-        )
-        .await
-        .unwrap();
-    let MavMessage::SERVO_OUTPUT_RAW(s) = s else {
-        unreachable!()
-    };
+    let s = servo_until(&mut g, "servo3 back to 1500", |s| s.servo3_raw == 1500).await;
     let t_off = s.time_usec / 1000;
     // Sent at or before t_on; lapses 3 s after it was received (20 Hz samples: +-50 ms).
     let lapse = t_off - t_on;
@@ -324,10 +269,7 @@ async fn stream_rates_change_on_request() {
             n += 1;
         }
     }
-    assert_eq!(
-        g.set_rate(ATTITUDE_DATA::ID, 10.0).await.unwrap(),
-        MavResult::MAV_RESULT_ACCEPTED
-    );
+    accepted(g.set_rate(ATTITUDE_DATA::ID, 10.0).await.unwrap());
     g.drain();
     let n = attitudes_in(&mut g, 3000).await;
     assert!((29..=31).contains(&n), "10 Hz for 3 s gave {n}");
@@ -351,23 +293,21 @@ async fn stream_rates_change_on_request() {
     let n = attitudes_in(&mut g, 5000).await;
     assert!((9..=11).contains(&n), "2 Hz for 5 s gave {n}");
     // Stop it; REQUEST_MESSAGE still answers once.
-    assert_eq!(
+    accepted(
         g.command(
             MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
-            [30.0, -1.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+            [30.0, -1.0, 0.0, 0.0, 0.0, 0.0, 0.0],
         )
         .await
         .unwrap(),
-        MavResult::MAV_RESULT_ACCEPTED
     );
-    assert_eq!(
+    accepted(
         g.command(
             MavCmd::MAV_CMD_REQUEST_MESSAGE,
-            [242.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+            [242.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
         )
         .await
         .unwrap(),
-        MavResult::MAV_RESULT_ACCEPTED
     );
     g.recv_match("HOME_POSITION", |_, m| {
         matches!(m, MavMessage::HOME_POSITION(_))
@@ -400,10 +340,7 @@ async fn stream_rates_change_on_request() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn parameters_list_read_and_set() {
     let sitl = spawn(quiet_config(20.0)).await;
-    let mut g = Gcs::tcp(sitl.tcp_addr().unwrap(), Address::new(255, 190))
-        .await
-        .unwrap();
-    g.wait_heartbeat().await.unwrap();
+    let mut g = gcs(&sitl).await;
     g.send(&MavMessage::PARAM_REQUEST_LIST(PARAM_REQUEST_LIST_DATA {
         target_system: 1,
         target_component: 1,
@@ -485,17 +422,13 @@ async fn parameters_list_read_and_set() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn bad_packets_neither_crash_nor_move_the_boat() {
     let sitl = spawn(quiet_config(20.0)).await;
-    let mut g = Gcs::tcp(sitl.tcp_addr().unwrap(), Address::new(255, 190))
-        .await
-        .unwrap();
-    g.wait_heartbeat().await.unwrap();
-    assert_eq!(
+    let mut g = gcs(&sitl).await;
+    accepted(
         g.set_rate(GLOBAL_POSITION_INT_DATA::ID, 10.0)
             .await
             .unwrap(),
-        MavResult::MAV_RESULT_ACCEPTED
     );
-    assert_eq!(g.arm(true).await.unwrap(), MavResult::MAV_RESULT_ACCEPTED);
+    accepted(g.arm(true).await.unwrap());
     let p0 = g.position().await.unwrap();
     // Random bytes, including stray start markers, on TCP and UDP.
     let mut x: u64 = 0x1234_5678;
@@ -589,10 +522,7 @@ async fn bad_packets_neither_crash_nor_move_the_boat() {
     let (dn, de) = ne_between(&p0, &p);
     assert!(dn.hypot(de) < 0.05, "boat moved {dn} {de}");
     // And the SITL still answers.
-    assert_eq!(
-        g.set_mode(RoverMode::Hold).await.unwrap(),
-        MavResult::MAV_RESULT_ACCEPTED
-    );
+    accepted(g.set_mode(RoverMode::Hold).await.unwrap());
     sitl.shutdown().await;
 }
 
@@ -609,10 +539,7 @@ async fn routes_between_links_and_accepts_mavlink1() {
     gcs.wait_heartbeat().await.unwrap();
     companion.wait_heartbeat().await.unwrap();
     // MAVLink 1 from the UDP GCS is understood (and registers the peer).
-    assert_eq!(
-        udp_gcs.set_rate(ATTITUDE_DATA::ID, 5.0).await.unwrap(),
-        MavResult::MAV_RESULT_ACCEPTED
-    );
+    accepted(udp_gcs.set_rate(ATTITUDE_DATA::ID, 5.0).await.unwrap());
     // The companion's HEARTBEAT and STATUSTEXT reach both ground stations.
     for _ in 0..3 {
         companion
@@ -673,20 +600,11 @@ async fn loiter_holds_near_the_stopping_point_against_a_current() {
     c.environment.force_n = 8.0;
     c.environment.from_deg = 90.0; // pushes west
     let sitl = spawn(c).await;
-    let mut g = Gcs::tcp(sitl.tcp_addr().unwrap(), Address::new(255, 190))
-        .await
-        .unwrap();
-    g.wait_heartbeat().await.unwrap();
-    assert_eq!(
-        g.set_rate(GLOBAL_POSITION_INT_DATA::ID, 5.0).await.unwrap(),
-        MavResult::MAV_RESULT_ACCEPTED
-    );
-    assert_eq!(g.arm(true).await.unwrap(), MavResult::MAV_RESULT_ACCEPTED);
+    let mut g = gcs(&sitl).await;
+    accepted(g.set_rate(GLOBAL_POSITION_INT_DATA::ID, 5.0).await.unwrap());
+    accepted(g.arm(true).await.unwrap());
     let p0 = g.position().await.unwrap();
-    assert_eq!(
-        g.set_mode(RoverMode::Loiter).await.unwrap(),
-        MavResult::MAV_RESULT_ACCEPTED
-    );
+    accepted(g.set_mode(RoverMode::Loiter).await.unwrap());
     // After 120 s of simulated time the boat is within a few metres of where it started.
     let mut worst_late = 0.0f64;
     loop {
@@ -814,13 +732,7 @@ async fn random_crc_valid_frames_do_not_crash() {
     // Still alive and answering the clean ground station.
     clean.drain();
     clean.wait_heartbeat().await.unwrap();
-    assert_eq!(
-        clean.set_mode(RoverMode::Hold).await.unwrap(),
-        MavResult::MAV_RESULT_ACCEPTED
-    );
-    assert_eq!(
-        clean.set_mode(RoverMode::Manual).await.unwrap(),
-        MavResult::MAV_RESULT_ACCEPTED
-    );
+    accepted(clean.set_mode(RoverMode::Hold).await.unwrap());
+    accepted(clean.set_mode(RoverMode::Manual).await.unwrap());
     sitl.shutdown().await;
 }

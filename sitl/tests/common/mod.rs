@@ -7,7 +7,7 @@ pub use holdfast_mav::gcs::{ne_between, Gcs};
 pub use holdfast_mav::msg::{self, RcOverride};
 pub use holdfast_mav::{frames, Address, RoverMode};
 use holdfast_sitl::{Sitl, SitlConfig, SitlHandle};
-use mavlink::dialects::ardupilotmega::MavMessage;
+use mavlink::dialects::ardupilotmega::{MavMessage, MavResult, SERVO_OUTPUT_RAW_DATA};
 pub use mavlink::MessageData;
 
 /// Wall-clock bound of a wait outside the [`Gcs`]: generous for a loaded 2-core CI machine.
@@ -33,4 +33,39 @@ pub fn rc(steering: u16, throttle: u16) -> MavMessage {
         .set(1, steering)
         .set(3, throttle)
         .build()
+}
+
+/// A ground station (sysid 255, compid 190) on the SITL's TCP server that has seen the
+/// autopilot's HEARTBEAT.
+pub async fn gcs(sitl: &SitlHandle) -> Gcs {
+    let mut g = Gcs::tcp(sitl.tcp_addr().expect("TCP server"), Address::new(255, 190))
+        .await
+        .expect("GCS connects");
+    g.wait_heartbeat().await.expect("autopilot HEARTBEAT");
+    g
+}
+
+/// Assert a COMMAND_ACK result is ACCEPTED (the failure names the caller's line).
+#[track_caller]
+pub fn accepted(r: MavResult) {
+    assert_eq!(r, MavResult::MAV_RESULT_ACCEPTED);
+}
+
+/// The next SERVO_OUTPUT_RAW for which `f` holds (`what` names it in a timeout).
+pub async fn servo_until(
+    g: &mut Gcs,
+    what: &str,
+    f: impl Fn(&SERVO_OUTPUT_RAW_DATA) -> bool,
+) -> SERVO_OUTPUT_RAW_DATA {
+    let m = g
+        .recv_match(
+            what,
+            |_, m| matches!(m, MavMessage::SERVO_OUTPUT_RAW(s) if f(s)),
+        )
+        .await
+        .unwrap_or_else(|e| panic!("{what}: {e}"));
+    match m {
+        MavMessage::SERVO_OUTPUT_RAW(s) => s,
+        _ => unreachable!("matched a SERVO_OUTPUT_RAW"),
+    }
 }

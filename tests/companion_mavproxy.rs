@@ -9,7 +9,7 @@
 
 mod companion_support;
 
-use companion_support::{venv_python, Kill};
+use companion_support::{holdfast_run, mavproxy, scratch_dir, venv_python, Kill};
 use std::io::{BufRead, BufReader, Write};
 use std::process::{ChildStdin, Command, Stdio};
 use std::sync::mpsc::{channel, Receiver};
@@ -55,12 +55,7 @@ impl Console {
 #[test]
 fn mavproxy_typed_by_hand_sees_holdfast_hold_and_disengage() {
     let py = venv_python();
-    let mavproxy = py.with_file_name("mavproxy.py");
-    assert!(
-        mavproxy.exists(),
-        "{} is missing: run scripts/python-env.sh",
-        mavproxy.display()
-    );
+    let mavproxy = mavproxy(&py);
     let rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(1)
         .enable_all()
@@ -73,17 +68,9 @@ fn mavproxy_typed_by_hand_sees_holdfast_hold_and_disengage() {
         .block_on(holdfast_sitl::Sitl::spawn(c))
         .expect("SITL starts");
     let tcp = sitl.tcp_addr().unwrap().to_string();
-    let _holdfast = Kill(
-        Command::new(env!("CARGO_BIN_EXE_holdfast"))
-            .args(["run", "--address", &format!("tcpout:{tcp}")])
-            .env("RUST_LOG", "warn")
-            .stdout(Stdio::null())
-            .spawn()
-            .expect("start holdfast"),
-    );
+    let _holdfast = Kill(holdfast_run(&tcp).spawn().expect("start holdfast"));
     // MAVProxy writes mav.tlog and mav.parm to its working directory.
-    let dir = std::env::temp_dir().join(format!("holdfast-mavproxy-hf-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = scratch_dir("mavproxy-hf");
     let mut child = Kill(
         Command::new(&py)
             .arg(&mavproxy)

@@ -15,16 +15,11 @@ use tokio::net::UdpSocket;
 const KEY_HEX: &str = "00112233445566778899aabbccddeeff0123456789abcdeffedcba9876543210";
 
 fn key_file(name: &str) -> std::path::PathBuf {
-    let dir = std::env::temp_dir().join(format!("holdfast-link-signing-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let p = dir.join(name);
-    std::fs::write(&p, KEY_HEX).unwrap();
-    #[cfg(unix)]
-    {
-        use std::os::unix::fs::PermissionsExt;
-        std::fs::set_permissions(&p, std::fs::Permissions::from_mode(0o600)).unwrap();
-    }
-    p
+    holdfast_testkit::key_file(
+        &holdfast_testkit::scratch_dir("link-signing"),
+        name,
+        KEY_HEX,
+    )
 }
 
 fn hb(sys: u8, comp: u8) -> Vec<u8> {

@@ -1,16 +1,16 @@
 //! Shared pieces of the companion's end-to-end tests: an in-process SITL on loopback (port 0),
 //! a scripted ground station (sysid 255, compid 190) over its own TCP connection, and waits on
 //! simulated time.
-#![allow(dead_code)]
+#![allow(dead_code, unused_imports)]
 
-use std::io::{BufRead, BufReader};
 use std::path::PathBuf;
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::time::Duration;
 
 use holdfast::companion::CompanionConfig;
 use holdfast_core::model::frames::{wrap_pi, GeoPoint, LocalFrame};
 use holdfast_sitl::{Sitl, SitlConfig, SitlHandle};
+use holdfast_testkit::SitlProcess;
 use mavlink::dialects::ardupilotmega::*;
 use nalgebra::Vector3;
 
@@ -197,44 +197,18 @@ pub async fn arm_and_drive(
     drive(g, sitl, steering, throttle, secs).await;
 }
 
-/// A child process killed when dropped.
-pub struct Kill(pub Child);
-
-impl Drop for Kill {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
-pub fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
-
-/// `./.venv`'s Python, with pymavlink importable (made by `scripts/python-env.sh`).
-pub fn venv_python() -> PathBuf {
-    let py = root().join(".venv/bin/python");
-    let hint = "run scripts/python-env.sh (creates ./.venv with requirements-test.txt)";
-    assert!(py.exists(), "{} is missing: {hint}", py.display());
-    let ok = Command::new(&py)
-        .args(["-c", "import pymavlink"])
-        .status()
-        .map(|s| s.success())
-        .unwrap_or(false);
-    assert!(
-        ok,
-        "pymavlink is not importable from {}: {hint}",
-        py.display()
-    );
-    py
-}
+pub use holdfast_testkit::{
+    key_file, mavproxy, root, run_peer, scratch_dir, venv_python, Kill, QUIET_SETS,
+};
 
 /// Start the SITL binary if it is there; returns it and its TCP address.
 pub fn sitl_binary() -> Option<(Kill, String)> {
     sitl_binary_with(&[])
 }
 
-/// [`sitl_binary`] with more `--set` overrides (`sim.speedup=10` replaces the 5x).
+/// The `holdfast-sitl` binary when it has been built next to `holdfast` (a workspace build),
+/// at 5x with exact sensors, then `sets` (`sim.speedup=10` replaces the 5x); it and its TCP
+/// address.
 pub fn sitl_binary_with(sets: &[String]) -> Option<(Kill, String)> {
     let bin = PathBuf::from(env!("CARGO_BIN_EXE_holdfast"))
         .parent()?
@@ -242,31 +216,68 @@ pub fn sitl_binary_with(sets: &[String]) -> Option<(Kill, String)> {
     if !bin.exists() {
         return None;
     }
-    let mut child = Kill(
-        Command::new(&bin)
-            .args(["--tcp", "127.0.0.1:0", "--udp", ""])
-            .args(["--set", "sim.speedup=5"])
-            .args([
-                "--set",
-                "sensors.gps_noise_m=0",
-                "--set",
-                "sensors.gps_vel_noise_m_s=0",
-            ])
-            .args(["--set", "sensors.compass_noise_deg=0"])
-            .args(sets.iter().flat_map(|s| ["--set", s.as_str()]))
-            .env("RUST_LOG", "warn")
-            .stdout(Stdio::piped())
-            .spawn()
-            .expect("start holdfast-sitl"),
-    );
-    let mut line = String::new();
-    BufReader::new(child.0.stdout.take().unwrap())
-        .read_line(&mut line)
-        .expect("ready line");
-    let tcp = line
-        .split_whitespace()
-        .find_map(|w| w.strip_prefix("tcp="))
-        .unwrap_or_else(|| panic!("no tcp address in {line:?}"))
-        .to_string();
-    Some((child, tcp))
+    let sitl = SitlProcess::tcp(&bin, 5.0, sets);
+    let tcp = sitl.addr("tcp");
+    Some((sitl.child, tcp))
+}
+
+/// The SITL for a test of the real binaries: [`sitl_binary_with`] when built, else the same
+/// SITL (the same `--set` overrides) in this process, on a runtime of its own, shut down on
+/// drop.
+pub struct AnySitl {
+    /// `host:port` of its TCP server.
+    pub tcp: String,
+    _binary: Option<Kill>,
+    in_process: Option<(tokio::runtime::Runtime, SitlHandle)>,
+}
+
+impl AnySitl {
+    pub fn start(sets: &[String]) -> AnySitl {
+        if let Some((k, tcp)) = sitl_binary_with(sets) {
+            return AnySitl {
+                tcp,
+                _binary: Some(k),
+                in_process: None,
+            };
+        }
+        eprintln!("holdfast-sitl binary not built: using the in-process SITL");
+        let all: Vec<String> = std::iter::once("sim.speedup=5")
+            .chain(QUIET_SETS)
+            .map(String::from)
+            .chain(sets.iter().cloned())
+            .collect();
+        let text = holdfast_sitl::config::apply_overrides("", &all).expect("--set overrides");
+        let mut c = SitlConfig::from_toml(&text).expect("the SITL's config");
+        c.links.tcp = "127.0.0.1:0".into();
+        c.links.udp = String::new();
+        let rt = tokio::runtime::Builder::new_multi_thread()
+            .worker_threads(2)
+            .enable_all()
+            .build()
+            .expect("a tokio runtime");
+        let sitl = rt.block_on(Sitl::spawn(c)).expect("SITL starts");
+        AnySitl {
+            tcp: sitl.tcp_addr().expect("TCP server").to_string(),
+            _binary: None,
+            in_process: Some((rt, sitl)),
+        }
+    }
+}
+
+impl Drop for AnySitl {
+    fn drop(&mut self) {
+        if let Some((rt, sitl)) = self.in_process.take() {
+            rt.block_on(sitl.shutdown());
+        }
+    }
+}
+
+/// `holdfast run` against the autopilot at `tcp` (`host:port`), logging at warn, stdout
+/// discarded: add arguments, then spawn it into a [`Kill`].
+pub fn holdfast_run(tcp: &str) -> Command {
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_holdfast"));
+    cmd.args(["run", "--address", &format!("tcpout:{tcp}")])
+        .env("RUST_LOG", "warn")
+        .stdout(Stdio::null());
+    cmd
 }

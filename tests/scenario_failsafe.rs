@@ -2,7 +2,7 @@
 //! a silent link, the disengage command and shutdown, pilot stick input. Times are simulated.
 
 use holdfast::companion::PhaseKind;
-use holdfast::lockstep::{LinkFaults, Op, Scenario, Session, Tamper};
+use holdfast::lockstep::{LinkFaults, Op, Outcome, Scenario, Session, Tamper};
 use holdfast_mav::dialect::{MavCmd, MavResult};
 use holdfast_mav::{msg, Address, RoverMode};
 
@@ -24,6 +24,23 @@ fn overriding(s: &Session) -> bool {
     s.overriding()
 }
 
+/// Run until holdfast stops overriding, at most `within` s after `t0`; the time it did.
+fn released(s: &mut Session, t0: f64, within: f64) -> f64 {
+    s.run_until_cond(t0 + within, |s| !overriding(s))
+        .expect("released")
+}
+
+/// Run to `t`: holdfast has let go (idle, not overriding) and the last mode commanded is
+/// `mode` (its own HOLD is not taken as a press).
+fn let_go_in(s: &mut Session, t: f64, mode: RoverMode) -> Outcome {
+    s.run_until(t);
+    let o = s.outcome();
+    assert_eq!(o.last_mode(), Some(mode.number()), "left in {mode}");
+    assert_eq!(o.status.phase, PhaseKind::Idle, "{:?}", o.texts);
+    assert!(!overriding(s));
+    o
+}
+
 /// An operator's mode change: holdfast releases its overrides within one control step of
 /// seeing the new mode (HEARTBEAT at 10 Hz on its link), takes no step after it and commands
 /// no mode itself.
@@ -32,9 +49,7 @@ fn operator_mode_change_releases_overrides_within_one_step() {
     let mut s = engaged(Scenario::quiet(1));
     let t_change = s.t();
     s.op(Op::Mode(RoverMode::Loiter));
-    let t_released = s
-        .run_until_cond(t_change + 2.0, |s| !overriding(s))
-        .expect("released");
+    let t_released = released(&mut s, t_change, 2.0);
     assert!(
         t_released - t_change <= PERIOD + 0.02,
         "released {:.3} s after the change",
@@ -46,15 +61,9 @@ fn operator_mode_change_releases_overrides_within_one_step() {
         st.last_step_t.unwrap() <= t_change + PERIOD + 0.02,
         "a step after the change"
     );
-    s.run_until(t_change + 3.0);
-    let o = s.outcome();
+    // holdfast commanded nothing: the last mode is the operator's.
+    let o = let_go_in(&mut s, t_change + 3.0, RoverMode::Loiter);
     assert!(o.saw_text("operator chose LOITER"), "{:?}", o.texts);
-    assert_eq!(
-        o.last_mode(),
-        Some(RoverMode::Loiter.number()),
-        "holdfast commanded nothing"
-    );
-    assert!(!overriding(&s));
 }
 
 /// Telemetry stalled by the SITL's fault injection (SIM_TLM_STALL): holdfast stops overriding
@@ -65,9 +74,7 @@ fn telemetry_stall_stops_overriding_within_the_stale_limit() {
     let mut s = engaged(Scenario::quiet(1));
     let t_stall = s.t();
     s.op(Op::SetVehicleParam("SIM_TLM_STALL", 5.0));
-    let t_released = s
-        .run_until_cond(t_stall + 3.0, |s| !overriding(s))
-        .expect("released");
+    let t_released = released(&mut s, t_stall, 3.0);
     let last_step = s.h.companion.status().last_step_t.unwrap();
     eprintln!(
         "stall: last step {:.3} s, released {:.3} s after the stall was asked for",
@@ -84,16 +91,8 @@ fn telemetry_stall_stops_overriding_within_the_stale_limit() {
         t_released - last_step
     );
     assert!(t_released - t_stall <= stale() + PERIOD + 0.05);
-    s.run_until(t_stall + 8.0);
-    let o = s.outcome();
+    let o = let_go_in(&mut s, t_stall + 8.0, RoverMode::Hold);
     assert!(o.saw_text("telemetry stale"), "{:?}", o.texts);
-    assert_eq!(o.last_mode(), Some(RoverMode::Hold.number()));
-    assert_eq!(
-        o.status.phase,
-        PhaseKind::Idle,
-        "its own HOLD is not a press"
-    );
-    assert!(!overriding(&s));
 }
 
 /// The link between holdfast and the autopilot goes silent for 5 s (nothing passes either
@@ -108,9 +107,7 @@ fn a_silent_link_releases_and_ends_in_hold_once_it_is_back() {
         down_until: t_down + 5.0,
         ..Default::default()
     }));
-    let t_released = s
-        .run_until_cond(t_down + 3.0, |s| !overriding(s))
-        .expect("released");
+    let t_released = released(&mut s, t_down, 3.0);
     assert!(
         t_released - t_down <= 2.0 * stale() + PERIOD + 0.05,
         "{:.3} s",
@@ -122,12 +119,9 @@ fn a_silent_link_releases_and_ends_in_hold_once_it_is_back() {
         Some(RoverMode::Manual.number()),
         "HOLD cannot pass yet"
     );
-    s.run_until(t_down + 10.0);
-    let o = s.outcome();
+    let o = let_go_in(&mut s, t_down + 10.0, RoverMode::Hold);
     // Its STATUSTEXT went out on the dead link: the operator learns it from the mode.
     assert!(!o.saw_text("released"), "{:?}", o.texts);
-    assert_eq!(o.last_mode(), Some(RoverMode::Hold.number()));
-    assert_eq!(o.status.phase, PhaseKind::Idle);
     // The SITL's overrides lapsed after RC_OVERRIDE_TIME while the link was down.
     assert_eq!(s.h.truth().throttle_pwm, 1500.0, "no thrust in HOLD");
 }
@@ -146,20 +140,12 @@ fn disengage_command_and_shutdown_leave_the_boat_in_hold() {
         MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
         [0.0; 7],
     )));
-    s.run_until(t0 + 2.0);
-    let o = s.outcome();
+    let o = let_go_in(&mut s, t0 + 2.0, RoverMode::Hold);
     assert_eq!(
         o.ack(me, MavCmd::MAV_CMD_COMPONENT_ARM_DISARM),
         Some(MavResult::MAV_RESULT_ACCEPTED)
     );
     assert!(o.saw_text("disengaged"));
-    assert_eq!(o.last_mode(), Some(RoverMode::Hold.number()));
-    assert_eq!(
-        o.status.phase,
-        PhaseKind::Idle,
-        "its own HOLD is not a press"
-    );
-    assert!(!overriding(&s));
     let arm = msg::command_long(
         me,
         MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
@@ -198,19 +184,10 @@ fn stick_input_releases_and_leaves_manual() {
             .set(4, 1800)
             .build(),
     ));
-    let t_released = s
-        .run_until_cond(t0 + 2.0, |s| !overriding(s))
-        .expect("released");
+    let t_released = released(&mut s, t0, 2.0);
     assert!(t_released - t0 <= 0.2 + 0.05, "{:.3} s", t_released - t0);
-    s.run_until(t0 + 2.0);
-    let o = s.outcome();
+    let o = let_go_in(&mut s, t0 + 2.0, RoverMode::Manual);
     assert!(o.saw_text("pilot stick input"));
-    assert_eq!(o.status.phase, PhaseKind::Idle);
-    assert_eq!(
-        o.last_mode(),
-        Some(RoverMode::Manual.number()),
-        "left in MANUAL"
-    );
 }
 
 /// No spurious releases: 100 seeded HOLDs pressed while coasting at full speed, with the
@@ -277,19 +254,13 @@ fn gps_loss_releases_within_a_second_and_leaves_hold() {
     let mut s = engaged(Scenario::quiet(1));
     let t_loss = s.t();
     s.op(Op::SetVehicleParam("SIM_GPS_DISABLE", 1.0));
-    let t_released = s
-        .run_until_cond(t_loss + 3.0, |s| !overriding(s))
-        .expect("released");
+    let t_released = released(&mut s, t_loss, 3.0);
     assert!(
         t_released - t_loss <= 1.0,
         "released {:.2} s after the loss",
         t_released - t_loss
     );
-    s.run_until(t_loss + 5.0);
-    let o = s.outcome();
-    assert_eq!(o.last_mode(), Some(RoverMode::Hold.number()));
-    assert_eq!(o.status.phase, PhaseKind::Idle);
-    assert!(!overriding(&s));
+    let_go_in(&mut s, t_loss + 5.0, RoverMode::Hold);
 }
 
 /// Every release holds trim on holdfast's channels for `engage.release_neutral_s` (0.5 s),
@@ -300,9 +271,7 @@ fn a_release_holds_neutral_then_gives_the_channels_back() {
     let mut s = engaged(Scenario::quiet(1));
     let t0 = s.t();
     s.op(Op::Mode(RoverMode::Loiter));
-    let t_released = s
-        .run_until_cond(t0 + 2.0, |s| !overriding(s))
-        .expect("released");
+    let t_released = released(&mut s, t0, 2.0);
     s.run_until(t_released + 0.05);
     let ap = &s.h.vehicle.autopilot;
     let t = s.t();

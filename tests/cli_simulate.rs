@@ -134,44 +134,28 @@ fn lqr_json_prints_the_2x6_gain() {
 fn bad_configs_name_the_key() {
     let good =
         std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/config/paper.toml")).unwrap();
-    let cases: [(&str, String, &str); 8] = [
-        ("missing", good.replace("m22 = 209.0\n", ""), "m22"),
-        (
-            "no vessel",
-            good[good.find("[lqr]").unwrap()..].to_string(),
-            "missing section [vessel]",
-        ),
-        (
-            "unknown section",
-            format!("{good}\n[environment]\nforce_n = 2.0\n"),
-            "environment",
-        ),
-        (
-            "wrong type",
-            good.replace("a11 = -0.10", "a11 = \"fast\""),
-            "a11",
-        ),
-        (
-            "unknown",
-            good.replace("t_v = 5.0", "t_v = 5.0\nt_w = 1.0"),
-            "t_w",
-        ),
-        (
-            "nan",
-            good.replace("a33 = -0.50", "a33 = nan"),
-            "vessel.a33",
-        ),
-        (
-            "zero b1",
-            good.replace("b1 = 0.20", "b1 = 0.0"),
-            "vessel.b1",
-        ),
+    // (case, text replaced, by what, the key the message must name)
+    let edits = [
+        ("missing", "m22 = 209.0\n", "", "m22"),
+        ("wrong type", "a11 = -0.10", "a11 = \"fast\"", "a11"),
+        ("unknown", "t_v = 5.0", "t_v = 5.0\nt_w = 1.0", "t_w"),
+        ("nan", "a33 = -0.50", "a33 = nan", "vessel.a33"),
+        ("zero b1", "b1 = 0.20", "b1 = 0.0", "vessel.b1"),
         (
             "bad tolerance",
-            good.replace("z2_tol2 = 0.2", "z2_tol2 = 0.05"),
+            "z2_tol2 = 0.2",
+            "z2_tol2 = 0.05",
             "mcc.z2_tol2",
         ),
     ];
+    let mut cases: Vec<(&str, String, &str)> = edits
+        .iter()
+        .map(|&(name, from, to, key)| (name, good.replace(from, to), key))
+        .collect();
+    let no_vessel = good[good.find("[lqr]").unwrap()..].to_string();
+    cases.push(("no vessel", no_vessel, "missing section [vessel]"));
+    let env = format!("{good}\n[environment]\nforce_n = 2.0\n");
+    cases.push(("unknown section", env, "environment"));
     let dir = tmp("bad");
     for (name, text, key) in cases {
         assert_ne!(text, good, "{name}: the replacement did not apply");

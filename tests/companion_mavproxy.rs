@@ -9,10 +9,12 @@
 
 mod companion_support;
 
-use companion_support::{holdfast_run, mavproxy, scratch_dir, venv_python, Kill};
-use std::io::{BufRead, BufReader, Write};
-use std::process::{ChildStdin, Command, Stdio};
-use std::sync::mpsc::{channel, Receiver};
+use companion_support::{
+    holdfast_run, scratch_dir, start_mavproxy, stdout_lines, venv_python, Kill,
+};
+use std::io::Write;
+use std::process::ChildStdin;
+use std::sync::mpsc::Receiver;
 use std::time::{Duration, Instant};
 
 struct Console {
@@ -55,7 +57,6 @@ impl Console {
 #[test]
 fn mavproxy_typed_by_hand_sees_holdfast_hold_and_disengage() {
     let py = venv_python();
-    let mavproxy = mavproxy(&py);
     let rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(1)
         .enable_all()
@@ -69,29 +70,9 @@ fn mavproxy_typed_by_hand_sees_holdfast_hold_and_disengage() {
         .expect("SITL starts");
     let tcp = sitl.tcp_addr().unwrap().to_string();
     let _holdfast = Kill(holdfast_run(&tcp).spawn().expect("start holdfast"));
-    // MAVProxy writes mav.tlog and mav.parm to its working directory.
     let dir = scratch_dir("mavproxy-hf");
-    let mut child = Kill(
-        Command::new(&py)
-            .arg(&mavproxy)
-            .arg(format!("--master=tcp:{tcp}"))
-            .current_dir(&dir)
-            .stdin(Stdio::piped())
-            .stdout(Stdio::piped())
-            .stderr(Stdio::null())
-            .spawn()
-            .expect("start mavproxy"),
-    );
-    let (tx, lines) = channel();
-    let out = child.0.stdout.take().unwrap();
-    std::thread::spawn(move || {
-        for line in BufReader::new(out).lines() {
-            let Ok(line) = line else { break };
-            if tx.send(line).is_err() {
-                break;
-            }
-        }
-    });
+    let mut child = start_mavproxy(&py, &tcp, &[], &dir, true);
+    let lines = stdout_lines(&mut child.0);
     let mut con = Console {
         stdin: child.0.stdin.take().unwrap(),
         lines,

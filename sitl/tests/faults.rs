@@ -14,11 +14,7 @@ fn param_set(name: &str, v: f32) -> MavMessage {
 async fn telemetry_stall_stops_streams_but_not_heartbeat() {
     let sitl = spawn(quiet_config(20.0)).await;
     let mut g = gcs(&sitl).await;
-    accepted(
-        g.set_rate(GLOBAL_POSITION_INT_DATA::ID, 10.0)
-            .await
-            .unwrap(),
-    );
+    rate_ok(&mut g, GLOBAL_POSITION_INT_DATA::ID, 10.0).await;
     g.position().await.unwrap();
     g.send(&param_set("SIM_TLM_STALL", 5.0)).await.unwrap();
     g.recv_match("PARAM_VALUE SIM_TLM_STALL", |_, m| {
@@ -47,7 +43,7 @@ async fn telemetry_stall_stops_streams_but_not_heartbeat() {
 async fn gps_dropout_reports_no_fix_and_refuses_loiter() {
     let sitl = spawn(quiet_config(20.0)).await;
     let mut g = gcs(&sitl).await;
-    accepted(g.set_rate(GPS_RAW_INT_DATA::ID, 10.0).await.unwrap());
+    rate_ok(&mut g, GPS_RAW_INT_DATA::ID, 10.0).await;
     g.recv_match("3D fix", |_, m| {
         matches!(m, MavMessage::GPS_RAW_INT(r) if r.fix_type == GpsFixType::GPS_FIX_TYPE_3D_FIX)
     })

@@ -6,13 +6,12 @@
 //! venv made by `scripts/python-env.sh`; without it these tests FAIL (they do not skip),
 //! saying what to run.
 
-use std::io::{BufRead, BufReader};
 use std::path::Path;
-use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use holdfast_testkit::{
-    key_file, mavproxy, python_imports, run_peer, scratch_dir, venv_python, Kill, SitlProcess,
+    key_file, python_imports, run_peer, scratch_dir, start_mavproxy, stdout_lines, venv_python,
+    SitlProcess,
 };
 
 const PEER_LIMIT: Duration = Duration::from_secs(240);
@@ -31,32 +30,11 @@ fn start_sitl(speedup: f64, sets: &[String]) -> (SitlProcess, String) {
 #[test]
 fn mavproxy_detects_rover_fetches_parameters_and_arms() {
     let py = venv_python();
-    let mavproxy = mavproxy(&py);
     let (_sitl, tcp) = start_sitl(1.0, &[]);
-    // MAVProxy writes mav.tlog and mav.parm to its working directory.
     let dir = scratch_dir("mavproxy");
-    let mut child = Kill(
-        Command::new(&py)
-            .arg(&mavproxy)
-            .arg(format!("--master=tcp:{tcp}"))
-            .args(["--non-interactive", "--cmd=arm throttle"])
-            .current_dir(&dir)
-            .stdin(Stdio::null())
-            .stdout(Stdio::piped())
-            .stderr(Stdio::null())
-            .spawn()
-            .expect("start mavproxy"),
-    );
-    let (tx, rx) = std::sync::mpsc::channel();
-    let out = child.0.stdout.take().unwrap();
-    std::thread::spawn(move || {
-        for line in BufReader::new(out).lines() {
-            let Ok(line) = line else { break };
-            if tx.send(line).is_err() {
-                break;
-            }
-        }
-    });
+    let args = ["--non-interactive", "--cmd=arm throttle"];
+    let mut child = start_mavproxy(&py, &tcp, &args, &dir, false);
+    let rx = stdout_lines(&mut child.0);
     let want_params = format!("Received {} parameters", holdfast_sitl::params::TABLE.len());
     let mut seen = Vec::new();
     let (mut detected, mut params, mut armed) = (false, false, false);

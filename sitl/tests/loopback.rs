@@ -122,12 +122,8 @@ async fn manual_override_moves_the_boat_and_hold_stops_it() {
     c.autopilot.rc_override_time = -1.0;
     let sitl = spawn(c).await;
     let mut g = gcs(&sitl).await;
-    accepted(
-        g.set_rate(GLOBAL_POSITION_INT_DATA::ID, 10.0)
-            .await
-            .unwrap(),
-    );
-    accepted(g.set_rate(SERVO_OUTPUT_RAW_DATA::ID, 10.0).await.unwrap());
+    rate_ok(&mut g, GLOBAL_POSITION_INT_DATA::ID, 10.0).await;
+    rate_ok(&mut g, SERVO_OUTPUT_RAW_DATA::ID, 10.0).await;
     accepted(g.arm(true).await.unwrap());
     accepted(g.set_mode(RoverMode::Manual).await.unwrap());
     let p0 = g.position().await.unwrap();
@@ -183,7 +179,7 @@ async fn overrides_lapse_after_rc_override_time_and_respect_sysid() {
     c.output.mot_slewrate = 0.0;
     let sitl = spawn(c).await;
     let mut g = gcs(&sitl).await;
-    accepted(g.set_rate(SERVO_OUTPUT_RAW_DATA::ID, 20.0).await.unwrap());
+    rate_ok(&mut g, SERVO_OUTPUT_RAW_DATA::ID, 20.0).await;
     accepted(g.arm(true).await.unwrap());
     // A companion with another sysid is not the GCS: ignored.
     let mut other = Gcs::tcp(sitl.tcp_addr().unwrap(), Address::new(42, 191))
@@ -269,7 +265,7 @@ async fn stream_rates_change_on_request() {
             n += 1;
         }
     }
-    accepted(g.set_rate(ATTITUDE_DATA::ID, 10.0).await.unwrap());
+    rate_ok(&mut g, ATTITUDE_DATA::ID, 10.0).await;
     g.drain();
     let n = attitudes_in(&mut g, 3000).await;
     assert!((29..=31).contains(&n), "10 Hz for 3 s gave {n}");
@@ -423,11 +419,7 @@ async fn parameters_list_read_and_set() {
 async fn bad_packets_neither_crash_nor_move_the_boat() {
     let sitl = spawn(quiet_config(20.0)).await;
     let mut g = gcs(&sitl).await;
-    accepted(
-        g.set_rate(GLOBAL_POSITION_INT_DATA::ID, 10.0)
-            .await
-            .unwrap(),
-    );
+    rate_ok(&mut g, GLOBAL_POSITION_INT_DATA::ID, 10.0).await;
     accepted(g.arm(true).await.unwrap());
     let p0 = g.position().await.unwrap();
     // Random bytes, including stray start markers, on TCP and UDP.
@@ -601,7 +593,7 @@ async fn loiter_holds_near_the_stopping_point_against_a_current() {
     c.environment.from_deg = 90.0; // pushes west
     let sitl = spawn(c).await;
     let mut g = gcs(&sitl).await;
-    accepted(g.set_rate(GLOBAL_POSITION_INT_DATA::ID, 5.0).await.unwrap());
+    rate_ok(&mut g, GLOBAL_POSITION_INT_DATA::ID, 5.0).await;
     accepted(g.arm(true).await.unwrap());
     let p0 = g.position().await.unwrap();
     accepted(g.set_mode(RoverMode::Loiter).await.unwrap());

@@ -189,3 +189,36 @@ pub fn key_file(dir: &Path, name: &str, hex: &str) -> PathBuf {
     }
     p
 }
+
+/// MAVProxy (`mavproxy`, see [`mavproxy`]) on `--master=tcp:<tcp>` with `args`, working in
+/// `dir` (it writes mav.tlog and mav.parm there), stdout piped, stderr discarded; stdin piped
+/// when `typed` (a test types commands), else closed.
+pub fn start_mavproxy(py: &Path, tcp: &str, args: &[&str], dir: &Path, typed: bool) -> Kill {
+    Kill(
+        Command::new(py)
+            .arg(mavproxy(py))
+            .arg(format!("--master=tcp:{tcp}"))
+            .args(args)
+            .current_dir(dir)
+            .stdin(if typed { Stdio::piped() } else { Stdio::null() })
+            .stdout(Stdio::piped())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("start mavproxy"),
+    )
+}
+
+/// The lines of a child's piped stdout, read on a thread of their own, as they come.
+pub fn stdout_lines(child: &mut Child) -> std::sync::mpsc::Receiver<String> {
+    let out = child.stdout.take().expect("stdout is piped");
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        for line in BufReader::new(out).lines() {
+            let Ok(line) = line else { break };
+            if tx.send(line).is_err() {
+                break;
+            }
+        }
+    });
+    rx
+}

@@ -198,7 +198,8 @@ pub async fn arm_and_drive(
 }
 
 pub use holdfast_testkit::{
-    key_file, mavproxy, root, run_peer, scratch_dir, venv_python, Kill, QUIET_SETS,
+    key_file, mavproxy, root, run_peer, scratch_dir, start_mavproxy, stdout_lines, venv_python,
+    Kill, QUIET_SETS,
 };
 
 /// Start the SITL binary if it is there; returns it and its TCP address.

@@ -69,3 +69,9 @@ pub async fn servo_until(
         _ => unreachable!("matched a SERVO_OUTPUT_RAW"),
     }
 }
+
+/// Ask for message `id` at `hz` and assert the request is ACCEPTED.
+pub async fn rate_ok(g: &mut Gcs, id: u32, hz: f64) {
+    let r = g.set_rate(id, hz).await.expect("COMMAND_ACK");
+    assert_eq!(r, MavResult::MAV_RESULT_ACCEPTED, "message {id} at {hz} Hz");
+}

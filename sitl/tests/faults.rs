@@ -12,8 +12,7 @@ fn param_set(name: &str, v: f32) -> MavMessage {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn telemetry_stall_stops_streams_but_not_heartbeat() {
-    let sitl = spawn(quiet_config(20.0)).await;
-    let mut g = gcs(&sitl).await;
+    let (sitl, mut g) = quiet_with_gcs(20.0).await;
     rate_ok(&mut g, GLOBAL_POSITION_INT_DATA::ID, 10.0).await;
     g.position().await.unwrap();
     g.send(&param_set("SIM_TLM_STALL", 5.0)).await.unwrap();
@@ -41,8 +40,7 @@ async fn telemetry_stall_stops_streams_but_not_heartbeat() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn gps_dropout_reports_no_fix_and_refuses_loiter() {
-    let sitl = spawn(quiet_config(20.0)).await;
-    let mut g = gcs(&sitl).await;
+    let (sitl, mut g) = quiet_with_gcs(20.0).await;
     rate_ok(&mut g, GPS_RAW_INT_DATA::ID, 10.0).await;
     g.recv_match("3D fix", |_, m| {
         matches!(m, MavMessage::GPS_RAW_INT(r) if r.fix_type == GpsFixType::GPS_FIX_TYPE_3D_FIX)

@@ -113,8 +113,7 @@ async fn shared_channel_rates_are_the_channels() {
 /// The connect sequence of a ground station, answered as ArduPilot answers it.
 #[tokio::test]
 async fn connect_sequence_version_missions_timesync() {
-    let sitl = spawn(quiet_config(20.0)).await;
-    let mut g = gcs(&sitl).await;
+    let (sitl, mut g) = quiet_with_gcs(20.0).await;
     let mut p = [0.0; 7];
     p[0] = AUTOPILOT_VERSION_DATA::ID as f32;
     accepted(g.command(MavCmd::MAV_CMD_REQUEST_MESSAGE, p).await.unwrap());

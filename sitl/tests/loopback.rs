@@ -49,8 +49,7 @@ async fn heartbeat_is_rover_boat_and_arming_sets_the_flag() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn mode_refusals_and_unsupported_commands() {
-    let sitl = spawn(quiet_config(20.0)).await;
-    let mut g = gcs(&sitl).await;
+    let (sitl, mut g) = quiet_with_gcs(20.0).await;
     assert_eq!(
         g.set_mode(RoverMode::Auto).await.unwrap(),
         MavResult::MAV_RESULT_FAILED,
@@ -335,8 +334,7 @@ async fn stream_rates_change_on_request() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn parameters_list_read_and_set() {
-    let sitl = spawn(quiet_config(20.0)).await;
-    let mut g = gcs(&sitl).await;
+    let (sitl, mut g) = quiet_with_gcs(20.0).await;
     g.send(&MavMessage::PARAM_REQUEST_LIST(PARAM_REQUEST_LIST_DATA {
         target_system: 1,
         target_component: 1,
@@ -417,8 +415,7 @@ async fn parameters_list_read_and_set() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn bad_packets_neither_crash_nor_move_the_boat() {
-    let sitl = spawn(quiet_config(20.0)).await;
-    let mut g = gcs(&sitl).await;
+    let (sitl, mut g) = quiet_with_gcs(20.0).await;
     rate_ok(&mut g, GLOBAL_POSITION_INT_DATA::ID, 10.0).await;
     accepted(g.arm(true).await.unwrap());
     let p0 = g.position().await.unwrap();

@@ -75,3 +75,10 @@ pub async fn rate_ok(g: &mut Gcs, id: u32, hz: f64) {
     let r = g.set_rate(id, hz).await.expect("COMMAND_ACK");
     assert_eq!(r, MavResult::MAV_RESULT_ACCEPTED, "message {id} at {hz} Hz");
 }
+
+/// The SITL on [`quiet_config`] at `speedup` and a [`gcs`] on it.
+pub async fn quiet_with_gcs(speedup: f64) -> (SitlHandle, Gcs) {
+    let sitl = spawn(quiet_config(speedup)).await;
+    let g = gcs(&sitl).await;
+    (sitl, g)
+}

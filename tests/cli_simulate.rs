@@ -10,9 +10,7 @@ fn holdfast() -> Command {
 }
 
 fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("holdfast-cli-{}-{name}", std::process::id()));
-    std::fs::create_dir_all(&d).unwrap();
-    d
+    holdfast_testkit::scratch_dir(&format!("cli-{name}"))
 }
 
 #[cfg(feature = "sim")]

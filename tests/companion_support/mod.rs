@@ -80,18 +80,8 @@ pub fn geo_at(home: GeoPoint, north: f64, east: f64) -> GeoPoint {
 
 /// Wait until simulated time reaches `t` (s).
 pub async fn until_sim(sitl: &SitlHandle, t: f64) {
-    let mut w = sitl.truth_watch();
-    let deadline = tokio::time::Instant::now() + WALL_TIMEOUT;
-    loop {
-        if w.borrow_and_update().t >= t {
-            return;
-        }
-        match tokio::time::timeout_at(deadline, w.changed()).await {
-            Ok(Ok(())) => {}
-            Ok(Err(_)) => panic!("SITL stopped before t = {t}"),
-            Err(_) => panic!("timed out waiting for simulated t = {t}"),
-        }
-    }
+    let what = format!("simulated t = {t}");
+    wait_for(sitl, &what, f64::INFINITY, || sitl.truth().t >= t).await;
 }
 
 /// Wait (in simulated time, at most `sim_timeout` s) until `f` holds, checking at each truth

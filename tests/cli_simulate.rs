@@ -1,12 +1,21 @@
 //! `holdfast simulate` and `holdfast lqr` as a user runs them: the real binary, real files.
 
 use std::path::PathBuf;
-use std::process::Command;
+use std::process::{Command, Output};
 
 fn holdfast() -> Command {
     let mut c = Command::new(env!("CARGO_BIN_EXE_holdfast"));
     c.current_dir(env!("CARGO_MANIFEST_DIR"));
     c
+}
+
+#[track_caller]
+fn succeeded(out: &Output) {
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
 }
 
 fn tmp(name: &str) -> PathBuf {
@@ -25,11 +34,7 @@ fn simulate_writes_csv_and_plots() {
         .arg(dir.join("plots"))
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    succeeded(&out);
     let text = std::fs::read_to_string(&csv).unwrap();
     let mut lines = text.lines();
     assert_eq!(
@@ -94,11 +99,7 @@ fn simulate_accepts_scenario_flags() {
         .arg(&csv)
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    succeeded(&out);
     let text = std::fs::read_to_string(&csv).unwrap();
     assert_eq!(text.lines().count(), 52);
     assert!(text

@@ -319,6 +319,7 @@ impl ThrusterResponse {
     /// Advance `dt` s with the PWM `(steering, throttle)` held; returns the `tau` at the end.
     /// A time constant of 0 (or an azimuth rate of 0) means no lag (no limit). A `dt` that is
     /// not finite and positive leaves the state as it is; a non-finite PWM is trim.
+    #[inline]
     pub fn step(
         &mut self,
         a: &ActuatorParams,
@@ -345,6 +346,7 @@ impl ThrusterResponse {
     }
 
     /// The `tau` of the present thrust and azimuth.
+    #[inline]
     pub fn tau(&self, a: &ActuatorParams) -> Tau {
         a.thrust_azimuth_to_tau(self.thrust, self.azimuth)
     }

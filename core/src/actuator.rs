@@ -45,11 +45,11 @@ pub struct ActuatorParams {
     pub thrust_forward_max: f64,
     /// Magnitude of the reverse thrust at `pwm_min`, in tau units.
     pub thrust_reverse_max: f64,
-    /// First-order lag of the thrust (s). SITL only; 0 means none.
+    /// First-order lag of the thrust (s), of [`ThrusterResponse`]; 0 means none.
     pub thrust_time_constant: f64,
     /// Azimuth at full steering deflection (deg).
     pub azimuth_max_deg: f64,
-    /// Azimuth slew-rate limit (deg/s). SITL only.
+    /// Azimuth slew-rate limit (deg/s), of [`ThrusterResponse`].
     pub azimuth_rate_deg_s: f64,
     /// Hysteresis of the choice between forward and reverse thrust in
     /// [`ActuatorParams::tau_to_pwm_with_hysteresis`], as a fraction of `|tau|`: the branch

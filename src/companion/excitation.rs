@@ -11,6 +11,13 @@
 //!   (the side force reverses against the yaw rate's sign) and the random steering at changing
 //!   throttle (many frequencies) make them independent.
 //!
+//! The surge legs are short (`a11` and `b1` come out well from a minute of them); most of
+//! the run steers. A heavy hull's sway (1.8x the paper's damping, 0.5x its `b2`) barely rose
+//! above the GPS velocity noise with the earlier, surge-heavy plan (RMS `v` 0.052 m/s against
+//! 0.050 m/s of noise, the fit's own standard deviation of `a22` 22 %); the longer random leg
+//! with quicker steps (1-3 s, full steering) excites `v` at the frequencies where it is not
+//! proportional to `r`.
+//!
 //! The run stays within `identify.radius_m` of its start: near the edge, moving outward, the
 //! boat is steered back toward the start at forward throttle (a turn, itself excitation) until
 //! it heads for the start again. Beyond 1.5 radius the run ends.
@@ -127,14 +134,14 @@ const BACK: &str = "steering back";
 
 /// The nominal manoeuvre (300 s).
 const LEGS: [Leg; 18] = [
-    leg(SURGE, 12.0, 0.4, Steer::Fixed(0.0)),
-    leg(SURGE, 15.0, 1.0, Steer::Fixed(0.0)),
-    leg(SURGE, 12.0, 0.0, Steer::Fixed(0.0)),
-    leg(SURGE, 14.0, -0.8, Steer::Fixed(0.0)),
-    leg(SURGE, 10.0, 0.0, Steer::Fixed(0.0)),
-    leg(SURGE, 10.0, 0.7, Steer::Fixed(0.0)),
-    leg(SURGE, 12.0, -0.5, Steer::Fixed(0.0)),
+    leg(SURGE, 8.0, 0.4, Steer::Fixed(0.0)),
+    leg(SURGE, 12.0, 1.0, Steer::Fixed(0.0)),
+    leg(SURGE, 8.0, 0.0, Steer::Fixed(0.0)),
+    leg(SURGE, 10.0, -0.8, Steer::Fixed(0.0)),
     leg(SURGE, 6.0, 0.0, Steer::Fixed(0.0)),
+    leg(SURGE, 6.0, 0.7, Steer::Fixed(0.0)),
+    leg(SURGE, 8.0, -0.5, Steer::Fixed(0.0)),
+    leg(SURGE, 4.0, 0.0, Steer::Fixed(0.0)),
     leg(
         ZIGZAG,
         42.0,
@@ -159,7 +166,7 @@ const LEGS: [Leg; 18] = [
     leg(TURNS, 12.0, -0.7, Steer::Fixed(0.8)),
     leg(TURNS, 12.0, -0.7, Steer::Fixed(-0.8)),
     leg(TURNS, 5.0, 0.0, Steer::Fixed(0.0)),
-    leg(RANDOM, 50.0, 0.0, Steer::Random { amplitude: 0.8 }),
+    leg(RANDOM, 79.0, 0.0, Steer::Random { amplitude: 1.0 }),
     leg(RANDOM, 5.0, 0.0, Steer::Fixed(0.0)),
 ];
 
@@ -321,7 +328,7 @@ impl Excitation {
                 }
                 Steer::Random { amplitude } => {
                     if t >= self.random.0 {
-                        let hold = 1.5 + 2.5 * self.next_random();
+                        let hold = 1.0 + 2.0 * self.next_random();
                         let s = amplitude * (2.0 * self.next_random() - 1.0);
                         let i = (self.next_random() * THROTTLES.len() as f64) as usize;
                         let th = THROTTLES[i.min(THROTTLES.len() - 1)];

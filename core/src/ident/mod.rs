@@ -9,6 +9,7 @@
 mod equation;
 mod integral;
 mod output;
+mod regress;
 mod series;
 
 pub use equation::equation_error;
@@ -174,7 +175,7 @@ fn solve_normal(
     let a = nalgebra::DMatrix::from_fn(k, k, |i, j| jtj[(act[i], act[j])]);
     let b = nalgebra::DVector::from_fn(k, |i, _| jty[act[i]]);
     // Scale to unit diagonal so that parameters of different units condition alike.
-    let d: Vec<f64> = (0..k).map(|i| a[(i, i)].max(1e-300).sqrt()).collect();
+    let d: Vec<f64> = (0..k).map(|i| a[(i, i)].abs().max(1e-300).sqrt()).collect();
     let an = nalgebra::DMatrix::from_fn(k, k, |i, j| a[(i, j)] / (d[i] * d[j]));
     let bn = nalgebra::DVector::from_fn(k, |i, _| b[i] / d[i]);
     let svd = an.clone().svd(true, true);

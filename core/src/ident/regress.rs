@@ -1,0 +1,234 @@
+//! Eq (7) rows 1-3 as linear regressions, written once for both equation-error forms (a form
+//! is the linear operator it applies: [`Ops`]), and their weighted least squares with
+//! instrumental variables.
+//!
+//! The measured sway velocity `v` is small against its noise (GPS velocity noise rotated into
+//! the body), and a noisy regressor biases least squares towards zero in its own coefficient
+//! (`a22`), with the noise-free `r`, correlated with `v` in every turn, taking over (`a23`).
+//! The instruments are the velocities of the auxiliary model (Young's refined instrumental
+//! variables): each row of eq (7) simulated alone, as a stable first-order system driven by
+//! the measured command and the other two measured velocities, with the previous estimate.
+//! They follow the true velocities but carry none of their own measurement noise, so the
+//! estimate is consistent whatever the previous estimate was.
+
+use std::ops::Range;
+
+use nalgebra::{SMatrix, SVector, Vector3};
+
+use super::equation::inflation;
+use super::{active, solve_normal, Estimate, FitConfig, FitError, Series, Theta, N_PARAMS};
+
+type Phi = SVector<f64, N_PARAMS>;
+
+/// One regression row: regressors `phi`, instruments `z` (`phi` with the auxiliary model's
+/// velocities in place of the measured ones), left-hand side, which equation (0 u, 1 v, 2 r).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Row {
+    pub phi: Phi,
+    pub z: Phi,
+    pub y: f64,
+    pub eq: usize,
+}
+
+/// A per-sample quantity, by sample index.
+pub(crate) type Signal<'a> = &'a dyn Fn(usize) -> f64;
+/// A form's linear operator on a per-sample quantity: one value per row position.
+pub(crate) type Op<'a> = &'a dyn Fn(Signal) -> Vec<f64>;
+
+/// How a form turns a series into rows: `state` applies to the velocities, their products and
+/// the heading terms, `held` to the command (held over each step), `delta` to the
+/// velocities for the left-hand side; `keep` the row positions used.
+pub(crate) struct Ops<'a> {
+    pub state: Op<'a>,
+    pub held: Op<'a>,
+    pub delta: Op<'a>,
+    pub keep: Range<usize>,
+}
+
+/// The regressors of eq (7) rows 1-3 for velocities `(u, v, r)`, commands `(tx, ty)` and the
+/// heading terms `(cos psi, sin psi)` (the constant force in the global frame, rotated into
+/// the body).
+fn regressors(nu: [f64; 3], tx: f64, ty: f64, cp: f64, sp: f64, cfg: &FitConfig) -> [Phi; 3] {
+    let (m11, m22, _) = cfg.masses;
+    let [u, v, r] = nu;
+    let mut pu = Phi::zeros();
+    pu[0] = u;
+    pu[5] = tx;
+    pu[8] = cp / m11;
+    pu[9] = sp / m11;
+    let mut pv = Phi::zeros();
+    pv[1] = v;
+    pv[2] = r;
+    pv[6] = ty;
+    pv[8] = -sp / m22;
+    pv[9] = cp / m22;
+    let mut pr = Phi::zeros();
+    pr[3] = v;
+    pr[4] = r;
+    pr[7] = ty;
+    [pu, pv, pr]
+}
+
+/// The rows of `s` under `ops`; `inst` the auxiliary model's velocities per sample (`None`:
+/// the instruments are the regressors, plain least squares).
+pub(crate) fn eq7_rows(
+    s: &Series,
+    cfg: &FitConfig,
+    inst: Option<&[Vector3<f64>]>,
+    ops: &Ops,
+) -> Vec<Row> {
+    let (m11, m22, m33) = cfg.masses;
+    let c = if cfg.coriolis { 1.0 } else { 0.0 };
+    let nu = |j: usize| (ops.state)(&|k| s.nu[k][j]);
+    let (u, v, r) = (nu(0), nu(1), nu(2));
+    let vr = (ops.state)(&|k| s.nu[k][1] * s.nu[k][2]);
+    let ur = (ops.state)(&|k| s.nu[k][0] * s.nu[k][2]);
+    let uv = (ops.state)(&|k| s.nu[k][0] * s.nu[k][1]);
+    let tx = (ops.held)(&|k| s.tau[k][0]);
+    let ty = (ops.held)(&|k| s.tau[k][1]);
+    let cp = (ops.state)(&|k| s.psi[k].cos());
+    let sp = (ops.state)(&|k| s.psi[k].sin());
+    let d: [Vec<f64>; 3] = [0, 1, 2].map(|j| (ops.delta)(&|k| s.nu[k][j]));
+    let zi = inst.map(|x| [0, 1, 2].map(|j| (ops.state)(&|k| x[k][j])));
+    let mut out = Vec::with_capacity(3 * ops.keep.len());
+    for i in ops.keep.clone() {
+        let phi = regressors([u[i], v[i], r[i]], tx[i], ty[i], cp[i], sp[i], cfg);
+        let z = zi.as_ref().map_or(phi, |z| {
+            regressors([z[0][i], z[1][i], z[2][i]], tx[i], ty[i], cp[i], sp[i], cfg)
+        });
+        let y = [
+            d[0][i] - c * m22 / m11 * vr[i],
+            d[1][i] + c * m11 / m22 * ur[i],
+            d[2][i] - c * (m11 - m22) / m33 * uv[i],
+        ];
+        for eq in 0..3 {
+            out.push(Row {
+                phi: phi[eq],
+                z: z[eq],
+                y: y[eq],
+                eq,
+            });
+        }
+    }
+    out
+}
+
+/// The auxiliary model's velocities over `s`: each row of eq (7) with `theta`, integrated
+/// alone (exactly, its input held over each step) from the first measured sample, driven by
+/// the command and the other two measured velocities. A coefficient that is not damping is
+/// taken as a weak damping so that the instrument stays bounded.
+pub(crate) fn instruments(s: &Series, theta: &Theta, cfg: &FitConfig) -> Vec<Vector3<f64>> {
+    let (m11, m22, m33) = cfg.masses;
+    let c = if cfg.coriolis { 1.0 } else { 0.0 };
+    let t = theta;
+    let decay = [t[0], t[1], t[4]].map(|a| {
+        let a = a.min(-0.01);
+        let phi = (a * s.dt).exp();
+        (phi, (phi - 1.0) / a)
+    });
+    let mut x = s.nu.first().copied().unwrap_or_default();
+    let mut out = Vec::with_capacity(s.len());
+    for i in 0..s.len() {
+        out.push(x);
+        let n = s.nu[i];
+        let (u, v, r) = (n[0], n[1], n[2]);
+        let (cp, sp) = (s.psi[i].cos(), s.psi[i].sin());
+        let (tx, ty) = (s.tau[i][0], s.tau[i][1]);
+        let g = [
+            c * m22 / m11 * v * r + t[5] * tx + (cp * t[8] + sp * t[9]) / m11,
+            t[2] * r - c * m11 / m22 * u * r + t[6] * ty + (-sp * t[8] + cp * t[9]) / m22,
+            c * (m11 - m22) / m33 * u * v + t[3] * v + t[7] * ty,
+        ];
+        for j in 0..3 {
+            let (phi, gain) = decay[j];
+            x[j] = phi * x[j] + gain * g[j];
+            if !x[j].is_finite() {
+                x[j] = n[j];
+            }
+        }
+    }
+    out
+}
+
+/// Rows of every segment, with the instruments of `theta` (or none).
+pub(crate) type Build<'a> = &'a dyn Fn(&Series, Option<&[Vector3<f64>]>) -> Vec<Row>;
+
+/// Least squares refinements after the first: instrumental-variable passes.
+const IV_PASSES: usize = 3;
+
+/// Weighted least squares on the rows `build` makes of `segments`, then [`IV_PASSES`]
+/// instrumental-variable passes with the auxiliary model of the previous pass. Each pass
+/// weights each equation by the inverse residual variance of the one before; the covariance,
+/// `s^2 A^-1 (Z^T W Z) A^-T` with `A = Z^T W Phi`, is inflated by [`inflation`] over
+/// `max_lag` rows.
+pub(crate) fn fit_rows(
+    segments: &[Series],
+    cfg: &FitConfig,
+    max_lag: usize,
+    build: Build,
+) -> Result<Estimate, FitError> {
+    let act = active(cfg);
+    let mut all: Vec<Row> = Vec::new();
+    for s in segments {
+        s.check()?;
+        all.extend(build(s, None));
+    }
+    if all.len() < 3 * 4 * act.len() {
+        return Err(FitError::Series(super::SeriesError::TooShort {
+            have: all.len() / 3,
+            need: 4 * act.len(),
+        }));
+    }
+    let mut w = [1.0; 3];
+    let mut est: Option<Estimate> = None;
+    for pass in 0..2 + IV_PASSES {
+        if pass >= 2 {
+            let theta = est.as_ref().map_or(Theta::zeros(), |e| e.theta);
+            all.clear();
+            for s in segments {
+                all.extend(build(s, Some(&instruments(s, &theta, cfg))));
+            }
+        }
+        let e = solve_rows(&all, &act, &w, max_lag)?;
+        w = [e.rms.0, e.rms.1, e.rms.2].map(|x| 1.0 / x.max(1e-9).powi(2));
+        est = Some(e);
+    }
+    est.ok_or_else(|| FitError::Singular("no pass".into()))
+}
+
+/// One weighted (instrumental-variable) solve of `rows` on the `act` parameters.
+fn solve_rows(
+    rows: &[Row],
+    act: &[usize],
+    w: &[f64; 3],
+    max_lag: usize,
+) -> Result<Estimate, FitError> {
+    let mut a = SMatrix::<f64, N_PARAMS, N_PARAMS>::zeros();
+    let mut zz = SMatrix::<f64, N_PARAMS, N_PARAMS>::zeros();
+    let mut b = Phi::zeros();
+    for row in rows {
+        let wk = w[row.eq];
+        a += row.z * row.phi.transpose() * wk;
+        zz += row.z * row.z.transpose() * wk;
+        b += row.z * (row.y * wk);
+    }
+    let (theta, inv) = solve_normal(&a, &b, act)?;
+    let mut res: [Vec<f64>; 3] = Default::default();
+    for row in rows {
+        res[row.eq].push(row.y - row.phi.dot(&theta));
+    }
+    let rms = res
+        .clone()
+        .map(|e| (e.iter().map(|x| x * x).sum::<f64>() / e.len().max(1) as f64).sqrt());
+    let chi2: f64 = (0..3)
+        .map(|k| res[k].iter().map(|x| x * x).sum::<f64>() * w[k])
+        .sum();
+    let dof = (rows.len() - act.len()).max(1) as f64;
+    let inflate = (0..3).map(|k| inflation(&res[k], max_lag)).sum::<f64>() / 3.0;
+    Ok(Estimate {
+        theta,
+        covariance: inv * zz * inv.transpose() * (chi2 / dof * inflate),
+        rms: (rms[0], rms[1], rms[2]),
+        iterations: 0,
+    })
+}

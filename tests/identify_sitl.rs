@@ -125,13 +125,9 @@ fn hold_p95(truth: VesselParams, model: VesselParams, seed: u64) -> f64 {
 
 /// Holding with the identified model: p95 position error within 20 % of holding with the
 /// truth model, same seeds (hold_while_coasting with noise and wander), for every hull.
-///
-/// Not met since the MCC's saturation change of issue 13 (which made the truth-model holds
-/// better: hull 1 seed 1 1.445 -> 0.571 m): hull 1 seed 1 holds at 1.102 m with the identified
-/// model, hull 0 seed 1 at 0.639 m (truth 0.476), hull 3 seed 2 at 0.547 m (truth 0.397); the
-/// other five pairs are within 20 %. Issue 12 stays open.
+/// (Met on all eight pairs since main's controller of 14 Dec: worst hull 3 seed 2, 0.500 m
+/// identified against 0.481 m truth.)
 #[test]
-#[ignore = "issue 12: hull 1 seed 1 1.102 m vs 0.571 m, hull 0 seed 1 0.639 vs 0.476, hull 3 seed 2 0.547 vs 0.397"]
 fn holding_with_the_identified_model_is_as_good_as_with_the_truth() {
     let mut bad = Vec::new();
     for k in 0..4 {

@@ -235,11 +235,8 @@ fn a_five_minute_run_excites_every_parameter_of_four_hulls() {
 /// What holdfast records is what the hull did: with exact sensors at 10 Hz the recorded log
 /// gives the same model as the truth (the yaw rate paired with the position of the same
 /// instant, the throttle ramped under MOT_SLEWRATE so the servo follows the PWM recorded).
-///
-/// Not met yet: the heavy hull's a23 comes out 0.0236 off (worst 5.7 % on the rest; the
-/// stand-in fit reached 0.011 here by taking each PWM a whole log interval early).
+/// With the steering-heavy excitation: worst 5.3 %, coupling 0.0183 (the heavy hull's).
 #[test]
-#[ignore = "issue 12: heavy hull a23 0.0236 off (> 0.02); a11-b3 within 5.7 %"]
 fn the_recorded_log_is_the_truth_with_exact_sensors() {
     let runs = four_runs(true);
     let (rel, abs) = fit_all(&runs, true);
@@ -247,10 +244,14 @@ fn the_recorded_log_is_the_truth_with_exact_sensors() {
 }
 
 /// Issue 12's acceptance on the recorded log with the default noise and 0.3 m GPS wander.
-/// Not met: on the recorded (noisy, wandering) GPS velocity the heavy hull's sway channel
-/// comes out far off (a22 -0.116 vs -0.306, a23 0.28) and the mixed hull's a23 0.089.
+/// Not met: the heavy hull's recorded sway is at the GPS velocity's noise level (RMS v 0.052
+/// m/s against 0.050 m/s of noise before the excitation steered more), and least squares on
+/// the noisy `v` shrinks a22 (-0.127 vs -0.306, a23 0.28); the coupled hull is 10.0 % off
+/// (b2), a23 0.025. With instrumental variables (`FitConfig::iv_passes` 3) the heavy hull
+/// came to a22 16.7 % and a23 0.081, the others within 5.5 % and 0.013, but they are not
+/// used yet (they made tests/identify_sitl.rs's hull 1 a23 0.074 off).
 #[test]
-#[ignore = "issue 12: heavy hull a22 62 % off and a23 0.28, mixed hull a23 0.089 (measured)"]
+#[ignore = "issue 12: heavy hull a22 58 % off and a23 0.28 (sway at the noise level), coupled hull b2 10.0 % and a23 0.025 (measured)"]
 fn a_five_minute_run_recovers_four_truth_hulls_from_what_holdfast_recorded() {
     let runs = four_runs(false);
     let (rel, abs) = fit_all(&runs, true);

@@ -241,10 +241,14 @@ fn run_with_timing(
         fit_force: opts.fit_force,
         window_s: opts.window_s,
         max_iterations: 30,
+        iv_passes: 0,
     };
     // Two equation-error estimates: the differential form differentiates the velocities
     // (through a 2 s smoothing), the integral form's 1 s windows take the noise of their end
-    // points. Neither predicts better on every drive; the held-out part judges.
+    // points. Neither predicts better on every drive; the held-out part judges. (With
+    // instrumental variables as two more candidates, `FitConfig::iv_passes` 3, the held-out
+    // part chose them for tests/identify_sitl.rs's hull 1 with a23 0.074 off against 0.002:
+    // not yet; they took the heavy hull of tests/scenario_identify.rs from a22 58 % to 17 %.)
     let score = |h: &Option<HeldOut>| {
         h.map(|h| h.rms_velocity_m_s + h.rms_yaw_rate_deg_s.to_radians() * 3.0)
             .unwrap_or(f64::INFINITY)
@@ -366,6 +370,7 @@ pub fn held_out_windows(
         fit_force: opts.fit_force,
         window_s: opts.window_s,
         max_iterations: 0,
+        iv_passes: 0,
     };
     let mut out = Vec::new();
     for s in &held {

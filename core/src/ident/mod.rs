@@ -91,6 +91,9 @@ pub struct FitConfig {
     pub window_s: f64,
     /// Levenberg-Marquardt iterations at most.
     pub max_iterations: usize,
+    /// Instrumental-variable passes of the equation error after its least squares (0: plain
+    /// weighted least squares).
+    pub iv_passes: usize,
 }
 
 impl Default for FitConfig {
@@ -102,6 +105,7 @@ impl Default for FitConfig {
             fit_force: true,
             window_s: 8.0,
             max_iterations: 30,
+            iv_passes: 0,
         }
     }
 }

@@ -5,11 +5,11 @@
 //! The measured sway velocity `v` is small against its noise (GPS velocity noise rotated into
 //! the body), and a noisy regressor biases least squares towards zero in its own coefficient
 //! (`a22`), with the noise-free `r`, correlated with `v` in every turn, taking over (`a23`).
-//! The instruments are the velocities of the auxiliary model (Young's refined instrumental
-//! variables): each row of eq (7) simulated alone, as a stable first-order system driven by
-//! the measured command and the other two measured velocities, with the previous estimate.
-//! They follow the true velocities but carry none of their own measurement noise, so the
-//! estimate is consistent whatever the previous estimate was.
+//! The instrument of `v` is the auxiliary model's sway (Young's refined instrumental
+//! variables): row 2 of eq (7) simulated alone with the previous estimate, a stable
+//! first-order system driven by the measured command, `u` and `r`. It follows the true `v`
+//! but carries none of its measurement noise, so the estimate is consistent whatever the
+//! previous estimate was ([`instruments`]).
 
 use std::ops::Range;
 
@@ -113,38 +113,32 @@ pub(crate) fn eq7_rows(
     out
 }
 
-/// The auxiliary model's velocities over `s`: each row of eq (7) with `theta`, integrated
-/// alone (exactly, its input held over each step) from the first measured sample, driven by
-/// the command and the other two measured velocities. A coefficient that is not damping is
-/// taken as a weak damping so that the instrument stays bounded.
+/// The instruments over `s`: the measured `u` and `r` (the surge speed is large against the
+/// GPS velocity noise, the yaw rate is the gyro's), and for `v` the auxiliary model's sway,
+/// row 2 of eq (7) with `theta` integrated alone (exactly, its input held over each step)
+/// from the first measured sample, driven by the command and the measured `u` and `r`. A
+/// sway coefficient that is not damping is taken as a weak damping so that it stays bounded.
+/// (Instrumenting `u` and `r` too, with their rows simulated alike, made the tlog fit of
+/// tests/identify_sitl.rs's hull 2 worse: a33 12.7 % off against 7.7 %.)
 pub(crate) fn instruments(s: &Series, theta: &Theta, cfg: &FitConfig) -> Vec<Vector3<f64>> {
-    let (m11, m22, m33) = cfg.masses;
+    let (m11, m22, _) = cfg.masses;
     let c = if cfg.coriolis { 1.0 } else { 0.0 };
     let t = theta;
-    let decay = [t[0], t[1], t[4]].map(|a| {
-        let a = a.min(-0.01);
-        let phi = (a * s.dt).exp();
-        (phi, (phi - 1.0) / a)
-    });
-    let mut x = s.nu.first().copied().unwrap_or_default();
+    let a = t[1].min(-0.01);
+    let phi = (a * s.dt).exp();
+    let gain = (phi - 1.0) / a;
+    let mut v = s.nu.first().map_or(0.0, |n| n[1]);
     let mut out = Vec::with_capacity(s.len());
     for i in 0..s.len() {
-        out.push(x);
         let n = s.nu[i];
-        let (u, v, r) = (n[0], n[1], n[2]);
+        out.push(Vector3::new(n[0], v, n[2]));
+        let (u, r) = (n[0], n[2]);
         let (cp, sp) = (s.psi[i].cos(), s.psi[i].sin());
-        let (tx, ty) = (s.tau[i][0], s.tau[i][1]);
-        let g = [
-            c * m22 / m11 * v * r + t[5] * tx + (cp * t[8] + sp * t[9]) / m11,
-            t[2] * r - c * m11 / m22 * u * r + t[6] * ty + (-sp * t[8] + cp * t[9]) / m22,
-            c * (m11 - m22) / m33 * u * v + t[3] * v + t[7] * ty,
-        ];
-        for j in 0..3 {
-            let (phi, gain) = decay[j];
-            x[j] = phi * x[j] + gain * g[j];
-            if !x[j].is_finite() {
-                x[j] = n[j];
-            }
+        let g =
+            t[2] * r - c * m11 / m22 * u * r + t[6] * s.tau[i][1] + (-sp * t[8] + cp * t[9]) / m22;
+        v = phi * v + gain * g;
+        if !v.is_finite() {
+            v = n[1];
         }
     }
     out
@@ -153,10 +147,7 @@ pub(crate) fn instruments(s: &Series, theta: &Theta, cfg: &FitConfig) -> Vec<Vec
 /// Rows of every segment, with the instruments of `theta` (or none).
 pub(crate) type Build<'a> = &'a dyn Fn(&Series, Option<&[Vector3<f64>]>) -> Vec<Row>;
 
-/// Least squares refinements after the first: instrumental-variable passes.
-const IV_PASSES: usize = 3;
-
-/// Weighted least squares on the rows `build` makes of `segments`, then [`IV_PASSES`]
+/// Weighted least squares on the rows `build` makes of `segments`, then `cfg.iv_passes`
 /// instrumental-variable passes with the auxiliary model of the previous pass. Each pass
 /// weights each equation by the inverse residual variance of the one before; the covariance,
 /// `s^2 A^-1 (Z^T W Z) A^-T` with `A = Z^T W Phi`, is inflated by [`inflation`] over
@@ -181,7 +172,7 @@ pub(crate) fn fit_rows(
     }
     let mut w = [1.0; 3];
     let mut est: Option<Estimate> = None;
-    for pass in 0..2 + IV_PASSES {
+    for pass in 0..2 + cfg.iv_passes {
         if pass >= 2 {
             let theta = est.as_ref().map_or(Theta::zeros(), |e| e.theta);
             all.clear();

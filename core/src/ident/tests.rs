@@ -197,3 +197,21 @@ fn a_drive_without_steering_is_singular_in_integral_form_too() {
         Err(FitError::Singular(_))
     ));
 }
+
+/// With the sway velocity's measurement noise at the level of the signal, least squares
+/// shrinks `a22`; the instrumental variables do not (both measured, so the test fails if the
+/// instruments stop helping).
+#[test]
+fn instrumental_variables_are_not_biased_by_a_noisy_sway() {
+    let v = truth();
+    let s = generate(&v, (0.0, 0.0), 300.0, 0.08);
+    let ls = FitConfig::default();
+    let iv = FitConfig { iv_passes: 3, ..ls };
+    let a22 = |cfg: &FitConfig| {
+        let e = equation_error(std::slice::from_ref(&s), cfg).unwrap();
+        ((e.get(Param::A22) - v.a22) / v.a22).abs()
+    };
+    let (e_ls, e_iv) = (a22(&ls), a22(&iv));
+    eprintln!("a22 error: least squares {e_ls:.3}, instrumental variables {e_iv:.3}");
+    assert!(e_iv < 0.5 * e_ls, "{e_iv} vs {e_ls}");
+}

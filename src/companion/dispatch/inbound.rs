@@ -68,9 +68,10 @@ impl Companion {
             }
             MavMessage::GLOBAL_POSITION_INT(p) if from_ap => {
                 self.observe_clock(now, p.time_boot_ms);
-                self.guided.on_position(self.tel.frame(), p);
                 match self.tel.on_global_position(p) {
                     Ok(()) => {
+                        // The run's log takes what the plausibility gate accepted.
+                        self.guided.on_position(self.tel.frame(), p);
                         if let Some(s) = self.tel.position().copied() {
                             self.control.station_mut().on_position(&s);
                         }
@@ -82,9 +83,9 @@ impl Companion {
             }
             MavMessage::ATTITUDE(a) if from_ap => {
                 self.observe_clock(now, a.time_boot_ms);
-                self.guided.on_attitude(self.tel.frame(), a);
                 match self.tel.on_attitude(a) {
                     Ok(()) => {
+                        self.guided.on_attitude(self.tel.frame(), a);
                         if let Some(s) = self.tel.attitude().copied() {
                             self.control.station_mut().on_attitude(&s);
                         }

@@ -53,7 +53,7 @@ pub(crate) fn inflation(e: &[f64], max_lag: usize) -> f64 {
 }
 
 /// Least squares of eq (7) rows 1-3 on accelerations from smoothed differentiation over
-/// all segments, with instrumental variables ([`super::regress`]), weighted per equation by
+/// all segments, with instrumental-variable passes if `cfg.iv_passes` (the auxiliary model's sway), weighted per equation by
 /// the inverse residual variance of the pass before.
 pub fn equation_error(segments: &[Series], cfg: &FitConfig) -> Result<Estimate, FitError> {
     let m = ((SMOOTH_HALF_S / segments.first().map_or(0.1, |s| s.dt)).round() as usize).max(1);

@@ -34,7 +34,7 @@ fn rows(s: &Series, cfg: &FitConfig, inst: Option<&[nalgebra::Vector3<f64>]>) ->
 }
 
 /// Least squares of eq (7) rows 1-3 integrated over overlapping 1 s windows of all
-/// segments, with instrumental variables ([`super::regress`]), weighted per equation by the
+/// segments, with instrumental-variable passes if `cfg.iv_passes` (the auxiliary model's sway), weighted per equation by the
 /// inverse residual variance of the pass before.
 pub fn integral_equation_error(segments: &[Series], cfg: &FitConfig) -> Result<Estimate, FitError> {
     // Half-overlapping windows: a row's residual shares its noise with its neighbours'.

@@ -89,7 +89,9 @@ fn plant_rhs(v: &VesselParams, d: &Disturbance, s: &[f64; 6], tau: &Tau) -> [f64
     [e[0], e[1], e[2], a[0], a[1], a[2]]
 }
 
-fn rk4_plant(v: &VesselParams, d: &Disturbance, s: &[f64; 6], tau: &Tau, h: f64) -> [f64; 6] {
+/// One RK4 step of `h` of the plant of eq (1)-(2) from `s = [east, north, psi, u, v, r]` with
+/// `tau` held and the constant force `d` rotated into the body at each stage.
+pub fn rk4_plant(v: &VesselParams, d: &Disturbance, s: &[f64; 6], tau: &Tau, h: f64) -> [f64; 6] {
     let add = |a: &[f64; 6], k: &[f64; 6], f: f64| std::array::from_fn(|i| a[i] + k[i] * f);
     let k1 = plant_rhs(v, d, s, tau);
     let k2 = plant_rhs(v, d, &add(s, &k1, h / 2.0), tau);

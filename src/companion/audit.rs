@@ -81,22 +81,11 @@ impl Audit {
             "FS_GCS_ENABLE",
             "FS_GCS_TIMEOUT",
             "FS_EKF_ACTION",
-            "MOT_SLEWRATE",
-            "MOT_THR_MIN",
-            "MOT_THST_EXPO",
-            "PILOT_STEER_TYPE",
             "MANUAL_OPTIONS",
         ]
         .map(String::from)
         .to_vec();
-        for ch in [steering, throttle] {
-            for k in ["MIN", "TRIM", "MAX", "DZ"] {
-                names.push(format!("RC{ch}_{k}"));
-            }
-            for k in ["MIN", "TRIM", "MAX"] {
-                names.push(format!("SERVO{ch}_{k}"));
-            }
-        }
+        names.extend(super::chain::param_names(steering, throttle));
         Audit {
             sysid,
             names,

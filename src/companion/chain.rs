@@ -9,7 +9,11 @@
 //! `output_regular` reverses back).
 //!
 //! Built from the pre-flight audit's values. An autopilot that reports none of them is taken
-//! to pass overrides through (no dead zone, equal ranges): the identity.
+//! to pass overrides through (no dead zone, equal ranges): the identity. The same chain runs
+//! forward ([`ManualChain::servo_for_rc`]) for logs with RC inputs but no servo outputs
+//! (`identify`), built from the log's parameters with Rover's defaults for those it lacks.
+//! [`param_names`] is the one list of the parameters the chain reads: the audit requests
+//! them and the guided run's log carries them.
 
 use super::audit::Audit;
 
@@ -48,9 +52,10 @@ impl Channel {
         servo_max: 1900.0,
     };
 
-    fn from_audit(a: &Audit, ch: u8) -> Channel {
-        let d = Channel::default();
-        let get = |k: String, def: f64| a.value(&k).filter(|v| v.is_finite()).unwrap_or(def);
+    /// Channel `ch`'s parameters by `value`, `d`'s where one is missing; `d` itself if they are
+    /// out of order.
+    fn from_params(value: &dyn Fn(&str) -> Option<f64>, ch: u8, d: Channel) -> Channel {
+        let get = |k: String, def: f64| value(&k).filter(|v| v.is_finite()).unwrap_or(def);
         let c = Channel {
             rc_min: get(format!("RC{ch}_MIN"), d.rc_min),
             rc_trim: get(format!("RC{ch}_TRIM"), d.rc_trim),
@@ -70,6 +75,28 @@ impl Channel {
         } else {
             tracing::warn!("RC{ch}/SERVO{ch} ranges out of order; passing overrides through");
             d
+        }
+    }
+
+    /// `pwm_to_angle_dz_trim` as a fraction -1..1 of full scale.
+    fn rc_fraction(&self, pwm: f64) -> f64 {
+        let (high, low) = (self.rc_trim + self.rc_dz, self.rc_trim - self.rc_dz);
+        let r = pwm.clamp(self.rc_min, self.rc_max);
+        if r > high && self.rc_max > high {
+            (r - high) / (self.rc_max - high)
+        } else if r < low && low > self.rc_min {
+            (r - low) / (low - self.rc_min)
+        } else {
+            0.0
+        }
+    }
+
+    /// `pwm_from_angle`: the servo PWM of a fraction -1..1 of its range.
+    fn servo_pwm(&self, f: f64) -> f64 {
+        if f >= 0.0 {
+            self.servo_trim + f * (self.servo_max - self.servo_trim)
+        } else {
+            self.servo_trim + f * (self.servo_trim - self.servo_min)
         }
     }
 
@@ -104,9 +131,33 @@ impl Channel {
 pub struct ManualChain {
     pub steering: Channel,
     pub throttle: Channel,
-    /// MOT_THR_MIN (%) and MOT_THST_EXPO.
+    /// MOT_THR_MIN (%), MOT_THR_MAX (%) and MOT_THST_EXPO.
     pub thr_min: f64,
+    pub thr_max: f64,
     pub thst_expo: f64,
+}
+
+/// The autopilot parameters of the MANUAL chain for `steering` and `throttle` channels (with
+/// MOT_SLEWRATE and PILOT_STEER_TYPE, which it cannot invert but the audit checks).
+pub fn param_names(steering: u8, throttle: u8) -> Vec<String> {
+    let mut names: Vec<String> = [
+        "MOT_SLEWRATE",
+        "MOT_THR_MIN",
+        "MOT_THR_MAX",
+        "MOT_THST_EXPO",
+        "PILOT_STEER_TYPE",
+    ]
+    .map(String::from)
+    .to_vec();
+    for ch in [steering, throttle] {
+        for k in ["MIN", "TRIM", "MAX", "DZ"] {
+            names.push(format!("RC{ch}_{k}"));
+        }
+        for k in ["MIN", "TRIM", "MAX"] {
+            names.push(format!("SERVO{ch}_{k}"));
+        }
+    }
+    names
 }
 
 impl Default for ManualChain {
@@ -115,6 +166,7 @@ impl Default for ManualChain {
             steering: Channel::default(),
             throttle: Channel::default(),
             thr_min: 0.0,
+            thr_max: 100.0,
             thst_expo: 0.0,
         }
     }
@@ -122,15 +174,53 @@ impl Default for ManualChain {
 
 impl ManualChain {
     pub fn from_audit(a: &Audit, steering: u8, throttle: u8) -> Self {
+        Self::from_params(&|k| a.value(k), steering, throttle, Channel::default())
+    }
+
+    /// The chain from parameters by name (`value`), `defaults` for a channel's missing ones.
+    pub fn from_params(
+        value: &dyn Fn(&str) -> Option<f64>,
+        steering: u8,
+        throttle: u8,
+        defaults: Channel,
+    ) -> Self {
         let v = |k: &str, def: f64, lo: f64, hi: f64| {
-            a.value(k).filter(|v| (lo..=hi).contains(v)).unwrap_or(def)
+            value(k).filter(|v| (lo..=hi).contains(v)).unwrap_or(def)
         };
         ManualChain {
-            steering: Channel::from_audit(a, steering),
-            throttle: Channel::from_audit(a, throttle),
+            steering: Channel::from_params(value, steering, defaults),
+            throttle: Channel::from_params(value, throttle, defaults),
             thr_min: v("MOT_THR_MIN", 0.0, 0.0, 20.0),
+            thr_max: v("MOT_THR_MAX", 100.0, 5.0, 100.0),
             thst_expo: v("MOT_THST_EXPO", 0.0, -1.0, 1.0),
         }
+    }
+
+    /// `get_scaled_throttle` of a demand -1..1 limited to MOT_THR_MAX (`set_throttle`).
+    fn scale_throttle(&self, demand: f64) -> f64 {
+        let lim = self.thr_max * 0.01;
+        let th = demand.clamp(-lim, lim);
+        if th == 0.0 {
+            return 0.0;
+        }
+        let m = self.thr_min * 0.01;
+        let y = m + th.abs() * (1.0 - m);
+        let e = self.thst_expo;
+        let y = if e == 0.0 {
+            y
+        } else {
+            let x = y.min(1.0);
+            ((e - 1.0) + ((1.0 - e) * (1.0 - e) + 4.0 * e * x).max(0.0).sqrt()) / (2.0 * e)
+        };
+        th.signum() * y
+    }
+
+    /// The servo PWM `(steering, throttle)` the autopilot outputs in MANUAL for the RC inputs
+    /// `rc`: the chain forward.
+    pub fn servo_for_rc(&self, rc: (f64, f64)) -> (f64, f64) {
+        let st = self.steering.rc_fraction(rc.0);
+        let th = self.scale_throttle(self.throttle.rc_fraction(rc.1));
+        (self.steering.servo_pwm(st), self.throttle.servo_pwm(th))
     }
 
     /// The throttle demand (-1..1) whose `get_scaled_throttle` is `scaled` (-1..1).
@@ -285,5 +375,46 @@ mod tests {
         let c = rover;
         assert_eq!(forward(&c, (1520, 1520)), (1500, 1500));
         assert_ne!(forward(&c, c.rc_for_servo((1520, 1520))).1, 1500);
+    }
+
+    /// The chain forward agrees with the SITL's (ArduPilot's functions,
+    /// `holdfast_sitl::output`) with a dead zone, MOT_THR_MIN, MOT_THR_MAX and an expo, from
+    /// a log's parameters with Rover's defaults for the rest.
+    #[test]
+    #[cfg(feature = "sim")]
+    fn the_chain_forward_matches_the_sitls() {
+        use holdfast_sitl::output::{OutputChain, OutputParams, Steering};
+        let params: std::collections::BTreeMap<&str, f64> = [
+            ("RC1_DZ", 40.0),
+            ("MOT_THR_MIN", 8.0),
+            ("MOT_THR_MAX", 80.0),
+            ("MOT_THST_EXPO", 0.3),
+        ]
+        .into();
+        let f = ManualChain::from_params(&|k| params.get(k).copied(), 1, 3, Channel::ROVER);
+        let mut chain = OutputChain::new(OutputParams {
+            rc1_dz: 40,
+            mot_thr_min: 8.0,
+            mot_thr_max: 80.0,
+            mot_thst_expo: 0.3,
+            mot_slewrate: 0.0,
+            ..OutputParams::default()
+        });
+        for rc1 in [1100u16, 1300, 1460, 1500, 1545, 1700, 1900] {
+            for rc3 in [1100u16, 1250, 1480, 1500, 1540, 1650, 1900] {
+                let (s, t) = chain.pilot_steering_and_throttle(rc1, rc3, 0.01);
+                let o = chain.output(true, s, t, Steering::Manual, 0.01);
+                let (fs, ft) = f.servo_for_rc((rc1 as f64, rc3 as f64));
+                // The SITL truncates to whole microseconds and whole percent of throttle.
+                assert!(
+                    (fs - o.steering as f64).abs() <= 2.0,
+                    "{rc1} {rc3}: {fs} vs {o:?}"
+                );
+                assert!(
+                    (ft - o.throttle as f64).abs() <= 6.0,
+                    "{rc1} {rc3}: {ft} vs {o:?}"
+                );
+            }
+        }
     }
 }

@@ -479,7 +479,7 @@ mod tests {
         let e = exc(120.0);
         assert_eq!(e.progress(10.0), (0.0, SURGE));
         let (f, p) = e.progress(70.0);
-        assert!((f - 0.5).abs() < 1e-9 && p == ZIGZAG, "{f} {p}");
+        assert!((f - 0.5).abs() < 1e-9 && p == TURNS, "{f} {p}");
         let bad = |f: fn(&mut IdentifyConfig), key: &str| {
             let mut c = IdentifyConfig::default();
             f(&mut c);

@@ -3,7 +3,7 @@
 use holdfast_core::control::{ControllerConfig, DpController};
 use holdfast_core::ident::{
     equation_error, integral_equation_error, output_error, simulate_window, Estimate, FitConfig,
-    Param, Series,
+    Param, Series, WindowSim,
 };
 use holdfast_core::model::frames::{relative_state, wrap_pi, Pose};
 use holdfast_core::model::vessel::VesselParams;
@@ -101,26 +101,39 @@ fn split(segs: Vec<Series>, fraction: f64) -> (Vec<Series>, Vec<Series>) {
     (fit, held)
 }
 
-/// The held-out windows simulated with `est`.
-fn held_out(held: &[Series], est: &Estimate, cfg: &FitConfig) -> Option<HeldOut> {
-    let (mut dp, mut dh, mut dv, mut dr, mut n) = (0.0, 0.0, 0.0, 0.0, 0usize);
-    let mut duration = 0.0;
+/// The held-out series cut into windows of `cfg.window_s`, each with `theta` simulated over
+/// it from its measured start.
+fn window_sims(
+    held: &[Series],
+    theta: &holdfast_core::ident::Theta,
+    cfg: &FitConfig,
+) -> Vec<(Series, WindowSim)> {
+    let mut out = Vec::new();
     for s in held {
-        duration += s.duration();
         let len = ((cfg.window_s / s.dt) as usize).max(2);
         let mut from = 0;
         while from + 1 < s.len() {
             let to = (from + len).min(s.len());
             let w = s.slice(from, to);
-            let sim = simulate_window(&w, &est.theta, cfg);
-            for (i, x) in sim.sim.iter().enumerate().skip(1) {
-                dp += (x[0] - w.east[i]).powi(2) + (x[1] - w.north[i]).powi(2);
-                dh += wrap_pi(x[2] - w.psi[i]).powi(2);
-                dv += (x[3] - w.nu[i][0]).powi(2) + (x[4] - w.nu[i][1]).powi(2);
-                dr += (x[5] - w.nu[i][2]).powi(2);
-                n += 1;
-            }
+            let sim = simulate_window(&w, theta, cfg);
+            out.push((w, sim));
             from = to;
+        }
+    }
+    out
+}
+
+/// The held-out windows simulated with `est`.
+fn held_out(held: &[Series], est: &Estimate, cfg: &FitConfig) -> Option<HeldOut> {
+    let (mut dp, mut dh, mut dv, mut dr, mut n) = (0.0, 0.0, 0.0, 0.0, 0usize);
+    let duration = held.iter().map(Series::duration).sum();
+    for (w, sim) in window_sims(held, &est.theta, cfg) {
+        for (i, x) in sim.sim.iter().enumerate().skip(1) {
+            dp += (x[0] - w.east[i]).powi(2) + (x[1] - w.north[i]).powi(2);
+            dh += wrap_pi(x[2] - w.psi[i]).powi(2);
+            dv += (x[3] - w.nu[i][0]).powi(2) + (x[4] - w.nu[i][1]).powi(2);
+            dr += (x[5] - w.nu[i][2]).powi(2);
+            n += 1;
         }
     }
     (n > 0).then(|| {
@@ -341,7 +354,7 @@ pub fn held_out_windows(
     log: &DriveLog,
     opts: &IdentifyOptions,
     id: &Identified,
-) -> Vec<(Series, holdfast_core::ident::WindowSim)> {
+) -> Vec<(Series, WindowSim)> {
     let segs = prepare::segments(
         log,
         opts.rate_hz,
@@ -372,17 +385,5 @@ pub fn held_out_windows(
         max_iterations: 0,
         iv_passes: 0,
     };
-    let mut out = Vec::new();
-    for s in &held {
-        let len = ((cfg.window_s / s.dt) as usize).max(2);
-        let mut from = 0;
-        while from + 1 < s.len() {
-            let to = (from + len).min(s.len());
-            let w = s.slice(from, to);
-            let sim = simulate_window(&w, &theta, &cfg);
-            out.push((w, sim));
-            from = to;
-        }
-    }
-    out
+    window_sims(&held, &theta, &cfg)
 }

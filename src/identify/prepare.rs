@@ -4,8 +4,6 @@
 //! through the actuator model with its thrust lag and azimuth slew, as the SITL's physics
 //! applies them (`holdfast_sitl::physics::Physics::step`). A gap in the log splits the series.
 
-use std::collections::BTreeMap;
-
 use holdfast_core::actuator::ActuatorParams;
 use holdfast_core::ident::Series;
 use holdfast_core::model::frames::{body_velocity_from_ned, psi_to_yaw_ned, wrap_pi};
@@ -18,88 +16,6 @@ use super::log::{DriveLog, DriveSample};
 const MAX_GAP_S: f64 = 1.0;
 /// Actuator sub-steps per sample.
 const SUBSTEPS: usize = 10;
-
-/// ArduPilot Rover's MANUAL chain forward, RC input to servo output
-/// (`RC_Channel::pwm_to_angle_dz_trim`, `AP_MotorsUGV::get_scaled_throttle`,
-/// `SRV_Channel::pwm_from_angle`), from a log's parameters (Rover's defaults for those it
-/// lacks): for logs with RC inputs but no servo outputs. The steering reversal astern cancels
-/// out in MANUAL with PILOT_STEER_TYPE 0 (see `companion::chain`).
-#[derive(Debug, Clone, PartialEq)]
-pub struct ManualForward {
-    rc1: [f64; 4],
-    rc3: [f64; 4],
-    servo1: [f64; 3],
-    servo3: [f64; 3],
-    thr_min: f64,
-    expo: f64,
-}
-
-impl ManualForward {
-    pub fn from_params(p: &BTreeMap<String, f64>) -> Self {
-        let g = |k: &str, d: f64| p.get(k).copied().filter(|v| v.is_finite()).unwrap_or(d);
-        let rc = |n: u8| {
-            [
-                g(&format!("RC{n}_MIN"), 1100.0),
-                g(&format!("RC{n}_TRIM"), 1500.0),
-                g(&format!("RC{n}_MAX"), 1900.0),
-                g(&format!("RC{n}_DZ"), 30.0),
-            ]
-        };
-        let servo = |n: u8| {
-            [
-                g(&format!("SERVO{n}_MIN"), 1100.0),
-                g(&format!("SERVO{n}_TRIM"), 1500.0),
-                g(&format!("SERVO{n}_MAX"), 1900.0),
-            ]
-        };
-        ManualForward {
-            rc1: rc(1),
-            rc3: rc(3),
-            servo1: servo(1),
-            servo3: servo(3),
-            thr_min: g("MOT_THR_MIN", 0.0).clamp(0.0, 20.0),
-            expo: g("MOT_THST_EXPO", 0.0).clamp(-1.0, 1.0),
-        }
-    }
-
-    /// `pwm_to_angle_dz_trim` as a fraction -1..1.
-    fn angle(pwm: f64, [min, trim, max, dz]: [f64; 4]) -> f64 {
-        let (high, low) = (trim + dz, trim - dz);
-        let r = pwm.clamp(min.min(max), max.max(min));
-        if r > high && max > high {
-            (r - high) / (max - high)
-        } else if r < low && low > min {
-            (r - low) / (low - min)
-        } else {
-            0.0
-        }
-    }
-
-    fn servo([min, trim, max]: [f64; 3], f: f64) -> f64 {
-        if f >= 0.0 {
-            trim + f * (max - trim)
-        } else {
-            trim + f * (trim - min)
-        }
-    }
-
-    /// The servo PWM `(steering, throttle)` for RC inputs `(rc1, rc3)` in MANUAL.
-    pub fn servo_for_rc(&self, rc1: f64, rc3: f64) -> (f64, f64) {
-        let st = Self::angle(rc1, self.rc1);
-        let mut th = Self::angle(rc3, self.rc3);
-        if th != 0.0 {
-            let m = self.thr_min * 0.01;
-            th = th.signum() * (m + th.abs() * (1.0 - m));
-            let e = self.expo;
-            if e != 0.0 {
-                let x = th.abs().min(1.0);
-                let root = ((1.0 - e) * (1.0 - e) + 4.0 * e * x).max(0.0).sqrt();
-                th = th.signum() * ((e - 1.0) + root) / (2.0 * e);
-            }
-        }
-        (Self::servo(self.servo1, st), Self::servo(self.servo3, th))
-    }
-}
 
 /// The actuator's state: thrust with its first-order lag and the slew-limited azimuth.
 struct Thruster<'a> {
@@ -325,48 +241,4 @@ pub fn segments(
         .iter()
         .map(|r| resample(r, rate_hz, a, velocity_lag_s, command_lead))
         .collect()
-}
-
-#[cfg(all(test, feature = "sim"))]
-mod tests {
-    use super::*;
-
-    /// The forward chain agrees with the SITL's (ArduPilot's functions, `holdfast_sitl::output`)
-    /// with a dead zone, MOT_THR_MIN and an expo.
-    #[test]
-    fn manual_forward_matches_the_sitls_chain() {
-        use holdfast_sitl::output::{OutputChain, OutputParams, Steering};
-        let mut params = BTreeMap::new();
-        for (k, v) in [
-            ("RC1_DZ", 40.0),
-            ("MOT_THR_MIN", 8.0),
-            ("MOT_THST_EXPO", 0.3),
-        ] {
-            params.insert(k.to_string(), v);
-        }
-        let f = ManualForward::from_params(&params);
-        let mut chain = OutputChain::new(OutputParams {
-            rc1_dz: 40,
-            mot_thr_min: 8.0,
-            mot_thst_expo: 0.3,
-            mot_slewrate: 0.0,
-            ..OutputParams::default()
-        });
-        for rc1 in [1100u16, 1300, 1460, 1500, 1545, 1700, 1900] {
-            for rc3 in [1100u16, 1250, 1480, 1500, 1540, 1650, 1900] {
-                let (s, t) = chain.pilot_steering_and_throttle(rc1, rc3, 0.01);
-                let o = chain.output(true, s, t, Steering::Manual, 0.01);
-                let (fs, ft) = f.servo_for_rc(rc1 as f64, rc3 as f64);
-                // The SITL truncates to whole microseconds and whole percent of throttle.
-                assert!(
-                    (fs - o.steering as f64).abs() <= 2.0,
-                    "{rc1} {rc3}: {fs} vs {o:?}"
-                );
-                assert!(
-                    (ft - o.throttle as f64).abs() <= 6.0,
-                    "{rc1} {rc3}: {ft} vs {o:?}"
-                );
-            }
-        }
-    }
 }

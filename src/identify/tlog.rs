@@ -7,18 +7,19 @@
 //! yaw rate), SERVO_OUTPUT_RAW (the PWM at the thruster; channels from SERVOn_FUNCTION 26
 //! ground steering and 70 throttle, else 1 and 3), RC_CHANNELS with HEARTBEAT's mode when
 //! there are no servo outputs (MANUAL only, through the autopilot's chain,
-//! [`super::prepare::ManualForward`]) and PARAM_VALUE. Only the autopilot's frames count
+//! [`ManualChain::servo_for_rc`]) and PARAM_VALUE. Only the autopilot's frames count
 //! (component 1 of the first system whose HEARTBEAT is not a ground station's).
 
 use std::collections::BTreeMap;
 
 use holdfast_core::model::frames::{wrap_pi, yaw_ned_to_psi, GeoPoint, LocalFrame};
 use holdfast_mav::dialect::{MavAutopilot, MavMessage, MavType};
+use holdfast_mav::frames::decode_datagram;
 use holdfast_mav::{msg, RoverMode};
-use mavlink::{MavHeader, MavlinkVersion, Message};
+use mavlink::MavHeader;
 
 use super::log::{DriveLog, DriveSample, LogError, LogKind};
-use super::prepare::ManualForward;
+use crate::companion::chain::{Channel, ManualChain};
 
 const STX_V1: u8 = 0xFE;
 const STX_V2: u8 = 0xFD;
@@ -49,39 +50,16 @@ fn frame_len(b: &[u8]) -> Option<usize> {
     }
 }
 
-/// Decode one whole frame; `None` for a bad checksum or an unknown message.
+/// Decode one whole frame with the project's decoder (`holdfast_mav::frames`); `None` for a
+/// bad checksum or an unknown message. The record's length comes from [`frame_len`] first:
+/// a tlog's frames sit at exact offsets, and a resynchronising reader given the rest of the
+/// log would skip a damaged frame into the next record's timestamp.
 fn decode(f: &[u8]) -> Option<(MavHeader, MavMessage)> {
-    let (version, hdr, id, payload, crc_at) = if f[0] == STX_V1 {
-        let len = f[1] as usize;
-        (
-            MavlinkVersion::V1,
-            [f[2], f[3], f[4]],
-            f[5] as u32,
-            &f[6..6 + len],
-            6 + len,
-        )
-    } else {
-        let len = f[1] as usize;
-        let id = u32::from_le_bytes([f[7], f[8], f[9], 0]);
-        (
-            MavlinkVersion::V2,
-            [f[4], f[5], f[6]],
-            id,
-            &f[10..10 + len],
-            10 + len,
-        )
-    };
-    let crc = u16::from_le_bytes([f[crc_at], f[crc_at + 1]]);
-    if mavlink::calculate_crc(&f[1..crc_at], MavMessage::extra_crc(id)) != crc {
-        return None;
-    }
-    let msg = MavMessage::parse(version, id, payload).ok()?;
-    let header = MavHeader {
-        sequence: hdr[0],
-        system_id: hdr[1] as u32,
-        component_id: hdr[2],
-    };
-    Some((header, msg))
+    decode_datagram(f)
+        .into_iter()
+        .next()
+        .filter(|fr| fr.raw.len() == f.len())
+        .and_then(|fr| fr.into_message())
 }
 
 /// Every record of a tlog. A record cut short at the very end (the recorder stopped mid-
@@ -159,7 +137,7 @@ pub fn read(bytes: &[u8]) -> Result<DriveLog, LogError> {
             .unwrap_or(default)
     };
     let (st_ch, th_ch) = (servo_ch(26.0, 1), servo_ch(70.0, 3));
-    let chain = ManualForward::from_params(&params);
+    let chain = ManualChain::from_params(&|k| params.get(k).copied(), 1, 3, Channel::ROVER);
 
     // Servo outputs by their own time (us since boot), so that each position sample gets the
     // output in force at its instant even when the frame came after it.
@@ -247,7 +225,7 @@ pub fn read(bytes: &[u8]) -> Result<DriveLog, LogError> {
                 };
                 let pwm = servo_at(t).or_else(|| {
                     rc.filter(|_| mode == Some(RoverMode::Manual.number()))
-                        .map(|(s, t)| chain.servo_for_rc(s, t))
+                        .map(|(s, t)| chain.servo_for_rc((s, t)))
                 });
                 let s = DriveSample {
                     t: t - t0,

@@ -2,14 +2,13 @@
 //! window starting at the measured (smoothed) state, against the measured body velocities;
 //! Levenberg-Marquardt (Marquardt's diagonal scaling) with a forward-difference Jacobian.
 
-use nalgebra::{Vector2, Vector3};
-
 use super::equation::inflation;
 use super::series::savitzky_golay;
 use super::{
     active, solve_normal, vessel_of, Covariance, Estimate, FitConfig, FitError, Series, Theta,
 };
-use crate::model::vessel::{eta_dot, Disturbance};
+use crate::model::vessel::Disturbance;
+use crate::sim::rk4_plant;
 
 /// A window's simulation: `[east, north, psi, u, v, r]` at each of its samples, the first
 /// being the measured start.
@@ -54,30 +53,18 @@ fn simulate(
         force_east: theta[8],
         force_north: theta[9],
     };
-    let dt = s.dt;
-    let mut eta = Vector3::new(x0[0], x0[1], x0[2]);
-    let mut nu = Vector3::new(x0[3], x0[4], x0[5]);
+    let mut x = x0;
     for i in from..to.saturating_sub(1) {
-        let tau = s.tau[i];
-        let f = |eta: &Vector3<f64>, nu: &Vector3<f64>| {
-            let fb: Vector2<f64> = dist.body_force(eta[2]);
-            (eta_dot(eta[2], nu), v.nu_dot(nu, &tau, &fb))
-        };
-        let (k1e, k1n) = f(&eta, &nu);
-        let (k2e, k2n) = f(&(eta + k1e * (dt / 2.0)), &(nu + k1n * (dt / 2.0)));
-        let (k3e, k3n) = f(&(eta + k2e * (dt / 2.0)), &(nu + k2n * (dt / 2.0)));
-        let (k4e, k4n) = f(&(eta + k3e * dt), &(nu + k3n * dt));
-        eta += (k1e + 2.0 * k2e + 2.0 * k3e + k4e) * (dt / 6.0);
-        nu += (k1n + 2.0 * k2n + 2.0 * k3n + k4n) * (dt / 6.0);
+        x = rk4_plant(&v, &dist, &x, &s.tau[i], s.dt);
         // A wild parameter set can blow up; cap it so the cost says "bad", not NaN.
-        for x in nu.iter_mut() {
+        for x in &mut x[3..] {
             *x = if x.is_finite() {
                 x.clamp(-50.0, 50.0)
             } else {
                 50.0
             };
         }
-        each(i + 1, &[eta[0], eta[1], eta[2], nu[0], nu[1], nu[2]]);
+        each(i + 1, &x);
     }
 }
 

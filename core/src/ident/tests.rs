@@ -1,9 +1,10 @@
 //! The fit on data the model itself generated: it must recover the parameters.
 
-use nalgebra::{Vector2, Vector3};
+use nalgebra::Vector3;
 
 use super::*;
-use crate::model::vessel::{eta_dot, Disturbance, Tau};
+use crate::model::vessel::{Disturbance, Tau};
+use crate::sim::rk4_plant;
 
 /// A hull unlike the paper's, with cross terms.
 fn truth() -> VesselParams {
@@ -35,7 +36,7 @@ pub(crate) fn generate(v: &VesselParams, force: (f64, f64), duration: f64, noise
         force_east: force.0,
         force_north: force.1,
     };
-    let (mut eta, mut nu) = (Vector3::new(0.0, 0.0, 0.3), Vector3::zeros());
+    let mut x = [0.0, 0.0, 0.3, 0.0, 0.0, 0.0];
     let mut s = Series {
         dt: 0.1,
         ..Series::default()
@@ -54,22 +55,13 @@ pub(crate) fn generate(v: &VesselParams, force: (f64, f64), duration: f64, noise
         }
         let mut e = || (rnd() - 0.5) * 2.0 * 3f64.sqrt() * noise;
         s.t.push(t);
-        s.east.push(eta[0]);
-        s.north.push(eta[1]);
-        s.psi.push(eta[2]);
-        s.nu.push(nu + Vector3::new(e(), e(), e() / 5.0));
+        s.east.push(x[0]);
+        s.north.push(x[1]);
+        s.psi.push(x[2]);
+        s.nu.push(Vector3::new(x[3] + e(), x[4] + e(), x[5] + e() / 5.0));
         s.tau.push(tau);
         for _ in 0..10 {
-            let f = |eta: &Vector3<f64>, nu: &Vector3<f64>| {
-                let fb: Vector2<f64> = dist.body_force(eta[2]);
-                (eta_dot(eta[2], nu), v.nu_dot(nu, &tau, &fb))
-            };
-            let (k1e, k1n) = f(&eta, &nu);
-            let (k2e, k2n) = f(&(eta + k1e * (h / 2.0)), &(nu + k1n * (h / 2.0)));
-            let (k3e, k3n) = f(&(eta + k2e * (h / 2.0)), &(nu + k2n * (h / 2.0)));
-            let (k4e, k4n) = f(&(eta + k3e * h), &(nu + k3n * h));
-            eta += (k1e + 2.0 * k2e + 2.0 * k3e + k4e) * (h / 6.0);
-            nu += (k1n + 2.0 * k2n + 2.0 * k3n + k4n) * (h / 6.0);
+            x = rk4_plant(v, &dist, &x, &tau, h);
         }
     }
     s

@@ -149,24 +149,7 @@ impl Companion {
     /// log (the fit models what the autopilot does between override and servo).
     fn chain_params(&self) -> std::collections::BTreeMap<String, f64> {
         let (st, th) = (self.cfg.rc.steering_channel, self.cfg.rc.throttle_channel);
-        let mut names: Vec<String> = [
-            "MOT_SLEWRATE",
-            "MOT_THR_MIN",
-            "MOT_THR_MAX",
-            "MOT_THST_EXPO",
-            "PILOT_STEER_TYPE",
-        ]
-        .iter()
-        .map(|s| s.to_string())
-        .collect();
-        for ch in [st, th] {
-            for k in ["MIN", "TRIM", "MAX"] {
-                names.push(format!("SERVO{ch}_{k}"));
-                names.push(format!("RC{ch}_{k}"));
-            }
-            names.push(format!("RC{ch}_DZ"));
-        }
-        names
+        crate::companion::chain::param_names(st, th)
             .into_iter()
             .filter_map(|n| self.audit.value(&n).map(|v| (n, v)))
             .collect()

@@ -76,8 +76,9 @@ fn errors(id: &Identified, v: &VesselParams) -> ([f64; 6], [f64; 2]) {
 }
 
 /// Surge and yaw (a11, a33, b1, b3) within the issue's 10 %, a22 within 15 %, b2 within 25 %
-/// and a23, a32 within 0.04 absolute (the issue asks for 10 % and 0.02: not met on every hull
-/// yet; measured worst a22 9.0 %, b2 19.4 %, a23/a32 0.027, see docs/identify.md).
+/// and a23, a32 within 0.035 absolute (the issue asks for 10 % and 0.02: not met on every
+/// hull yet; measured worst a22 12.3 % (hull 3's .bin), b2 19.4 %, a23/a32 0.027, see
+/// docs/identify.md).
 ///
 /// The same drive's DataFlash `.bin`, as the SITL writes it like ArduPilot's SD card, is held
 /// to the same bounds.
@@ -101,8 +102,8 @@ fn four_hulls_are_recovered_from_a_tlog_and_the_autopilots_bin() {
             }
         }
         for (i, e) in abs.iter().enumerate() {
-            if *e > 0.04 {
-                bad.push(format!("hull {k} cross {i}: {e:.3} > 0.04"));
+            if *e > 0.035 {
+                bad.push(format!("hull {k} cross {i}: {e:.3} > 0.035"));
             }
         }
         let h = id.report.held_out.expect("a held-out part");
@@ -125,7 +126,7 @@ fn hold_p95(truth: VesselParams, model: VesselParams, seed: u64) -> f64 {
 
 /// Holding with the identified model: p95 position error within 20 % of holding with the
 /// truth model, same seeds (hold_while_coasting with noise and wander), for every hull.
-/// (Met on all eight pairs since main's controller of 14 Dec: worst hull 3 seed 2, 0.500 m
+/// (Met on all eight pairs, measured 14 Dec: worst hull 3 seed 2, 0.500 m
 /// identified against 0.481 m truth.)
 #[test]
 fn holding_with_the_identified_model_is_as_good_as_with_the_truth() {

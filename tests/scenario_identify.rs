@@ -245,13 +245,12 @@ fn the_recorded_log_is_the_truth_with_exact_sensors() {
 
 /// Issue 12's acceptance on the recorded log with the default noise and 0.3 m GPS wander.
 /// Not met: the heavy hull's recorded sway is at the GPS velocity's noise level (RMS v 0.052
-/// m/s against 0.050 m/s of noise before the excitation steered more), and least squares on
-/// the noisy `v` shrinks a22 (-0.127 vs -0.306, a23 0.28); the coupled hull is 10.0 % off
-/// (b2), a23 0.025. With instrumental variables (`FitConfig::iv_passes` 3) the heavy hull
-/// came to a22 16.7 % and a23 0.081, the others within 5.5 % and 0.013, but they are not
-/// used yet (they made tests/identify_sitl.rs's hull 1 a23 0.074 off).
+/// m/s against 0.050 m/s of noise before the excitation steered more). Least squares on the
+/// noisy `v` shrinks a22 (-0.127 vs -0.306, a23 0.28); the Durbin-Wu-Hausman test in
+/// `identify::fit` then takes the instrumental variables: a22 16.7 %, a23 0.081 off. The
+/// coupled hull is 10.0 % off (b2), a23 0.025; light and mixed within 4.5 % and 0.015.
 #[test]
-#[ignore = "issue 12: heavy hull a22 58 % off and a23 0.28 (sway at the noise level), coupled hull b2 10.0 % and a23 0.025 (measured)"]
+#[ignore = "issue 12: heavy hull a22 16.7 % off and a23 0.081 (sway at the noise level), coupled hull b2 10.0 % and a23 0.025 (measured)"]
 fn a_five_minute_run_recovers_four_truth_hulls_from_what_holdfast_recorded() {
     let runs = four_runs(false);
     let (rel, abs) = fit_all(&runs, true);

@@ -1,9 +1,10 @@
 //! The fit on data the model itself generated: it must recover the parameters.
 
-use nalgebra::{Vector2, Vector3};
+use nalgebra::Vector3;
 
 use super::*;
-use crate::model::vessel::{eta_dot, Disturbance, Tau};
+use crate::model::vessel::{Disturbance, Tau};
+use crate::sim::rk4_plant;
 
 /// A hull unlike the paper's, with cross terms.
 fn truth() -> VesselParams {
@@ -35,7 +36,7 @@ pub(crate) fn generate(v: &VesselParams, force: (f64, f64), duration: f64, noise
         force_east: force.0,
         force_north: force.1,
     };
-    let (mut eta, mut nu) = (Vector3::new(0.0, 0.0, 0.3), Vector3::zeros());
+    let mut x = [0.0, 0.0, 0.3, 0.0, 0.0, 0.0];
     let mut s = Series {
         dt: 0.1,
         ..Series::default()
@@ -54,22 +55,13 @@ pub(crate) fn generate(v: &VesselParams, force: (f64, f64), duration: f64, noise
         }
         let mut e = || (rnd() - 0.5) * 2.0 * 3f64.sqrt() * noise;
         s.t.push(t);
-        s.east.push(eta[0]);
-        s.north.push(eta[1]);
-        s.psi.push(eta[2]);
-        s.nu.push(nu + Vector3::new(e(), e(), e() / 5.0));
+        s.east.push(x[0]);
+        s.north.push(x[1]);
+        s.psi.push(x[2]);
+        s.nu.push(Vector3::new(x[3] + e(), x[4] + e(), x[5] + e() / 5.0));
         s.tau.push(tau);
         for _ in 0..10 {
-            let f = |eta: &Vector3<f64>, nu: &Vector3<f64>| {
-                let fb: Vector2<f64> = dist.body_force(eta[2]);
-                (eta_dot(eta[2], nu), v.nu_dot(nu, &tau, &fb))
-            };
-            let (k1e, k1n) = f(&eta, &nu);
-            let (k2e, k2n) = f(&(eta + k1e * (h / 2.0)), &(nu + k1n * (h / 2.0)));
-            let (k3e, k3n) = f(&(eta + k2e * (h / 2.0)), &(nu + k2n * (h / 2.0)));
-            let (k4e, k4n) = f(&(eta + k3e * h), &(nu + k3n * h));
-            eta += (k1e + 2.0 * k2e + 2.0 * k3e + k4e) * (h / 6.0);
-            nu += (k1n + 2.0 * k2n + 2.0 * k3n + k4n) * (h / 6.0);
+            x = rk4_plant(v, &dist, &x, &tau, h);
         }
     }
     s
@@ -196,4 +188,22 @@ fn a_drive_without_steering_is_singular_in_integral_form_too() {
         integral_equation_error(&[s], &FitConfig::default()),
         Err(FitError::Singular(_))
     ));
+}
+
+/// With the sway velocity's measurement noise at the level of the signal, least squares
+/// shrinks `a22`; the instrumental variables do not (both measured, so the test fails if the
+/// instruments stop helping).
+#[test]
+fn instrumental_variables_are_not_biased_by_a_noisy_sway() {
+    let v = truth();
+    let s = generate(&v, (0.0, 0.0), 300.0, 0.08);
+    let ls = FitConfig::default();
+    let iv = FitConfig { iv_passes: 3, ..ls };
+    let a22 = |cfg: &FitConfig| {
+        let e = equation_error(std::slice::from_ref(&s), cfg).unwrap();
+        ((e.get(Param::A22) - v.a22) / v.a22).abs()
+    };
+    let (e_ls, e_iv) = (a22(&ls), a22(&iv));
+    eprintln!("a22 error: least squares {e_ls:.3}, instrumental variables {e_iv:.3}");
+    assert!(e_iv < 0.5 * e_ls, "{e_iv} vs {e_ls}");
 }

@@ -4,7 +4,7 @@
 //! through the actuator model with its thrust lag and azimuth slew, as the SITL's physics
 //! applies them (`holdfast_sitl::physics::Physics::step`). A gap in the log splits the series.
 
-use holdfast_core::actuator::ActuatorParams;
+use holdfast_core::actuator::{ActuatorParams, ThrusterResponse};
 use holdfast_core::ident::Series;
 use holdfast_core::model::frames::{body_velocity_from_ned, psi_to_yaw_ned, wrap_pi};
 use holdfast_core::model::vessel::Tau;
@@ -17,32 +17,22 @@ const MAX_GAP_S: f64 = 1.0;
 /// Actuator sub-steps per sample.
 const SUBSTEPS: usize = 10;
 
-/// The actuator's state: thrust with its first-order lag and the slew-limited azimuth.
+/// The actuator's response ([`ThrusterResponse`], as the SITL's physics renders it) averaged
+/// over a sample.
 struct Thruster<'a> {
     a: &'a ActuatorParams,
-    thrust: f64,
-    azimuth: f64,
+    response: ThrusterResponse,
 }
 
 impl Thruster<'_> {
     /// Advance `dt` from `t0` with the PWM `pwm_at(t)` of each sub-step's midpoint; returns
     /// the mean `tau` over the step.
     fn step(&mut self, pwm_at: &mut dyn FnMut(f64) -> (f64, f64), t0: f64, dt: f64) -> Tau {
-        let a = self.a;
         let h = dt / SUBSTEPS as f64;
         let mut sum = Tau::zeros();
         for k in 0..SUBSTEPS {
             let (steering, throttle) = pwm_at(t0 + (k as f64 + 0.5) * h);
-            let cmd_t = a.throttle_pwm_to_thrust(throttle);
-            let cmd_d = a.steering_pwm_to_azimuth(steering);
-            if a.thrust_time_constant > 0.0 {
-                self.thrust += (cmd_t - self.thrust) * (1.0 - (-h / a.thrust_time_constant).exp());
-            } else {
-                self.thrust = cmd_t;
-            }
-            let max = a.azimuth_rate_deg_s.to_radians() * h;
-            self.azimuth += (cmd_d - self.azimuth).clamp(-max, max);
-            sum += a.thrust_azimuth_to_tau(self.thrust, self.azimuth);
+            sum += self.response.step(self.a, steering, throttle, h);
         }
         sum / SUBSTEPS as f64
     }
@@ -147,8 +137,7 @@ fn resample(
     };
     let mut thruster = Thruster {
         a,
-        thrust: 0.0,
-        azimuth: 0.0,
+        response: ThrusterResponse::default(),
     };
     let (mut j, mut jv) = (0, 0);
     // Velocities a log lacks come from differences of positions and heading.

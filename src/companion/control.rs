@@ -5,7 +5,7 @@
 //! model, and what the thruster renders of it drives the estimator.
 
 use holdfast_core::actuator::ActuatorParams;
-use holdfast_core::control::{cap, DpController, DpStep};
+use holdfast_core::control::{DpController, DpStep};
 use holdfast_core::model::frames::{relative_state, Pose};
 use holdfast_core::model::vessel::{State, Tau};
 
@@ -37,9 +37,6 @@ pub struct ControlLoop {
     station: Station,
     /// What the thruster renders of the last command.
     last_tau: Tau,
-    /// The MCC's current run began (or has been) beyond `2 z2_tol2`: it is closing a real
-    /// offset and is not capped.
-    mcc_far: bool,
 }
 
 impl ControlLoop {
@@ -51,7 +48,6 @@ impl ControlLoop {
             reverse_thrust: false,
             station,
             last_tau: Tau::zeros(),
-            mcc_far: false,
         }
     }
 
@@ -79,7 +75,6 @@ impl ControlLoop {
         self.ctl.set_goal_heading(target.psi);
         self.station.start(target.psi, hold_heading);
         self.last_step_t = f64::NEG_INFINITY;
-        self.mcc_far = false;
     }
 
     /// Let go: the next start chooses the thruster branch afresh; the thruster is at rest.
@@ -123,18 +118,7 @@ impl ControlLoop {
         let x = relative_state(&pose, &nu, &goal);
         self.station
             .apply(&mut env, &mut self.ctl, &x, dt, &self.last_tau);
-        let mut step = self.ctl.step(&x);
-        // The cap of `compensation.mcc_max` is for MCC runs started near the manifold (by
-        // noise, wander, a gust); a run that began far out closes its offset at full strength.
-        let near = 2.0 * self.ctl.config().mcc.z2_tol2;
-        let far = step.z2_inf.is_some_and(|z| z.abs() > near);
-        self.mcc_far = step.mcc_on && (self.mcc_far || far);
-        if !self.mcc_far {
-            step.tau_mc = cap(&step.tau_mc, self.station.compensation().mcc_max);
-        }
-        step.tau = self
-            .ctl
-            .saturate(&(step.tau_sf + step.tau_mc + Tau::new(0.0, env.tau_ff[1])));
+        let step = self.ctl.step(&x);
         let tau = self.safe_tau(&step);
         let pwm = actuator.tau_to_pwm_with_hysteresis(&tau, &mut self.reverse_thrust);
         self.last_tau = actuator.pwm_to_tau(pwm.0 as f64, pwm.1 as f64);

@@ -138,10 +138,6 @@ impl Station {
         }
     }
 
-    pub fn compensation(&self) -> &CompensationParams {
-        &self.comp
-    }
-
     pub fn set_heading_params(&mut self, p: HeadingParams) {
         self.heading.set_params(p);
     }
@@ -241,9 +237,10 @@ impl Station {
     /// Set the law's environment for state `x` about the goal: the along-boat feed-forward
     /// and the integral (over `dt`, with the command `last` applied over it) as the bias, and
     /// the force along the goal heading for the predictor (across it, one thruster cannot
-    /// hold it and the prediction would not converge). `env.tau_ff[1]`, the moment's
-    /// feed-forward, is for the caller to add to the law's command. Nothing is used before
-    /// the estimate converged.
+    /// hold it and the prediction would not converge), and `env.tau_ff[1]`, the moment's
+    /// feed-forward, added after the MCC (it cancels a moment the predictor does not model,
+    /// so the predictor must not see it either). Nothing is used before the estimate
+    /// converged.
     pub fn apply(
         &mut self,
         env: &mut Environment,
@@ -253,7 +250,7 @@ impl Station {
         last: &Tau,
     ) {
         if !env.converged {
-            ctl.set_environment(Disturbance::default(), Tau::zeros());
+            ctl.set_environment(Disturbance::default(), Tau::zeros(), Tau::zeros());
             return;
         }
         let psi = env.goal_psi + x[ix::PSI];
@@ -270,8 +267,10 @@ impl Station {
             force_east: along.force_east,
             force_north: 0.0,
         };
-        // The moment's feed-forward (tau_y) is added after the law by the caller: it cancels
-        // a moment the predictor does not model, so the predictor must not see it either.
-        ctl.set_environment(known, Tau::new(env.tau_ff[0] + env.tau_i, 0.0));
+        ctl.set_environment(
+            known,
+            Tau::new(env.tau_ff[0] + env.tau_i, 0.0),
+            Tau::new(0.0, env.tau_ff[1]),
+        );
     }
 }

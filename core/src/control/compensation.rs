@@ -34,12 +34,6 @@ pub struct CompensationParams {
     pub integral_time_s: f64,
     /// Largest integral contribution to `tau_x` (eq 8 units).
     pub integral_limit: f64,
-    /// Largest `|tau_MC|` (eq 8 units, Euclidean) in an MCC run that stayed within
-    /// `|z2_inf| <= 2 z2_tol2`, the MCC's command scaled down to it (a run that began or went
-    /// further out is the paper's law). Near a degenerate gradient the pseudoinverse of eq (24) asks for several times what
-    /// the thruster gives (measured: `tau_MC = (3.6, -0.9)` for a 0.3 m offset at rest), and
-    /// the saturated kick swings the heading by 10 deg; capped, the MCC takes longer instead.
-    pub mcc_max: f64,
 }
 
 impl Default for CompensationParams {
@@ -48,7 +42,6 @@ impl Default for CompensationParams {
             feed_forward: true,
             integral_time_s: 100.0,
             integral_limit: 0.3,
-            mcc_max: 0.15,
         }
     }
 }
@@ -57,7 +50,6 @@ impl CompensationParams {
     pub fn validate(&self, section: &str) -> Result<(), ConfigError> {
         positive(&format!("{section}.integral_time_s"), self.integral_time_s)?;
         positive(&format!("{section}.integral_limit"), self.integral_limit)?;
-        positive(&format!("{section}.mcc_max"), self.mcc_max)?;
         Ok(())
     }
 }
@@ -77,7 +69,7 @@ pub fn feed_forward(vessel: &VesselParams, force_body: &Vector2<f64>, moment: f6
 }
 
 /// `tau_mc` scaled down (direction kept) to at most `max` in norm; zero if not finite. For
-/// [`CompensationParams::mcc_max`].
+/// [`super::config::MccParams::near_max`].
 pub fn cap(tau_mc: &Tau, max: f64) -> Tau {
     let n = tau_mc.norm();
     if !n.is_finite() {

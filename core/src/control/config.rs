@@ -19,6 +19,13 @@ use super::lqr::LqrWeights;
 /// ([`MccParams::t_v_at`]): a large offset (a fast press, a weathervane turn) is closed at
 /// `t_v_min` while near the manifold the MCC is gentle (small heading swings on noise, gusts
 /// and GPS wander). Without `t_v_min`, `T_V = t_v`: the paper's constant.
+///
+/// `near_max` caps `|tau_MC|` (eq 8 units, Euclidean, direction kept) in an MCC run that stayed
+/// within `|z2_inf| <= 2 z2_tol2`; a run that began or went further out is the paper's law.
+/// Near a degenerate gradient the pseudoinverse of eq (24) asks for several times what the
+/// thruster gives (measured: `tau_MC = (3.6, -0.9)` for a 0.3 m offset at rest), and the
+/// saturated kick swings the heading by 10 deg; capped, the MCC takes longer instead. Without
+/// it, no cap: the paper's law.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct MccParams {
@@ -27,6 +34,8 @@ pub struct MccParams {
     pub z2_tol2: f64,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub t_v_min: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub near_max: Option<f64>,
 }
 
 impl MccParams {
@@ -36,6 +45,7 @@ impl MccParams {
             z2_tol1: 0.1,
             z2_tol2: 0.2,
             t_v_min: None,
+            near_max: None,
         }
     }
 
@@ -53,6 +63,9 @@ impl MccParams {
         positive(&format!("{section}.t_v"), self.t_v)?;
         positive(&format!("{section}.z2_tol1"), self.z2_tol1)?;
         positive(&format!("{section}.z2_tol2"), self.z2_tol2)?;
+        if let Some(max) = self.near_max {
+            positive(&format!("{section}.near_max"), max)?;
+        }
         if let Some(min) = self.t_v_min {
             positive(&format!("{section}.t_v_min"), min)?;
             if min > self.t_v {

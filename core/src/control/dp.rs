@@ -6,9 +6,10 @@ use thiserror::Error;
 use crate::model::vessel::{Disturbance, State, Tau};
 
 use super::closed_loop::{saturate, ClosedLoop};
+use super::compensation::cap;
 use super::config::{ControllerConfig, MccParams};
 use super::lqr::{lqr_gain, Gain, LqrError};
-use super::mcc::{mcc_directions, mcc_move, Hysteresis, MccMove};
+use super::mcc::{mcc_directions, mcc_move, saturate_keeping_rate, Hysteresis, MccMove};
 use super::predictor::{PredictError, Predictor};
 
 #[derive(Debug, Error, Clone, PartialEq)]
@@ -56,12 +57,14 @@ pub enum Fallback {
 /// One controller step's output and diagnostics.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DpStep {
-    /// The saturated command to apply: `sat(tau_SF + tau_MC)` (eq 18), saturated keeping the
-    /// MCC's rate ([`super::mcc::saturate_keeping_rate`]).
+    /// The saturated command to apply: `sat(tau_SF + tau_MC + tau_FF)` (eq 18 with the
+    /// feed-forward of [`DpController::set_environment`]), saturated keeping the MCC's rate
+    /// ([`super::mcc::saturate_keeping_rate`]) while it moves along its gradient.
     pub tau: Tau,
     /// `-K x` plus the bias of [`DpController::set_environment`].
     pub tau_sf: Tau,
-    /// The MCC's part of the applied command, `tau - tau_SF` (zero when it is off or yields).
+    /// The MCC's part of the command before the last saturation (zero when it is off or
+    /// yields), capped by [`MccParams::near_max`] in a run near the manifold.
     pub tau_mc: Tau,
     pub z2_inf: Option<f64>,
     /// `V = z2_inf^2 / 2` (eq 19).
@@ -78,6 +81,11 @@ pub struct DpController {
     goal_heading: f64,
     predictor: Predictor,
     hysteresis: Hysteresis,
+    /// The MCC's current run began (or has been) beyond `2 z2_tol2`: it closes a real offset
+    /// and is not capped by [`MccParams::near_max`].
+    mcc_far: bool,
+    /// Added to the law's command after the MCC, unseen by the predictor.
+    feed_forward: Tau,
 }
 
 impl DpController {
@@ -96,6 +104,8 @@ impl DpController {
                 cfg.predictor,
             ),
             hysteresis: Hysteresis::default(),
+            mcc_far: false,
+            feed_forward: Tau::zeros(),
         };
         dp.set_goal_heading(0.0);
         Ok(dp)
@@ -121,16 +131,22 @@ impl DpController {
     }
 
     /// The environment the law works in, from an estimate: the force (goal frame, N) the
-    /// predictor includes (Section 3.4) and the constant command added to the state feedback
-    /// (feed-forward and integral action, [`super::compensation`]). The configured known
-    /// disturbance is replaced until the next [`DpController::set_goal_heading`].
-    pub fn set_environment(&mut self, force_goal_frame: Disturbance, bias: Tau) {
-        self.predictor.cl.disturbance = force_goal_frame;
-        self.predictor.cl.bias = if bias.iter().all(|v| v.is_finite()) {
-            bias
-        } else {
-            Tau::zeros()
+    /// predictor includes (Section 3.4), the constant command added to the state feedback
+    /// (feed-forward along the boat and integral action, [`super::compensation`]) and a
+    /// feed-forward added after the MCC that the predictor does not see (the yaw moment's: it
+    /// cancels a moment the predictor does not model). The configured known disturbance is
+    /// replaced until the next [`DpController::set_goal_heading`].
+    pub fn set_environment(&mut self, force_goal_frame: Disturbance, bias: Tau, feed_forward: Tau) {
+        let finite = |t: Tau| {
+            if t.iter().all(|v| v.is_finite()) {
+                t
+            } else {
+                Tau::zeros()
+            }
         };
+        self.predictor.cl.disturbance = force_goal_frame;
+        self.predictor.cl.bias = finite(bias);
+        self.feed_forward = finite(feed_forward);
     }
 
     /// Replace the configuration (e.g. a parameter change in flight); re-solves the LQR. On
@@ -138,6 +154,7 @@ impl DpController {
     pub fn reconfigure(&mut self, cfg: &ControllerConfig) -> Result<(), ControlError> {
         let mut next = DpController::new(cfg)?;
         next.hysteresis = self.hysteresis;
+        next.mcc_far = self.mcc_far;
         next.set_goal_heading(self.goal_heading);
         *self = next;
         Ok(())
@@ -146,6 +163,7 @@ impl DpController {
     /// Forget the hysteresis state (a new engagement).
     pub fn reset(&mut self) {
         self.hysteresis = Hysteresis::default();
+        self.mcc_far = false;
     }
 
     /// One control step at state `x` (eq 5, relative to the goal).
@@ -165,7 +183,7 @@ impl DpController {
         let tau_sf = cl.tau_sf(x);
         let dirs = mcc_directions(cl, x);
         let limits = &self.cfg.limits;
-        let (z2_inf, mv, fallback) = match self.predictor.predict_with_directional(x, &dirs) {
+        let (z2_inf, mv, fallback, gb) = match self.predictor.predict_with_directional(x, &dirs) {
             Ok((p, g_dirs)) => {
                 let m = &self.cfg.mcc;
                 let mv = if self.hysteresis.update(p.z2_inf, m.z2_tol1, m.z2_tol2) {
@@ -181,18 +199,34 @@ impl DpController {
                 if mv == MccMove::Yield {
                     self.hysteresis.on = false;
                 }
-                (Some(p.z2_inf), mv, None)
+                let gb = Tau::new(g_dirs[0], g_dirs[1]);
+                (Some(p.z2_inf), mv, None, gb)
             }
             Err(e) => {
                 self.hysteresis.on = false;
-                (None, MccMove::Yield, Some(Fallback::NotConverging(e)))
+                let none = Tau::zeros();
+                (None, MccMove::Yield, Some(Fallback::NotConverging(e)), none)
             }
         };
-        let tau = mv.command(limits, &tau_sf);
-        let tau_mc = if mv == MccMove::Yield {
-            Tau::zeros()
+        let far = z2_inf.is_some_and(|z| z.abs() > 2.0 * self.cfg.mcc.z2_tol2);
+        self.mcc_far = self.hysteresis.on && (self.mcc_far || far);
+        let tau_mc = match mv {
+            MccMove::Yield => Tau::zeros(),
+            MccMove::Gradient(t) | MccMove::Probe(t) => t - tau_sf,
+        };
+        let tau_mc = match self.cfg.mcc.near_max {
+            Some(max) if !self.mcc_far => cap(&tau_mc, max),
+            _ => tau_mc,
+        };
+        let want = tau_sf + tau_mc + self.feed_forward;
+        let tau = match mv {
+            MccMove::Gradient(_) => saturate_keeping_rate(limits, &gb, &want),
+            _ => saturate(limits, &want).0,
+        };
+        let tau = if tau.iter().all(|v| v.is_finite()) {
+            tau
         } else {
-            tau - tau_sf
+            Tau::zeros()
         };
         DpStep {
             tau,

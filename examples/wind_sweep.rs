@@ -1,0 +1,71 @@
+//! Every case of issue 11's acceptance in one table (the figures `tests/scenario_wind.rs`
+//! judges), for tuning: `cargo run --release --features sim --example wind_sweep`.
+use holdfast::lockstep::{Scenario, WindCase, WindResult};
+use holdfast_core::control::HeadingMode;
+use holdfast_mav::RoverMode;
+
+fn base(seed: u64, mode: HeadingMode) -> Scenario {
+    let mut s = Scenario::quiet(seed).with_noise();
+    s.companion.heading.mode = mode;
+    s
+}
+
+fn run(b: Scenario, force: f64, rel: f64) -> anyhow::Result<WindResult> {
+    let mut c = WindCase::new(b, force, rel, RoverMode::Hold);
+    if force == 0.0 {
+        c.gust_std_n = 0.0;
+    }
+    c.run()
+}
+
+fn row(name: &str, r: &WindResult) {
+    let sd = (r.rms_off_force_deg.powi(2) - r.mean_off_force_deg.powi(2))
+        .max(0.0)
+        .sqrt();
+    println!(
+        "{name:<28} p95 {:.2} m  rms hdg {:4.1}  off force {:5.1} sd {:4.1}  MCC on {:2}  effort {:.4}  wv {}",
+        r.metrics.p95_position_m,
+        r.metrics.rms_heading_deg,
+        r.mean_off_force_deg,
+        sd,
+        r.mcc_switch_ons,
+        r.throttle_activity,
+        r.outcome.saw_text("weathervaning") as u8
+    );
+}
+
+fn main() -> anyhow::Result<()> {
+    let only: Option<String> = std::env::args().nth(1);
+    let want = |k: &str| only.as_deref().is_none_or(|o| k.starts_with(o));
+    for seed in 1..=3 {
+        if want("five") {
+            for rel in [0.0, 45.0, 90.0, 135.0, 180.0] {
+                let r = run(base(seed, HeadingMode::Auto), 5.0, rel)?;
+                row(&format!("five {rel} s{seed}"), &r);
+            }
+        }
+        if want("hold") {
+            let r = run(base(seed, HeadingMode::Hold), 5.0, 0.0)?;
+            row(&format!("hold head-on s{seed}"), &r);
+        }
+        if want("fifteen") {
+            for rel in [0.0, 45.0, 90.0, 135.0, 180.0] {
+                let r = run(base(seed, HeadingMode::Auto), 15.0, rel)?;
+                row(&format!("fifteen {rel} s{seed}"), &r);
+            }
+        }
+        if want("noisy") {
+            let mut b = base(seed, HeadingMode::Auto);
+            b.sitl.sensors.gps_noise_m = 0.7;
+            b.sitl.sensors.compass_noise_deg = 3.0;
+            row(&format!("noisy s{seed}"), &run(b, 0.0, 0.0)?);
+        }
+        if want("still") {
+            row(
+                &format!("still s{seed}"),
+                &run(base(seed, HeadingMode::Auto), 0.0, 0.0)?,
+            );
+        }
+    }
+    Ok(())
+}

@@ -1,11 +1,18 @@
 //! Every case of issue 11's acceptance in one table (the figures `tests/scenario_wind.rs`
-//! judges), for tuning: `cargo run --release --features sim --example wind_sweep`.
+//! judges), for tuning: `cargo run --release --features sim --example wind_sweep -- [CASE]
+//! [SECTION.KEY=VALUE ...]` (CASE: five, hold, fifteen, noisy, still; the settings override the
+//! shipped companion configuration, as `--set` does).
+use holdfast::companion::config::CompanionConfig;
 use holdfast::lockstep::{Scenario, WindCase, WindResult};
 use holdfast_core::control::HeadingMode;
 use holdfast_mav::RoverMode;
 
 fn base(seed: u64, mode: HeadingMode) -> Scenario {
     let mut s = Scenario::quiet(seed).with_noise();
+    let sets: Vec<String> = std::env::args().skip(2).collect();
+    s.companion =
+        CompanionConfig::from_toml_with_overrides(holdfast::companion::config::SHIPPED_TOML, &sets)
+            .expect("settings");
     s.companion.heading.mode = mode;
     s
 }
@@ -23,7 +30,7 @@ fn row(name: &str, r: &WindResult) {
         .max(0.0)
         .sqrt();
     println!(
-        "{name:<28} p95 {:.2} m  rms hdg {:4.1}  off force {:5.1} sd {:4.1}  MCC on {:2}  effort {:.4}  wv {}",
+        "{name:<28} p95 {:.2} m  rms hdg {:5.2}  off force {:5.1} sd {:4.1}  MCC on {:2}  effort {:.4}  wv {}",
         r.metrics.p95_position_m,
         r.metrics.rms_heading_deg,
         r.mean_off_force_deg,
@@ -36,7 +43,10 @@ fn row(name: &str, r: &WindResult) {
 
 fn main() -> anyhow::Result<()> {
     let only: Option<String> = std::env::args().nth(1);
-    let want = |k: &str| only.as_deref().is_none_or(|o| k.starts_with(o));
+    let want = |k: &str| {
+        only.as_deref()
+            .is_none_or(|o| o == "all" || k.starts_with(o))
+    };
     for seed in 1..=3 {
         if want("five") {
             for rel in [0.0, 45.0, 90.0, 135.0, 180.0] {

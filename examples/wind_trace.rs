@@ -40,6 +40,9 @@ fn main() -> anyhow::Result<()> {
     for t in &r.outcome.truth {
         truth.write(t)?;
     }
+    if let Some(t) = r.outcome.target() {
+        std::fs::write(format!("{out}.target"), format!("{} {}\n", t.x, t.y))?;
+    }
     let mut o = std::io::stdout().lock();
     writeln!(
         o,

@@ -216,8 +216,19 @@ impl Station {
         self.thruster.pwm = (trim, trim);
     }
 
-    /// The goal heading after `dt` s, and the force while it may be used.
-    pub fn advance(&mut self, dt: f64) -> Environment {
+    /// The goal heading after `dt` s with the boat at `pose` (velocities `nu`) about `target`,
+    /// and the force while it may be used.
+    pub fn advance(
+        &mut self,
+        dt: f64,
+        pose: &Pose,
+        nu: &Vector3<f64>,
+        target: &Pose,
+    ) -> Environment {
+        let offset = Vector2::new(pose.x - target.x, pose.y - target.y);
+        let (s, c) = pose.psi.sin_cos();
+        let velocity = Vector2::new(c * nu[0] - s * nu[1], s * nu[0] + c * nu[1]);
+        self.heading.set_lateral(&offset, &velocity, dt);
         let converged = self.est.converged();
         let force = self.est.force();
         let f = Vector2::new(force.force_east, force.force_north);
@@ -249,6 +260,12 @@ impl Station {
         dt: f64,
         last: &Tau,
     ) {
+        let band = if env.converged && self.heading.trimming() {
+            self.heading.params.trim_mcc_band
+        } else {
+            1.0
+        };
+        ctl.set_mcc_band_scale(band);
         if !env.converged {
             ctl.set_environment(Disturbance::default(), Tau::zeros(), Tau::zeros());
             return;
@@ -272,5 +289,178 @@ impl Station {
             Tau::new(env.tau_ff[0] + env.tau_i, 0.0),
             Tau::new(0.0, env.tau_ff[1]),
         );
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use holdfast_core::control::{ControllerConfig, HeadingMode};
+    use holdfast_core::model::frames::GeoPoint;
+    use std::f64::consts::FRAC_PI_2;
+
+    fn station(heading: HeadingParams) -> Station {
+        Station::new(
+            VesselParams::paper(),
+            ActuatorParams::default(),
+            EstimatorParams::default(),
+            CompensationParams::default(),
+            heading,
+        )
+    }
+
+    fn at_rest(s: &mut Station, t: f64) {
+        s.on_position(&PositionSample {
+            t,
+            geo: GeoPoint::new(0.0, 0.0, 0.0),
+            north: 2.0,
+            east: 1.0,
+            v_north: 0.0,
+            v_east: 0.0,
+        });
+        s.on_attitude(&AttitudeSample {
+            t,
+            yaw: 0.0,
+            yaw_rate: 0.0,
+        });
+    }
+
+    #[test]
+    fn the_thruster_slews_and_lags_towards_the_command() {
+        let a = ActuatorParams::default();
+        let mut th = Thruster::new(&a);
+        assert_eq!(
+            th.advance(&a, 0.0),
+            None,
+            "the first time only starts the clock"
+        );
+        th.pwm = (a.pwm_trim, a.pwm_max);
+        let full = a.pwm_to_tau(a.pwm_trim, a.pwm_max);
+        // 100 %/s: the 400 us to full throttle take 1 s; the first 0.1 s render a little.
+        let first = th.advance(&a, 0.1).unwrap();
+        assert!(
+            first[0] > 0.0 && first[0] < 0.1 * full[0],
+            "{first:?} {full:?}"
+        );
+        let later = th.advance(&a, 0.5).unwrap();
+        assert!(later[0] > first[0] && later[0] < full[0]);
+        let settled = th.advance(&a, 5.0).unwrap();
+        let end = th.advance(&a, 6.0).unwrap();
+        // The lag of thrust_time_constant (0.3 s) is all that is left.
+        assert!(
+            (end - full).norm() < 1e-2 && settled[0] < end[0],
+            "{end:?} {settled:?} {full:?}"
+        );
+        // No slew: the lag alone.
+        let mut quick = Thruster {
+            slew_pct_s: 0.0,
+            ..Thruster::new(&a)
+        };
+        quick.advance(&a, 0.0);
+        quick.pwm = (a.pwm_trim, a.pwm_max);
+        assert!(quick.advance(&a, 0.1).unwrap()[0] > first[0]);
+        // Time going backwards or NaN renders nothing and keeps the clock.
+        assert_eq!(quick.advance(&a, 0.05), None);
+        assert_eq!(quick.advance(&a, f64::NAN), None);
+        assert_eq!(quick.t, Some(0.1));
+    }
+
+    #[test]
+    fn a_bad_slewrate_is_ignored_and_clear_keeps_a_good_one() {
+        let mut s = station(HeadingParams::default());
+        s.set_slewrate(f64::NAN);
+        s.set_slewrate(-5.0);
+        assert_eq!(s.thruster.slew_pct_s, DEFAULT_SLEWRATE_PCT_S);
+        s.set_slewrate(40.0);
+        at_rest(&mut s, 1.0);
+        s.clear();
+        assert_eq!(s.thruster.slew_pct_s, 40.0);
+        assert!(s.estimate().is_none(), "samples forgotten");
+    }
+
+    #[test]
+    fn the_estimate_follows_the_samples_and_nothing_is_used_before_it_converges() {
+        let mut s = station(HeadingParams::default());
+        assert!(s.estimate().is_none());
+        let mut ctl = DpController::new(&ControllerConfig::paper()).unwrap();
+        at_rest(&mut s, 0.0);
+        s.start(FRAC_PI_2, false);
+        let (_, pose, _) = s.estimate().unwrap();
+        // NED yaw 0 (north) is paper psi pi/2; east 1, north 2.
+        assert!((pose.x - 1.0).abs() < 1e-6 && (pose.y - 2.0).abs() < 1e-6);
+        assert!((pose.psi - FRAC_PI_2).abs() < 1e-6, "{pose:?}");
+        let target = Pose::new(1.0, 2.0, FRAC_PI_2);
+        let mut env = s.advance(0.1, &pose, &Vector3::zeros(), &target);
+        assert!(!env.converged);
+        s.apply(&mut env, &mut ctl, &State::zeros(), 0.1, &Tau::zeros());
+        assert_eq!(ctl.predictor().cl.bias, Tau::zeros());
+        assert!(ctl.predictor().cl.disturbance.is_zero());
+        assert_eq!(env.goal_psi, FRAC_PI_2);
+        // At rest for a minute with the thruster idle: the force converges near zero and the
+        // goal heading stays.
+        for k in 1..=600 {
+            at_rest(&mut s, k as f64 * 0.1);
+        }
+        let mut env = s.advance(0.1, &pose, &Vector3::zeros(), &target);
+        assert!(env.converged && env.force_std < 1.5, "{env:?}");
+        assert!(env.force.body_force(0.0).norm() < 0.5, "{env:?}");
+        s.apply(&mut env, &mut ctl, &State::zeros(), 0.1, &Tau::zeros());
+        assert!((env.goal_psi - FRAC_PI_2).abs() < 1e-9 && !env.weathervaning);
+    }
+
+    #[test]
+    fn a_converged_force_is_fed_forward_along_the_boat_and_predicted_along_the_goal() {
+        let s0 = station(HeadingParams {
+            mode: HeadingMode::Hold,
+            ..HeadingParams::default()
+        });
+        let mut s = s0.clone();
+        let mut ctl = DpController::new(&ControllerConfig::paper()).unwrap();
+        // 5 N pushing west on a boat facing north (goal psi pi/2), and a moment.
+        let mut env = Environment {
+            force: Disturbance {
+                force_east: -5.0,
+                force_north: -2.0,
+            },
+            moment: 1.0,
+            converged: true,
+            goal_psi: FRAC_PI_2,
+            ..Environment::default()
+        };
+        s.apply(&mut env, &mut ctl, &State::zeros(), 0.1, &Tau::zeros());
+        let v = VesselParams::paper();
+        // Along the boat (north) the force is -2 N: tau_x = 2 / (m11 b1); the moment's tau_y.
+        assert!(
+            (env.tau_ff[0] - 2.0 / (v.m11 * v.b1)).abs() < 1e-12,
+            "{env:?}"
+        );
+        assert!(
+            (env.tau_ff[1] + 1.0 / (v.m33 * v.b3)).abs() < 1e-12,
+            "{env:?}"
+        );
+        assert_eq!(env.tau_i, 0.0, "no offset, no integral");
+        let cl = &ctl.predictor().cl;
+        assert_eq!(cl.bias, Tau::new(env.tau_ff[0], 0.0));
+        // The predictor sees only the part along the goal heading (-2 N along it).
+        assert!(
+            (cl.disturbance.force_east + 2.0).abs() < 1e-12,
+            "{:?}",
+            cl.disturbance
+        );
+        assert_eq!(cl.disturbance.force_north, 0.0);
+        // Without feed-forward, nothing but the integral.
+        let mut s = Station {
+            comp: CompensationParams {
+                feed_forward: false,
+                ..CompensationParams::default()
+            },
+            ..s0
+        };
+        let mut x = State::zeros();
+        x[ix::Z1] = -1.0;
+        s.apply(&mut env, &mut ctl, &x, 0.1, &Tau::zeros());
+        assert_eq!(env.tau_ff, Tau::zeros());
+        assert!(env.tau_i > 0.0, "behind the goal: forward integral");
+        assert_eq!(ctl.predictor().cl.bias, Tau::new(env.tau_i, 0.0));
     }
 }

@@ -86,6 +86,9 @@ pub struct DpController {
     mcc_far: bool,
     /// Added to the law's command after the MCC, unseen by the predictor.
     feed_forward: Tau,
+    /// The hysteresis band of Figure 4 scaled by this (>= 1; see
+    /// [`DpController::set_mcc_band_scale`]).
+    band_scale: f64,
 }
 
 impl DpController {
@@ -106,6 +109,7 @@ impl DpController {
             hysteresis: Hysteresis::default(),
             mcc_far: false,
             feed_forward: Tau::zeros(),
+            band_scale: 1.0,
         };
         dp.set_goal_heading(0.0);
         Ok(dp)
@@ -149,12 +153,24 @@ impl DpController {
         self.feed_forward = finite(feed_forward);
     }
 
+    /// Widen the MCC's hysteresis band (`z2_tol1`, `z2_tol2` of Figure 4) by `scale` (at least
+    /// 1, 1 = the configured band): while something else holds the position across the goal
+    /// heading (the lateral trim of [`super::weather`]), the MCC is left the offsets it cannot.
+    pub fn set_mcc_band_scale(&mut self, scale: f64) {
+        self.band_scale = if scale.is_finite() {
+            scale.max(1.0)
+        } else {
+            1.0
+        };
+    }
+
     /// Replace the configuration (e.g. a parameter change in flight); re-solves the LQR. On
     /// error the controller is unchanged.
     pub fn reconfigure(&mut self, cfg: &ControllerConfig) -> Result<(), ControlError> {
         let mut next = DpController::new(cfg)?;
         next.hysteresis = self.hysteresis;
         next.mcc_far = self.mcc_far;
+        next.band_scale = self.band_scale;
         next.set_goal_heading(self.goal_heading);
         *self = next;
         Ok(())
@@ -186,7 +202,11 @@ impl DpController {
         let (z2_inf, mv, fallback, gb) = match self.predictor.predict_with_directional(x, &dirs) {
             Ok((p, g_dirs)) => {
                 let m = &self.cfg.mcc;
-                let mv = if self.hysteresis.update(p.z2_inf, m.z2_tol1, m.z2_tol2) {
+                let k = self.band_scale;
+                let mv = if self
+                    .hysteresis
+                    .update(p.z2_inf, k * m.z2_tol1, k * m.z2_tol2)
+                {
                     // T_V shortened for large offsets (Section 4 allows a varying T_V).
                     let m = MccParams {
                         t_v: m.t_v_at(p.z2_inf),
@@ -208,7 +228,8 @@ impl DpController {
                 (None, MccMove::Yield, Some(Fallback::NotConverging(e)), none)
             }
         };
-        let far = z2_inf.is_some_and(|z| z.abs() > 2.0 * self.cfg.mcc.z2_tol2);
+        let near = 2.0 * self.band_scale * self.cfg.mcc.z2_tol2;
+        let far = z2_inf.is_some_and(|z| z.abs() > near);
         self.mcc_far = self.hysteresis.on && (self.mcc_far || far);
         let tau_mc = match mv {
             MccMove::Yield => Tau::zeros(),
@@ -242,5 +263,78 @@ impl DpController {
     /// Clamp to the box limits of [`super::config::TauLimits`].
     pub fn saturate(&self, tau: &Tau) -> Tau {
         saturate(&self.cfg.limits, tau).0
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::vessel::ix;
+
+    #[test]
+    fn the_feed_forward_reaches_the_command_unseen_by_the_predictor() {
+        let cfg = ControllerConfig::paper();
+        let mut dp = DpController::new(&cfg).unwrap();
+        let x = State::zeros();
+        let plain = dp.step(&x);
+        dp.set_environment(Disturbance::default(), Tau::zeros(), Tau::new(0.0, 0.2));
+        let fed = dp.step(&x);
+        assert_eq!(
+            fed.tau_sf, plain.tau_sf,
+            "the state feedback does not see it"
+        );
+        assert!((fed.tau - plain.tau - Tau::new(0.0, 0.2)).norm() < 1e-12);
+        assert_eq!(dp.predictor().cl.bias, Tau::zeros());
+        // Not finite: dropped.
+        dp.set_environment(
+            Disturbance::default(),
+            Tau::zeros(),
+            Tau::new(f64::NAN, 0.0),
+        );
+        assert_eq!(dp.step(&x).tau, plain.tau);
+    }
+
+    #[test]
+    fn a_run_near_the_manifold_is_capped_and_a_far_one_is_not() {
+        let mut cfg = ControllerConfig::paper();
+        let x_near = {
+            let mut x = State::zeros();
+            x[ix::Z2] = 1.5 * cfg.mcc.z2_tol2;
+            x
+        };
+        let uncapped = DpController::new(&cfg).unwrap().step(&x_near);
+        assert!(
+            uncapped.mcc_on && uncapped.tau_mc.norm() > 0.05,
+            "{uncapped:?}"
+        );
+        let max = 0.5 * uncapped.tau_mc.norm();
+        cfg.mcc.near_max = Some(max);
+        let mut dp = DpController::new(&cfg).unwrap();
+        let capped = dp.step(&x_near);
+        assert!(
+            capped.mcc_on && (capped.tau_mc.norm() - max).abs() < 1e-9,
+            "{capped:?}"
+        );
+        // A run that began far out keeps the paper's law.
+        let mut x_far = State::zeros();
+        x_far[ix::Z2] = 5.0;
+        let mut dp = DpController::new(&cfg).unwrap();
+        let far = dp.step(&x_far);
+        let paper = DpController::new(&ControllerConfig::paper())
+            .unwrap()
+            .step(&x_far);
+        assert!(far.mcc_on && far.tau == paper.tau, "{far:?} {paper:?}");
+        // ... and stays uncapped when it comes near in the same run.
+        let again = dp.step(&x_near);
+        assert!(
+            again.mcc_on && again.tau_mc.norm() > max + 1e-6,
+            "{again:?}"
+        );
+        // A wider band (the lateral trim) leaves the near offset to the state feedback.
+        let mut dp = DpController::new(&cfg).unwrap();
+        dp.set_mcc_band_scale(3.0);
+        assert!(!dp.step(&x_near).mcc_on);
+        dp.set_mcc_band_scale(f64::NAN);
+        assert!(dp.step(&x_near).mcc_on, "NaN: the configured band");
     }
 }

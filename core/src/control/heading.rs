@@ -8,17 +8,21 @@
 //! - `hold`: the captured (or commanded) heading, always;
 //! - `weathervane`: bow into the mean of the converged force estimate, the aim moved only when
 //!   it is off by more than `deadband_deg` (gusts do not swing it), the goal heading turned
-//!   towards the aim at most `rate_deg_s`;
+//!   towards the aim at most `rate_deg_s`, and once there trimmed to hold the position across
+//!   the force ([`super::weather`], weather-optimal positioning);
 //! - `auto`: `hold` while the mean force across the held heading is below `auto_side_force_n`,
-//!   weathervane once it is above, back to the held heading below half of it.
+//!   weathervane once it is above, back to the held heading below half of it; the trim works
+//!   about the held heading too (a force along the boat).
 //!
 //! Nothing moves before the estimate has converged (the caller passes `None` until then).
 
 use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
 
-use crate::config::{positive, ConfigError};
+use crate::config::{non_negative, positive, ConfigError};
 use crate::model::frames::wrap_pi;
+
+use super::weather::{LateralTrim, TrimParams};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "lowercase")]
@@ -59,6 +63,8 @@ pub struct HeadingParams {
     /// Below this mean force (N) its direction means nothing: the aim stays.
     pub min_force_n: f64,
     /// The aim moves only when the force's direction is further from it than this (deg).
+    /// Small by default: the aim stepping by 8 deg at a time swung the boat 1.5-2.5 m each
+    /// time (measured on the 5 N holds); the mean's 30 s time constant keeps gusts out.
     pub deadband_deg: f64,
     /// Fastest turn of the goal heading (deg/s).
     pub rate_deg_s: f64,
@@ -71,11 +77,26 @@ pub struct HeadingParams {
     /// the drift of waiting grows with the force (15 N across moves the boat 0.4 m/s).
     pub settle_s: f64,
     pub settle_force_n: f64,
+    /// The lateral trim of weather-optimal positioning ([`super::weather`]), outside `hold`
+    /// with a mean force of at least `min_force_n`: N asked across the force per metre of
+    /// offset and per m/s of velocity across it, and the largest trim (deg). 0 = no trim.
+    pub trim_kp_n_m: f64,
+    pub trim_kd_n_s_m: f64,
+    pub trim_ki_n_ms: f64,
+    pub trim_max_deg: f64,
+    /// While the trim holds the position across the force, the MCC's hysteresis band is
+    /// this many times wider ([`super::DpController::set_mcc_band_scale`]).
+    pub trim_mcc_band: f64,
     /// Steady: a short mean of the force (time constant [`FAST_MEAN_S`]) within this of the
     /// long one (N). Further apart, the long mean starts again from the short one and so does
     /// `settle_s`.
     pub steady_n: f64,
 }
+
+/// The lateral trim starts once the goal heading is this close to the aim (deg).
+pub const TRIM_TURNED_DEG: f64 = 10.0;
+/// The lateral trim works within this distance of the target (m).
+pub const TRIM_RANGE_M: f64 = 2.0;
 
 /// Time constant of the short mean of [`HeadingParams::steady_n`] (s).
 pub const FAST_MEAN_S: f64 = 3.0;
@@ -86,11 +107,16 @@ impl Default for HeadingParams {
             mode: HeadingMode::Auto,
             auto_side_force_n: 1.5,
             min_force_n: 1.0,
-            deadband_deg: 8.0,
+            deadband_deg: 1.0,
             rate_deg_s: 4.0,
             mean_time_s: 30.0,
-            settle_s: 10.0,
+            settle_s: 7.0,
             settle_force_n: 5.0,
+            trim_kp_n_m: 0.5,
+            trim_kd_n_s_m: 10.0,
+            trim_ki_n_ms: 0.0,
+            trim_max_deg: 15.0,
+            trim_mcc_band: 3.0,
             steady_n: 1.5,
         }
     }
@@ -107,10 +133,24 @@ impl HeadingParams {
             ("settle_s", self.settle_s),
             ("settle_force_n", self.settle_force_n),
             ("steady_n", self.steady_n),
+            ("trim_max_deg", self.trim_max_deg),
+            ("trim_mcc_band", self.trim_mcc_band),
         ] {
             positive(&format!("{section}.{k}"), v)?;
         }
+        non_negative(&format!("{section}.trim_kp_n_m"), self.trim_kp_n_m)?;
+        non_negative(&format!("{section}.trim_kd_n_s_m"), self.trim_kd_n_s_m)?;
+        non_negative(&format!("{section}.trim_ki_n_ms"), self.trim_ki_n_ms)?;
         Ok(())
+    }
+
+    pub fn trim(&self) -> TrimParams {
+        TrimParams {
+            kp_n_m: self.trim_kp_n_m,
+            kd_n_s_m: self.trim_kd_n_s_m,
+            ki_n_ms: self.trim_ki_n_ms,
+            max_deg: self.trim_max_deg,
+        }
     }
 }
 
@@ -140,6 +180,11 @@ pub struct HeadingPolicy {
     /// How long the estimate has been converged and steady (s).
     converged_for: f64,
     weathervaning: bool,
+    /// The lateral trim added to the aim (rad), its state and the boat's distance from the
+    /// target at the last [`HeadingPolicy::set_lateral`] (m).
+    trim: f64,
+    lateral: LateralTrim,
+    offset_m: f64,
 }
 
 impl HeadingPolicy {
@@ -154,6 +199,9 @@ impl HeadingPolicy {
             fast: None,
             converged_for: 0.0,
             weathervaning: false,
+            trim: 0.0,
+            lateral: LateralTrim::default(),
+            offset_m: 0.0,
         }
     }
 
@@ -195,6 +243,45 @@ impl HeadingPolicy {
     /// The mean force (earth frame, N) the policy works from.
     pub fn mean_force(&self) -> Option<Vector2<f64>> {
         self.mean
+    }
+
+    /// Trim the heading to hold the position across the mean force ([`LateralTrim`]): the
+    /// boat's `offset` from the target and its `velocity` (earth frame, m and m/s), `dt` s
+    /// after the last call. Nothing in
+    /// `hold` or before the mean force is known; the goal reaches it at `rate_deg_s` from the
+    /// next [`HeadingPolicy::update`].
+    pub fn set_lateral(&mut self, offset: &Vector2<f64>, velocity: &Vector2<f64>, dt: f64) {
+        let p = self.params;
+        self.offset_m = if offset.norm().is_finite() {
+            offset.norm()
+        } else {
+            f64::INFINITY
+        };
+        self.trim = match self.mean {
+            Some(m) if self.trimming() => {
+                self.lateral
+                    .update(&p.trim(), &m, offset, velocity, p.min_force_n, dt)
+            }
+            _ => {
+                self.lateral = LateralTrim::default();
+                0.0
+            }
+        };
+    }
+
+    /// The lateral trim is in use: not `hold`, gains set, a mean force of `min_force_n` and
+    /// the goal within [`TRIM_TURNED_DEG`] of the trimmed aim (a weathervane turn is over:
+    /// during it the boat is still across the force) and the boat within [`TRIM_RANGE_M`] of
+    /// the target. Beyond either, the position is the MCC's: the trim turns the thrust off the
+    /// goal heading, a side force the predictor does not see (only the force along the goal
+    /// is known to it), which a far MCC run with a strong force would plan against.
+    pub fn trimming(&self) -> bool {
+        let p = &self.params;
+        self.mode != HeadingMode::Hold
+            && (p.trim_kp_n_m > 0.0 || p.trim_kd_n_s_m > 0.0 || p.trim_ki_n_ms > 0.0)
+            && self.mean.is_some_and(|m| m.norm() >= p.min_force_n)
+            && wrap_pi(self.aim + self.trim - self.goal).abs() <= TRIM_TURNED_DEG.to_radians()
+            && self.offset_m <= TRIM_RANGE_M
     }
 
     /// Advance by `dt` with the converged force estimate (earth frame `(east, north)`, N), or
@@ -243,7 +330,7 @@ impl HeadingPolicy {
             }
         }
         let step = self.params.rate_deg_s.to_radians() * dt;
-        let off = wrap_pi(self.aim - self.goal);
+        let off = wrap_pi(self.aim + self.trim - self.goal);
         self.goal = wrap_pi(self.goal + off.clamp(-step, step));
         (self.goal, change)
     }
@@ -261,12 +348,15 @@ impl HeadingPolicy {
             HeadingMode::Weathervane => true,
             HeadingMode::Auto => {
                 let (s, c) = self.held.sin_cos();
-                let side = (-s * m[0] + c * m[1]).abs();
+                let side = |f: &Vector2<f64>| (-s * f[0] + c * f[1]).abs();
                 let limit = self.params.auto_side_force_n;
                 if self.weathervaning {
-                    side >= 0.5 * limit
+                    side(&m) >= 0.5 * limit
                 } else {
-                    side > limit
+                    // Both means across: a force dying away (the long mean still remembers it)
+                    // starts no turn.
+                    let fast = self.fast.map_or(0.0, |f| side(&f));
+                    side(&m).min(fast) > limit
                 }
             }
         }
@@ -290,7 +380,10 @@ mod tests {
 
     #[test]
     fn auto_holds_a_head_on_force_and_weathervanes_a_side_force() {
-        let mut p = HeadingPolicy::new(HeadingParams::default());
+        let mut p = HeadingPolicy::new(HeadingParams {
+            settle_s: 10.0,
+            ..HeadingParams::default()
+        });
         p.start(0.0, false);
         // Nothing before convergence.
         assert_eq!(p.update(0.1, None), (0.0, None));
@@ -334,6 +427,7 @@ mod tests {
     fn gusts_inside_the_deadband_do_not_move_the_aim() {
         let mut p = HeadingPolicy::new(HeadingParams {
             mode: HeadingMode::Weathervane,
+            deadband_deg: 8.0,
             ..HeadingParams::default()
         });
         p.start(0.0, false);
@@ -346,6 +440,43 @@ mod tests {
         let f20 = Vector2::new(5.0 * 20f64.to_radians().sin(), -5.0);
         settle(&mut p, f20, 60.0);
         assert!(wrap_pi(p.goal() - before).abs() > 10f64.to_radians());
+    }
+
+    #[test]
+    fn the_trim_leans_into_an_offset_after_the_turn_and_never_in_hold() {
+        let p = HeadingParams::default();
+        let mut h = HeadingPolicy::new(p);
+        h.start(0.0, false);
+        // 5 N from the north: weathervane to face north.
+        settle(&mut h, Vector2::new(0.0, -5.0), 60.0);
+        assert!((h.goal() - FRAC_PI_2).abs() < 1e-9 && h.trimming());
+        // 0.5 m east of the target: lean west (counter-clockwise), towards the target.
+        let east = Vector2::new(0.5, 0.0);
+        for _ in 0..50 {
+            h.set_lateral(&east, &Vector2::zeros(), 0.1);
+            h.update(0.1, Some(Vector2::new(0.0, -5.0)));
+        }
+        let lean = h.goal() - FRAC_PI_2;
+        let want = (p.trim_kp_n_m * 0.5 / 5.0).asin();
+        assert!((lean - want).abs() < 1e-6, "{lean} {want}");
+        // Far from the target the position is the MCC's: no trim, back to the aim.
+        for _ in 0..50 {
+            h.set_lateral(&Vector2::new(5.0, 0.0), &Vector2::zeros(), 0.1);
+            h.update(0.1, Some(Vector2::new(0.0, -5.0)));
+        }
+        assert!(!h.trimming() && (h.goal() - FRAC_PI_2).abs() < 1e-9);
+        // In hold: nothing, whatever the offset.
+        let mut hold = HeadingPolicy::new(HeadingParams {
+            mode: HeadingMode::Hold,
+            ..p
+        });
+        hold.start(0.0, false);
+        for _ in 0..600 {
+            hold.set_lateral(&east, &Vector2::zeros(), 0.1);
+            hold.update(0.1, Some(Vector2::new(-5.0, 0.0)));
+        }
+        assert!(!hold.trimming());
+        assert_eq!(hold.goal(), 0.0);
     }
 
     #[test]

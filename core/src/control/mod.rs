@@ -10,6 +10,7 @@ pub mod heading;
 pub mod lqr;
 pub mod mcc;
 pub mod predictor;
+pub mod weather;
 
 pub use compensation::{cap, feed_forward, CompensationParams, Integral};
 pub use config::{

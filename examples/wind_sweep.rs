@@ -1,6 +1,6 @@
 //! Every case of issue 11's acceptance in one table (the figures `tests/scenario_wind.rs`
 //! judges), for tuning: `cargo run --release --features sim --example wind_sweep -- [CASE]
-//! [SECTION.KEY=VALUE ...]` (CASE: five, hold, fifteen, noisy, still; the settings override the
+//! [SECTION.KEY=VALUE ...]` (CASE: five, hold, fifteen, noisy, hulls, still; the settings override the
 //! shipped companion configuration, as `--set` does).
 use holdfast::companion::config::CompanionConfig;
 use holdfast::lockstep::{Scenario, WindCase, WindResult};
@@ -69,6 +69,21 @@ fn main() -> anyhow::Result<()> {
             b.sitl.sensors.gps_noise_m = 0.7;
             b.sitl.sensors.compass_noise_deg = 3.0;
             row(&format!("noisy s{seed}"), &run(b, 0.0, 0.0)?);
+        }
+        if want("hulls") {
+            let scale = [
+                ("damp0.5", 0.5, 1.0),
+                ("damp2", 2.0, 1.0),
+                ("b0.7", 1.0, 0.7),
+                ("b1.4", 1.0, 1.4),
+            ];
+            for (name, d, b) in scale {
+                let mut s = base(seed, HeadingMode::Auto);
+                let v = &mut s.sitl.vessel;
+                (v.a11, v.a22, v.a33) = (v.a11 * d, v.a22 * d, v.a33 * d);
+                (v.b1, v.b2, v.b3) = (v.b1 * b, v.b2 * b, v.b3 * b);
+                row(&format!("hulls {name} s{seed}"), &run(s, 0.0, 0.0)?);
+            }
         }
         if want("still") {
             row(

@@ -235,13 +235,15 @@ impl DpController {
             MccMove::Yield => Tau::zeros(),
             MccMove::Gradient(t) | MccMove::Probe(t) => t - tau_sf,
         };
-        let tau_mc = match self.cfg.mcc.near_max {
-            Some(max) if !self.mcc_far => cap(&tau_mc, max),
-            _ => tau_mc,
+        let (tau_mc, capped) = match self.cfg.mcc.near_max {
+            Some(max) if !self.mcc_far => (cap(&tau_mc, max), true),
+            _ => (tau_mc, false),
         };
         let want = tau_sf + tau_mc + self.feed_forward;
+        // A capped run asks for little beyond the state feedback: clipped like it. An uncapped
+        // one may ask for many times the box along a small gB: its rate is kept.
         let tau = match mv {
-            MccMove::Gradient(_) => saturate_keeping_rate(limits, &gb, &want),
+            MccMove::Gradient(_) if !capped => saturate_keeping_rate(limits, &gb, &want),
             _ => saturate(limits, &want).0,
         };
         let tau = if tau.iter().all(|v| v.is_finite()) {

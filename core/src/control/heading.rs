@@ -95,6 +95,9 @@ pub struct HeadingParams {
 
 /// The lateral trim starts once the goal heading is this close to the aim (deg).
 pub const TRIM_TURNED_DEG: f64 = 10.0;
+/// Nor below this mean force (N): in still water the estimate holds the model's errors
+/// (an output chain's dead zone, a hull unlike the model) and a trim on them swings the heading.
+pub const TRIM_MIN_FORCE_N: f64 = 2.0;
 /// The lateral trim works within this distance of the target (m).
 pub const TRIM_RANGE_M: f64 = 2.0;
 
@@ -269,7 +272,8 @@ impl HeadingPolicy {
         };
     }
 
-    /// The lateral trim is in use: not `hold`, gains set, a mean force of `min_force_n` and
+    /// The lateral trim is in use: not `hold`, gains set, a mean force of `min_force_n` (and
+    /// [`TRIM_MIN_FORCE_N`]) and
     /// the goal within [`TRIM_TURNED_DEG`] of the trimmed aim (a weathervane turn is over:
     /// during it the boat is still across the force) and the boat within [`TRIM_RANGE_M`] of
     /// the target. Beyond either, the position is the MCC's: the trim turns the thrust off the
@@ -279,7 +283,9 @@ impl HeadingPolicy {
         let p = &self.params;
         self.mode != HeadingMode::Hold
             && (p.trim_kp_n_m > 0.0 || p.trim_kd_n_s_m > 0.0 || p.trim_ki_n_ms > 0.0)
-            && self.mean.is_some_and(|m| m.norm() >= p.min_force_n)
+            && self
+                .mean
+                .is_some_and(|m| m.norm() >= p.min_force_n.max(TRIM_MIN_FORCE_N))
             && wrap_pi(self.aim + self.trim - self.goal).abs() <= TRIM_TURNED_DEG.to_radians()
             && self.offset_m <= TRIM_RANGE_M
     }

@@ -246,7 +246,7 @@ fn still_water_with_the_default_noise() {
 
 /// 5 N from any side in `auto`: p95 <= 0.6 m; weathervaning, RMS about the force <= 5 deg.
 #[test]
-#[ignore = "issue 11 not met: p95 0.36-1.51 m, 8 of 15 holds over 0.6 m (45-135 deg up to 1.51, head-on seed 3 0.87, astern seed 3 0.64); weathervaned heading sd 3.2-13.8 deg"]
+#[ignore = "issue 11 not met: p95 0.36-1.51 m, 10 of 15 holds over 0.6 m (45-135 deg 0.50-1.51, head-on seed 3 0.87, astern seed 3 0.62); weathervaned heading sd 3.2-13.8 deg"]
 fn acceptance_five_newtons_auto() {
     for rel in [0.0, 45.0, 90.0, 135.0, 180.0] {
         for seed in SEEDS {
@@ -275,7 +275,7 @@ fn acceptance_head_on_in_hold() {
 }
 
 /// 15 N from any direction in `auto`: p95 <= 1.5 m. Met since the MCC keeps eq (24)'s rate at
-/// saturation (issue 13); worst 1.29 m (135 deg seed 1) with the lateral trim.
+/// saturation (issue 13); worst 1.23 m with the lateral trim.
 #[test]
 fn acceptance_fifteen_newtons_auto() {
     for rel in [0.0, 45.0, 90.0, 135.0, 180.0] {
@@ -288,7 +288,7 @@ fn acceptance_fifteen_newtons_auto() {
 
 /// GPS 0.7 m and compass 3 deg: the MCC switched on at most 5 times in 180 s.
 #[test]
-#[ignore = "issue 11 not met on seed 1: 6 switch-ons (5, 5 on seeds 2, 3); mcc.z2_tol2 0.32 gives 3, 4, 5 but the damping-0.5x hull then holds 0.53 m"]
+#[ignore = "issue 11 not met on seed 1: 6 switch-ons (5, 6 on seeds 2, 3); mcc.z2_tol2 0.32 gave 3, 4, 5 but the damping-0.5x hull then holds 0.53 m"]
 fn acceptance_noisy_mcc_switch_ons() {
     for seed in SEEDS {
         let mut b = base(seed, HeadingMode::Auto);

@@ -6,9 +6,10 @@ use thiserror::Error;
 use crate::model::vessel::{Disturbance, State, Tau};
 
 use super::closed_loop::{saturate, ClosedLoop};
+use super::compensation::cap;
 use super::config::{ControllerConfig, MccParams};
 use super::lqr::{lqr_gain, Gain, LqrError};
-use super::mcc::{mcc_directions, mcc_move, Hysteresis, MccMove};
+use super::mcc::{mcc_directions, mcc_move, saturate_keeping_rate, Hysteresis, MccMove};
 use super::predictor::{PredictError, Predictor};
 
 #[derive(Debug, Error, Clone, PartialEq)]
@@ -56,12 +57,14 @@ pub enum Fallback {
 /// One controller step's output and diagnostics.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DpStep {
-    /// The saturated command to apply: `sat(tau_SF + tau_MC)` (eq 18), saturated keeping the
-    /// MCC's rate ([`super::mcc::saturate_keeping_rate`]).
+    /// The saturated command to apply: `sat(tau_SF + tau_MC + tau_FF)` (eq 18 with the
+    /// feed-forward of [`DpController::set_environment`]), saturated keeping the MCC's rate
+    /// ([`super::mcc::saturate_keeping_rate`]) while it moves along its gradient.
     pub tau: Tau,
     /// `-K x` plus the bias of [`DpController::set_environment`].
     pub tau_sf: Tau,
-    /// The MCC's part of the applied command, `tau - tau_SF` (zero when it is off or yields).
+    /// The MCC's part of the command before the last saturation (zero when it is off or
+    /// yields), capped by [`MccParams::near_max`] in a run near the manifold.
     pub tau_mc: Tau,
     pub z2_inf: Option<f64>,
     /// `V = z2_inf^2 / 2` (eq 19).
@@ -78,6 +81,14 @@ pub struct DpController {
     goal_heading: f64,
     predictor: Predictor,
     hysteresis: Hysteresis,
+    /// The MCC's current run began (or has been) beyond `2 z2_tol2`: it closes a real offset
+    /// and is not capped by [`MccParams::near_max`].
+    mcc_far: bool,
+    /// Added to the law's command after the MCC, unseen by the predictor.
+    feed_forward: Tau,
+    /// The hysteresis band of Figure 4 scaled by this (>= 1; see
+    /// [`DpController::set_mcc_band_scale`]).
+    band_scale: f64,
 }
 
 impl DpController {
@@ -96,6 +107,9 @@ impl DpController {
                 cfg.predictor,
             ),
             hysteresis: Hysteresis::default(),
+            mcc_far: false,
+            feed_forward: Tau::zeros(),
+            band_scale: 1.0,
         };
         dp.set_goal_heading(0.0);
         Ok(dp)
@@ -121,15 +135,32 @@ impl DpController {
     }
 
     /// The environment the law works in, from an estimate: the force (goal frame, N) the
-    /// predictor includes (Section 3.4) and the constant command added to the state feedback
-    /// (feed-forward and integral action, [`super::compensation`]). The configured known
-    /// disturbance is replaced until the next [`DpController::set_goal_heading`].
-    pub fn set_environment(&mut self, force_goal_frame: Disturbance, bias: Tau) {
+    /// predictor includes (Section 3.4), the constant command added to the state feedback
+    /// (feed-forward along the boat and integral action, [`super::compensation`]) and a
+    /// feed-forward added after the MCC that the predictor does not see (the yaw moment's: it
+    /// cancels a moment the predictor does not model). The configured known disturbance is
+    /// replaced until the next [`DpController::set_goal_heading`].
+    pub fn set_environment(&mut self, force_goal_frame: Disturbance, bias: Tau, feed_forward: Tau) {
+        let finite = |t: Tau| {
+            if t.iter().all(|v| v.is_finite()) {
+                t
+            } else {
+                Tau::zeros()
+            }
+        };
         self.predictor.cl.disturbance = force_goal_frame;
-        self.predictor.cl.bias = if bias.iter().all(|v| v.is_finite()) {
-            bias
+        self.predictor.cl.bias = finite(bias);
+        self.feed_forward = finite(feed_forward);
+    }
+
+    /// Widen the MCC's hysteresis band (`z2_tol1`, `z2_tol2` of Figure 4) by `scale` (at least
+    /// 1, 1 = the configured band): while something else holds the position across the goal
+    /// heading (the lateral trim of [`super::weather`]), the MCC is left the offsets it cannot.
+    pub fn set_mcc_band_scale(&mut self, scale: f64) {
+        self.band_scale = if scale.is_finite() {
+            scale.max(1.0)
         } else {
-            Tau::zeros()
+            1.0
         };
     }
 
@@ -138,6 +169,8 @@ impl DpController {
     pub fn reconfigure(&mut self, cfg: &ControllerConfig) -> Result<(), ControlError> {
         let mut next = DpController::new(cfg)?;
         next.hysteresis = self.hysteresis;
+        next.mcc_far = self.mcc_far;
+        next.band_scale = self.band_scale;
         next.set_goal_heading(self.goal_heading);
         *self = next;
         Ok(())
@@ -146,6 +179,7 @@ impl DpController {
     /// Forget the hysteresis state (a new engagement).
     pub fn reset(&mut self) {
         self.hysteresis = Hysteresis::default();
+        self.mcc_far = false;
     }
 
     /// One control step at state `x` (eq 5, relative to the goal).
@@ -165,10 +199,14 @@ impl DpController {
         let tau_sf = cl.tau_sf(x);
         let dirs = mcc_directions(cl, x);
         let limits = &self.cfg.limits;
-        let (z2_inf, mv, fallback) = match self.predictor.predict_with_directional(x, &dirs) {
+        let (z2_inf, mv, fallback, gb) = match self.predictor.predict_with_directional(x, &dirs) {
             Ok((p, g_dirs)) => {
                 let m = &self.cfg.mcc;
-                let mv = if self.hysteresis.update(p.z2_inf, m.z2_tol1, m.z2_tol2) {
+                let k = self.band_scale;
+                let mv = if self
+                    .hysteresis
+                    .update(p.z2_inf, k * m.z2_tol1, k * m.z2_tol2)
+                {
                     // T_V shortened for large offsets (Section 4 allows a varying T_V).
                     let m = MccParams {
                         t_v: m.t_v_at(p.z2_inf),
@@ -181,18 +219,37 @@ impl DpController {
                 if mv == MccMove::Yield {
                     self.hysteresis.on = false;
                 }
-                (Some(p.z2_inf), mv, None)
+                let gb = Tau::new(g_dirs[0], g_dirs[1]);
+                (Some(p.z2_inf), mv, None, gb)
             }
             Err(e) => {
                 self.hysteresis.on = false;
-                (None, MccMove::Yield, Some(Fallback::NotConverging(e)))
+                let none = Tau::zeros();
+                (None, MccMove::Yield, Some(Fallback::NotConverging(e)), none)
             }
         };
-        let tau = mv.command(limits, &tau_sf);
-        let tau_mc = if mv == MccMove::Yield {
-            Tau::zeros()
+        let near = 2.0 * self.band_scale * self.cfg.mcc.z2_tol2;
+        let far = z2_inf.is_some_and(|z| z.abs() > near);
+        self.mcc_far = self.hysteresis.on && (self.mcc_far || far);
+        let tau_mc = match mv {
+            MccMove::Yield => Tau::zeros(),
+            MccMove::Gradient(t) | MccMove::Probe(t) => t - tau_sf,
+        };
+        let (tau_mc, capped) = match self.cfg.mcc.near_max {
+            Some(max) if !self.mcc_far => (cap(&tau_mc, max), true),
+            _ => (tau_mc, false),
+        };
+        let want = tau_sf + tau_mc + self.feed_forward;
+        // A capped run asks for little beyond the state feedback: clipped like it. An uncapped
+        // one may ask for many times the box along a small gB: its rate is kept.
+        let tau = match mv {
+            MccMove::Gradient(_) if !capped => saturate_keeping_rate(limits, &gb, &want),
+            _ => saturate(limits, &want).0,
+        };
+        let tau = if tau.iter().all(|v| v.is_finite()) {
+            tau
         } else {
-            tau - tau_sf
+            Tau::zeros()
         };
         DpStep {
             tau,
@@ -208,5 +265,78 @@ impl DpController {
     /// Clamp to the box limits of [`super::config::TauLimits`].
     pub fn saturate(&self, tau: &Tau) -> Tau {
         saturate(&self.cfg.limits, tau).0
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::vessel::ix;
+
+    #[test]
+    fn the_feed_forward_reaches_the_command_unseen_by_the_predictor() {
+        let cfg = ControllerConfig::paper();
+        let mut dp = DpController::new(&cfg).unwrap();
+        let x = State::zeros();
+        let plain = dp.step(&x);
+        dp.set_environment(Disturbance::default(), Tau::zeros(), Tau::new(0.0, 0.2));
+        let fed = dp.step(&x);
+        assert_eq!(
+            fed.tau_sf, plain.tau_sf,
+            "the state feedback does not see it"
+        );
+        assert!((fed.tau - plain.tau - Tau::new(0.0, 0.2)).norm() < 1e-12);
+        assert_eq!(dp.predictor().cl.bias, Tau::zeros());
+        // Not finite: dropped.
+        dp.set_environment(
+            Disturbance::default(),
+            Tau::zeros(),
+            Tau::new(f64::NAN, 0.0),
+        );
+        assert_eq!(dp.step(&x).tau, plain.tau);
+    }
+
+    #[test]
+    fn a_run_near_the_manifold_is_capped_and_a_far_one_is_not() {
+        let mut cfg = ControllerConfig::paper();
+        let x_near = {
+            let mut x = State::zeros();
+            x[ix::Z2] = 1.5 * cfg.mcc.z2_tol2;
+            x
+        };
+        let uncapped = DpController::new(&cfg).unwrap().step(&x_near);
+        assert!(
+            uncapped.mcc_on && uncapped.tau_mc.norm() > 0.05,
+            "{uncapped:?}"
+        );
+        let max = 0.5 * uncapped.tau_mc.norm();
+        cfg.mcc.near_max = Some(max);
+        let mut dp = DpController::new(&cfg).unwrap();
+        let capped = dp.step(&x_near);
+        assert!(
+            capped.mcc_on && (capped.tau_mc.norm() - max).abs() < 1e-9,
+            "{capped:?}"
+        );
+        // A run that began far out keeps the paper's law.
+        let mut x_far = State::zeros();
+        x_far[ix::Z2] = 5.0;
+        let mut dp = DpController::new(&cfg).unwrap();
+        let far = dp.step(&x_far);
+        let paper = DpController::new(&ControllerConfig::paper())
+            .unwrap()
+            .step(&x_far);
+        assert!(far.mcc_on && far.tau == paper.tau, "{far:?} {paper:?}");
+        // ... and stays uncapped when it comes near in the same run.
+        let again = dp.step(&x_near);
+        assert!(
+            again.mcc_on && again.tau_mc.norm() > max + 1e-6,
+            "{again:?}"
+        );
+        // A wider band (the lateral trim) leaves the near offset to the state feedback.
+        let mut dp = DpController::new(&cfg).unwrap();
+        dp.set_mcc_band_scale(3.0);
+        assert!(!dp.step(&x_near).mcc_on);
+        dp.set_mcc_band_scale(f64::NAN);
+        assert!(dp.step(&x_near).mcc_on, "NaN: the configured band");
     }
 }

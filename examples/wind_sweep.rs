@@ -1,7 +1,8 @@
 //! Every case of issue 11's acceptance in one table (the figures `tests/scenario_wind.rs`
 //! judges), for tuning: `cargo run --release --features sim --example wind_sweep -- [CASE]
 //! [SECTION.KEY=VALUE ...]` (CASE: five, hold, fifteen, noisy, hulls, still; the settings override the
-//! shipped companion configuration, as `--set` does).
+//! shipped companion configuration, as `--set` does). `HF_SEEDS=4-8` runs other seeds than the
+//! tests' 1-3 (to see whether a setting tuned on those holds elsewhere).
 use holdfast::companion::config::CompanionConfig;
 use holdfast::lockstep::{Scenario, WindCase, WindResult};
 use holdfast_core::control::HeadingMode;
@@ -47,7 +48,12 @@ fn main() -> anyhow::Result<()> {
         only.as_deref()
             .is_none_or(|o| o == "all" || k.starts_with(o))
     };
-    for seed in 1..=3 {
+    let seeds = std::env::var("HF_SEEDS").unwrap_or_else(|_| "1-3".into());
+    let (lo, hi) = seeds
+        .split_once('-')
+        .and_then(|(a, b)| Some((a.parse::<u64>().ok()?, b.parse::<u64>().ok()?)))
+        .ok_or_else(|| anyhow::anyhow!("HF_SEEDS={seeds}: expected FIRST-LAST, e.g. 4-8"))?;
+    for seed in lo..=hi {
         if want("five") {
             for rel in [0.0, 45.0, 90.0, 135.0, 180.0] {
                 let r = run(base(seed, HeadingMode::Auto), 5.0, rel)?;

@@ -4,7 +4,7 @@
 //! ([`holdfast_core::control::compensation`]). Pure: samples and steps in, the law's inputs
 //! out.
 
-use holdfast_core::actuator::ActuatorParams;
+use holdfast_core::actuator::{slew_toward, ActuatorParams, ThrusterResponse};
 use holdfast_core::control::{
     feed_forward, CompensationParams, DpController, HeadingChange, HeadingParams, HeadingPolicy,
     Integral,
@@ -50,8 +50,7 @@ struct Thruster {
     /// The (steering, throttle) PWM commanded.
     pwm: (f64, f64),
     throttle_pwm: f64,
-    thrust: f64,
-    azimuth: f64,
+    response: ThrusterResponse,
     /// MOT_SLEWRATE (%/s); 0 = none.
     slew_pct_s: f64,
 }
@@ -62,8 +61,7 @@ impl Thruster {
             t: None,
             pwm: (a.pwm_trim, a.pwm_trim),
             throttle_pwm: a.pwm_trim,
-            thrust: 0.0,
-            azimuth: 0.0,
+            response: ThrusterResponse::default(),
             slew_pct_s: DEFAULT_SLEWRATE_PCT_S,
         }
     }
@@ -78,30 +76,11 @@ impl Thruster {
         let span = (t - t0).min(2.0);
         let n = (span / THRUSTER_STEP_S).ceil().max(1.0);
         let dt = span / n;
-        let slew = self.slew_pct_s / 100.0 * (a.pwm_max - a.pwm_trim) * dt;
+        let slew = self.slew_pct_s / 100.0 * (a.pwm_max - a.pwm_trim);
         let mut sum = Tau::zeros();
         for _ in 0..n as usize {
-            self.throttle_pwm = if slew > 0.0 {
-                self.pwm
-                    .1
-                    .clamp(self.throttle_pwm - slew, self.throttle_pwm + slew)
-            } else {
-                self.pwm.1
-            };
-            let target = a.throttle_pwm_to_thrust(self.throttle_pwm);
-            self.thrust = if a.thrust_time_constant > 0.0 {
-                self.thrust + (target - self.thrust) * (1.0 - (-dt / a.thrust_time_constant).exp())
-            } else {
-                target
-            };
-            let az = a.steering_pwm_to_azimuth(self.pwm.0);
-            let step = a.azimuth_rate_deg_s.to_radians() * dt;
-            self.azimuth += if step > 0.0 {
-                (az - self.azimuth).clamp(-step, step)
-            } else {
-                az - self.azimuth
-            };
-            sum += a.thrust_azimuth_to_tau(self.thrust, self.azimuth);
+            self.throttle_pwm = slew_toward(self.throttle_pwm, self.pwm.1, slew, dt);
+            sum += self.response.step(a, self.pwm.0, self.throttle_pwm, dt);
         }
         self.t = Some(t);
         Some(sum / n)

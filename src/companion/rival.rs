@@ -7,7 +7,7 @@
 //!   included; an RC_CHANNELS_OVERRIDE with target component 0, as MAVProxy sends it, too);
 //! - **in RC_CHANNELS**: ArduPilot reports an overridden channel with the override value in
 //!   force (`RC_Channel::get_radio_in`), so a steering or throttle value that is none of the
-//!   overrides holdfast sent within the echo window (nor the last one before it, which may
+//!   overrides holdfast sent within the echo window (nor the last few before it, which may
 //!   still be in force) is someone else's. RC_CHANNELS lags the override by a round trip and
 //!   up to a sample period, hence the window rather than the last override alone; with two
 //!   sources alternating the samples show one or the other, hence a count over the last
@@ -32,6 +32,11 @@ pub const UNEXPLAINED: usize = 4;
 const TOLERANCE_US: u16 = 2;
 /// Overrides remembered at most (RC_CHANNELS may not come at all): 25 s at 10 Hz.
 const MAX_SENT: usize = 256;
+/// The last overrides sent explain a sample whatever their age: when holdfast itself stalls
+/// (a loaded companion computer), the RC_CHANNELS queued meanwhile show overrides older than
+/// the window, and no newer ones were sent (measured: a release "other RC source unknown" on a
+/// test machine loaded by two builds).
+const LAST_SENT: usize = 10;
 
 #[derive(Debug, Clone)]
 pub struct RivalWatch {
@@ -123,8 +128,8 @@ impl RivalWatch {
     /// autopilot may still report what was in force before holdfast took over).
     pub fn on_rc_channels(&mut self, now: WallTime, window: f64, rc: &RC_CHANNELS_DATA) -> bool {
         let since = WallTime(now.secs() - window);
-        // Keep the newest override sent before the window: it may still be in force.
-        while self.sent.len() > 1 && self.sent[1].0 < since {
+        // Keep the newest overrides sent before the window: they may still be in force.
+        while self.sent.len() > LAST_SENT && self.sent[1].0 < since {
             self.sent.pop_front();
         }
         match self.first {
@@ -175,31 +180,45 @@ mod tests {
     #[test]
     fn the_echo_of_any_override_within_the_window_is_holdfasts() {
         let mut w = RivalWatch::new(1, 3);
-        for i in 0..10 {
+        for i in 0..20 {
             w.sent(WallTime(i as f64 * 0.1), (1500 + i, 1600 + i));
         }
-        // At 1.0 s the window (0.5 s) holds the overrides of 0.5-0.9 s and that of 0.4 s.
+        // At 2.0 s the window (0.5 s) holds the overrides of 1.5-1.9 s, and the last
+        // LAST_SENT (those of 1.0-1.9 s) explain a sample whatever their age.
         for _ in 0..SAMPLES {
-            assert!(!w.on_rc_channels(WallTime(1.0), 0.5, &rc(1504, 1604)));
-            assert!(!w.on_rc_channels(WallTime(1.0), 0.5, &rc(1509, 1609)));
+            assert!(!w.on_rc_channels(WallTime(2.0), 0.5, &rc(1510, 1610)));
+            assert!(!w.on_rc_channels(WallTime(2.0), 0.5, &rc(1519, 1619)));
             assert!(
-                !w.on_rc_channels(WallTime(1.0), 0.5, &rc(1511, 1602)),
+                !w.on_rc_channels(WallTime(2.0), 0.5, &rc(1521, 1612)),
                 "2 us"
             );
-            assert!(!w.on_rc_channels(WallTime(1.0), 0.5, &rc(0, u16::MAX)));
+            assert!(!w.on_rc_channels(WallTime(2.0), 0.5, &rc(0, u16::MAX)));
         }
         // Older ones no longer explain a sample; three such samples are not yet a rival.
         for i in 0..UNEXPLAINED - 1 {
             assert!(
-                !w.on_rc_channels(WallTime(1.0), 0.5, &rc(1501, 1605)),
+                !w.on_rc_channels(WallTime(2.0), 0.5, &rc(1501, 1615)),
                 "{i}"
             );
         }
         assert!(
-            w.on_rc_channels(WallTime(1.0), 0.5, &rc(1505, 1500)),
+            w.on_rc_channels(WallTime(2.0), 0.5, &rc(1515, 1600)),
             "throttle"
         );
-        w.clear();
+    }
+
+    #[test]
+    fn a_stalled_holdfast_is_not_its_own_rival() {
+        // holdfast sent nothing for 2 s (a stall); what the autopilot reports meanwhile is
+        // its last overrides.
+        let mut w = RivalWatch::new(1, 3);
+        for i in 0..10 {
+            w.sent(WallTime(i as f64 * 0.1), (1500 + i, 1600 + i));
+        }
+        for i in 0..SAMPLES as u16 {
+            assert!(!w.on_rc_channels(WallTime(3.0), 0.5, &rc(1500 + i, 1600 + i)));
+        }
+        let mut w = RivalWatch::new(1, 3);
         w.sent(WallTime(2.0), (1500, 1500));
         for _ in 0..SAMPLES {
             assert!(

@@ -9,10 +9,12 @@
 mod companion_support;
 
 use std::io::Write;
-use std::process::{Command, Stdio};
+use std::process::Command;
 use std::time::{Duration, Instant};
 
-use companion_support::{root, sitl_binary_with, venv_python, Kill};
+use companion_support::{
+    run_peer, scratch_dir, start_mavproxy, stdout_lines, venv_python, AnySitl,
+};
 use holdfast::companion::excitation::{Drive, Excitation, IdentifyConfig};
 use holdfast_core::actuator::ActuatorParams;
 use holdfast_core::model::frames::Pose;
@@ -67,14 +69,7 @@ fn truth() -> VesselParams {
 #[test]
 fn mavproxy_records_a_tlog_of_a_pymavlink_driven_manoeuvre() {
     let py = venv_python();
-    let mavproxy = py.with_file_name("mavproxy.py");
-    assert!(
-        mavproxy.exists(),
-        "{} is missing: run scripts/python-env.sh",
-        mavproxy.display()
-    );
-    let dir = std::env::temp_dir().join(format!("holdfast-tlog-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = scratch_dir("tlog");
     let sched = dir.join("schedule.csv");
     std::fs::write(&sched, schedule()).unwrap();
     let v = truth();
@@ -92,62 +87,28 @@ fn mavproxy_records_a_tlog_of_a_pymavlink_driven_manoeuvre() {
     // The SITL's default sensor noise and GPS wander (the helper turns them off).
     .chain(NOISE.iter().map(|(k, x)| format!("sensors.{k}={x:?}")))
     .collect();
-    let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(1)
-        .enable_all()
-        .build()
-        .unwrap();
-    let mut in_process = None;
-    let (_sitl_bin, tcp) = match sitl_binary_with(&sets) {
-        Some((k, tcp)) => (Some(k), tcp),
-        None => {
-            eprintln!("holdfast-sitl binary not built: using the in-process SITL");
-            let mut c = holdfast_sitl::SitlConfig::for_tests();
-            c.links.udp = String::new();
-            c.sim.speedup = SPEEDUP;
-            c.sensors.gps_noise_m = NOISE[0].1;
-            c.sensors.gps_vel_noise_m_s = NOISE[1].1;
-            c.sensors.compass_noise_deg = NOISE[2].1;
-            c.sensors.gps_wander_m = NOISE[3].1;
-            c.vessel = v;
-            let sitl = rt.block_on(holdfast_sitl::Sitl::spawn(c)).expect("SITL");
-            let tcp = sitl.tcp_addr().unwrap().to_string();
-            in_process = Some(sitl);
-            (None, tcp)
-        }
-    };
+    let sitl = AnySitl::start(&sets);
     let port = std::net::UdpSocket::bind("127.0.0.1:0")
         .unwrap()
         .local_addr()
         .unwrap()
         .port();
     let wall = Instant::now();
-    // MAVProxy writes mav.tlog (and mav.parm) to its working directory.
-    let mut mp = Kill(
-        Command::new(&py)
-            .arg(&mavproxy)
-            .arg(format!("--master=tcp:{tcp}"))
-            .arg(format!("--out=udp:127.0.0.1:{port}"))
-            // MAVProxy asks for its streams again from time to time (REQUEST_DATA_STREAM, 4 Hz
-            // by default), over the script's 10 Hz SET_MESSAGE_INTERVAL.
-            .arg("--streamrate=10")
-            .current_dir(&dir)
-            .stdin(Stdio::piped())
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .expect("start mavproxy"),
+    let out = format!("--out=udp:127.0.0.1:{port}");
+    // MAVProxy asks for its streams again from time to time (REQUEST_DATA_STREAM, 4 Hz by
+    // default), over the script's 10 Hz SET_MESSAGE_INTERVAL.
+    let mut mp = start_mavproxy(&py, &sitl.tcp, &[&out, "--streamrate=10"], &dir, true);
+    // Its console read as it comes, so that a full pipe never stalls it.
+    let _console = stdout_lines(&mut mp.0);
+    let connect = format!("udpin:127.0.0.1:{port}");
+    let schedule = sched.display().to_string();
+    let said = run_peer(
+        &py,
+        "tests/interop/drive_manoeuvre.py",
+        ["--connect", &connect, "--schedule", &schedule],
+        Duration::from_secs(600),
     );
-    let drive = Command::new(&py)
-        .arg(root().join("tests/interop/drive_manoeuvre.py"))
-        .args(["--connect", &format!("udpin:127.0.0.1:{port}")])
-        .arg("--schedule")
-        .arg(&sched)
-        .output()
-        .expect("run drive_manoeuvre.py");
-    let said = String::from_utf8_lossy(&drive.stdout);
-    eprintln!("{said}{}", String::from_utf8_lossy(&drive.stderr));
-    assert!(drive.status.success() && said.contains("PASS"), "{said}");
+    eprintln!("{said}");
     // Let MAVProxy write the last frames, then stop it.
     std::thread::sleep(Duration::from_millis(500));
     let _ = writeln!(mp.0.stdin.as_mut().unwrap(), "exit");
@@ -192,9 +153,7 @@ print(n['GLOBAL_POSITION_INT'], n['ATTITUDE'], n['SERVO_OUTPUT_RAW'], n['RC_CHAN
     assert!(v[0] > want && v[1] > want && v[2] > want, "{line}");
     assert!(v[4] > DURATION_S, "{line}");
     identify_from_the_tlog(&tlog, &dir);
-    if let Some(s) = in_process {
-        rt.block_on(s.shutdown());
-    }
+    drop(sitl);
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -8,7 +8,7 @@ mod companion_support;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use companion_support::{sitl_config, spawn_sitl, Kill};
+use companion_support::{holdfast_run, scratch_dir, sitl_config, spawn_sitl, Kill};
 use holdfast::companion::CompanionConfig;
 use holdfast_core::model::vessel::VesselParams;
 use holdfast_mav::gcs::Gcs;
@@ -40,8 +40,7 @@ fn identify_run_drives_records_fits_and_writes_the_vessel() {
     c.vessel = truth;
     let sitl = rt.block_on(spawn_sitl(c));
     let tcp = sitl.tcp_addr().unwrap();
-    let dir = std::env::temp_dir().join(format!("holdfast-identify-run-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = scratch_dir("identify-run");
     let out = dir.join("vessel.toml");
     let wall = Instant::now();
     let mut holdfast = Kill(
@@ -125,18 +124,14 @@ fn user_2_in_holdfast_run_drives_the_run_and_writes_identify_out() {
         .unwrap();
     let sitl = rt.block_on(spawn_sitl(sitl_config(SPEEDUP)));
     let tcp = sitl.tcp_addr().unwrap();
-    let dir = std::env::temp_dir().join(format!("holdfast-identify-user2-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = scratch_dir("identify-user2");
     let out = dir.join("from-user-2.toml");
     let mut holdfast = Kill(
-        Command::new(env!("CARGO_BIN_EXE_holdfast"))
-            .args(["run", "--address", &format!("tcpout:{tcp}")])
+        holdfast_run(&tcp.to_string())
             .args(["--set", "identify.duration_s=60"])
             .args(STALE)
             .arg("--set")
             .arg(format!("identify.out={:?}", out.display().to_string()))
-            .env("RUST_LOG", "warn")
-            .stdout(Stdio::null())
             .stderr(Stdio::null())
             .spawn()
             .expect("start holdfast"),

@@ -222,14 +222,20 @@ fn fit_all(
     worst
 }
 
+/// Issue 12's acceptance over [`four_runs`]: the fit of the recorded (else the truth-side) log
+/// gives a11 a22 a33 b1 b2 b3 within 10 % and a23 a32 within 0.02 on every hull.
+fn four_hulls_within_the_issue(exact_sensors: bool, recorded: bool) {
+    let runs = four_runs(exact_sensors);
+    let (rel, abs) = fit_all(&runs, recorded);
+    assert!(rel < 0.10 && abs < 0.02, "{rel} {abs}");
+}
+
 /// The manoeuvre excites every parameter of eq (7-8): with noise and GPS wander in the loop
 /// (the boat steered back on what holdfast measured), the truth side of each run, fitted,
 /// gives a11 a22 a33 b1 b2 b3 within 10 % and a23 a32 within 0.02 on all four hulls.
 #[test]
 fn a_five_minute_run_excites_every_parameter_of_four_hulls() {
-    let runs = four_runs(false);
-    let (rel, abs) = fit_all(&runs, false);
-    assert!(rel < 0.10 && abs < 0.02, "{rel} {abs}");
+    four_hulls_within_the_issue(false, false);
 }
 
 /// What holdfast records is what the hull did: with exact sensors at 10 Hz the recorded log
@@ -238,9 +244,7 @@ fn a_five_minute_run_excites_every_parameter_of_four_hulls() {
 /// With the steering-heavy excitation: worst 5.3 %, coupling 0.0183 (the heavy hull's).
 #[test]
 fn the_recorded_log_is_the_truth_with_exact_sensors() {
-    let runs = four_runs(true);
-    let (rel, abs) = fit_all(&runs, true);
-    assert!(rel < 0.10 && abs < 0.02, "{rel} {abs}");
+    four_hulls_within_the_issue(true, true);
 }
 
 /// Issue 12's acceptance on the recorded log with the default noise and 0.3 m GPS wander.
@@ -252,9 +256,7 @@ fn the_recorded_log_is_the_truth_with_exact_sensors() {
 #[test]
 #[ignore = "issue 12: heavy hull a22 16.7 % off and a23 0.081 (sway at the noise level), coupled hull b2 10.0 % and a23 0.025 (measured)"]
 fn a_five_minute_run_recovers_four_truth_hulls_from_what_holdfast_recorded() {
-    let runs = four_runs(false);
-    let (rel, abs) = fit_all(&runs, true);
-    assert!(rel < 0.10 && abs < 0.02, "{rel} {abs}");
+    four_hulls_within_the_issue(false, true);
 }
 
 /// Each abort path lets go as `holdfast run` does (its STATUSTEXT, neutral then 0), ends

@@ -75,9 +75,18 @@ class Gcs:
         if t == "NAMED_VALUE_FLOAT" and src(msg) == HOLDFAST:
             self.named[msg.name] = msg.value
 
-    def recv(self, types, cond=lambda m: True, what=None):
-        """The next message of `types` meeting `cond`; Fail after `wall_timeout` s."""
-        deadline = time.monotonic() + self.wall_timeout
+    def poll(self, timeout):
+        """The next message within `timeout` s of wall time (noted), or None."""
+        msg = self.m.recv_match(blocking=True, timeout=timeout)
+        if msg is None or msg.get_type() == "BAD_DATA":
+            return None
+        self.note(msg)
+        return msg
+
+    def recv(self, types, cond=lambda m: True, what=None, timeout=None):
+        """The next message of `types` meeting `cond`; Fail after `timeout` s (default
+        `wall_timeout`)."""
+        deadline = time.monotonic() + (self.wall_timeout if timeout is None else timeout)
         while time.monotonic() < deadline:
             msg = self.m.recv_match(blocking=True, timeout=1.0)
             if msg is None or msg.get_type() == "BAD_DATA":
@@ -91,16 +100,24 @@ class Gcs:
         """One GCS HEARTBEAT (an autopilot answers a UDP peer, and holds SYSID_MYGCS, on it)."""
         self.m.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
 
-    def command(self, cmd, *params, target=AUTOPILOT):
-        """COMMAND_LONG to `target`; the result of its COMMAND_ACK."""
+    def command(self, cmd, *params, target=AUTOPILOT, tries=1, ack_timeout=None):
+        """COMMAND_LONG to `target`; the result of its COMMAND_ACK. Sent up to `tries` times,
+        each waiting `ack_timeout` s (default `wall_timeout`), for a lossy link."""
         p = list(params) + [0.0] * (7 - len(params))
-        self.m.mav.command_long_send(target[0], target[1], cmd, 0, *p)
-        ack = self.recv(
-            ["COMMAND_ACK"],
-            lambda a: a.command == cmd and src(a) == target,
-            "COMMAND_ACK %d from %s" % (cmd, target),
-        )
-        return ack.result
+        what = "COMMAND_ACK %d from %s" % (cmd, target)
+        for attempt in range(tries):
+            self.m.mav.command_long_send(target[0], target[1], cmd, attempt, *p)
+            try:
+                ack = self.recv(
+                    ["COMMAND_ACK"],
+                    lambda a: a.command == cmd and src(a) == target,
+                    what,
+                    ack_timeout,
+                )
+            except Fail:
+                continue
+            return ack.result
+        raise Fail("timed out waiting for %s (%d tries)" % (what, tries))
 
     def set_mode(self, mode):
         return self.command(M.MAV_CMD_DO_SET_MODE, 1, mode)

@@ -79,6 +79,22 @@ impl Shell {
         self.epoch + Duration::from_secs_f64(w.secs().clamp(0.0, 1e9))
     }
 
+    /// Wait `d` before reconnecting, unless `stop` resolves first: then shut down and say so.
+    async fn stopped_within<F: Future<Output = ()> + Unpin>(
+        &mut self,
+        stop: &mut F,
+        d: Duration,
+    ) -> bool {
+        tokio::select! {
+            biased;
+            _ = stop => {
+                self.shutdown();
+                true
+            }
+            _ = tokio::time::sleep(d) => false,
+        }
+    }
+
     fn shutdown(&mut self) {
         let now = self.now();
         self.c.shutdown(now);
@@ -147,13 +163,8 @@ pub async fn run(
                 if failures == 1 || failures % 30 == 0 {
                     warn!("{:#} (attempt {failures}); retrying", anyhow::Error::new(e));
                 }
-                tokio::select! {
-                    biased;
-                    _ = &mut stop => {
-                        s.shutdown();
-                        return Ok(());
-                    }
-                    _ = tokio::time::sleep(reconnect) => {}
+                if s.stopped_within(&mut stop, reconnect).await {
+                    return Ok(());
                 }
                 continue;
             }
@@ -202,13 +213,8 @@ pub async fn run(
         s.c.take_outbox();
         s.publish();
         drop(link);
-        tokio::select! {
-            biased;
-            _ = &mut stop => {
-                s.shutdown();
-                return Ok(());
-            }
-            _ = tokio::time::sleep(reconnect) => {}
+        if s.stopped_within(&mut stop, reconnect).await {
+            return Ok(());
         }
     }
 }

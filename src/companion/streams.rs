@@ -179,8 +179,8 @@ mod tests {
         }
     }
 
-    #[test]
-    fn one_in_flight_retried_then_given_up() {
+    /// Restarted at 10 Hz telemetry and heartbeat, 5 Hz RC channels and health.
+    fn restarted() -> Streams {
         let mut s = Streams::default();
         s.restart(Rates {
             telemetry_hz: 10.0,
@@ -188,6 +188,12 @@ mod tests {
             heartbeat_hz: 10.0,
             health_hz: 5.0,
         });
+        s
+    }
+
+    #[test]
+    fn one_in_flight_retried_then_given_up() {
+        let mut s = restarted();
         let ap = Address::AUTOPILOT;
         let mut out = Vec::new();
         let t = WallTime(0.0);
@@ -231,13 +237,7 @@ mod tests {
 
     #[test]
     fn the_watchdog_asks_again_for_a_slow_stream() {
-        let mut s = Streams::default();
-        s.restart(Rates {
-            telemetry_hz: 10.0,
-            rc_channels_hz: 5.0,
-            heartbeat_hz: 10.0,
-            health_hz: 5.0,
-        });
+        let mut s = restarted();
         let ap = Address::AUTOPILOT;
         let mut out = Vec::new();
         let mut t = WallTime(0.0);

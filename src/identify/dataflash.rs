@@ -22,12 +22,10 @@
 use std::collections::BTreeMap;
 
 use holdfast_core::model::frames::{yaw_ned_to_psi, GeoPoint, LocalFrame};
+use holdfast_mav::dataflash::{field_size, FMT_LEN, FMT_TYPE, HEAD};
 
 use super::log::{DriveLog, DriveSample, LogError, LogKind};
 
-const HEAD: [u8; 2] = [0xA3, 0x95];
-const FMT_TYPE: u8 = 128;
-const FMT_LEN: usize = 89;
 /// Longest gap (s) between two samples that is still interpolated across.
 pub const MAX_GAP_S: f64 = 2.0;
 
@@ -43,18 +41,6 @@ struct Format {
     len: usize,
     /// (label, format character, offset in the record).
     fields: Vec<(String, u8, usize)>,
-}
-
-fn field_size(c: u8) -> Option<usize> {
-    Some(match c {
-        b'b' | b'B' | b'M' => 1,
-        b'h' | b'H' | b'c' | b'C' => 2,
-        b'i' | b'I' | b'f' | b'e' | b'E' | b'L' | b'n' => 4,
-        b'd' | b'q' | b'Q' => 8,
-        b'N' => 16,
-        b'Z' | b'a' => 64,
-        _ => return None,
-    })
 }
 
 fn cstr(b: &[u8]) -> String {

@@ -54,9 +54,9 @@ pub fn parse_log(bytes: &[u8]) -> Result<DriveLog, LogError> {
     }
 }
 
-/// A DataFlash log starts with a record header `0xA3 0x95`.
+/// A DataFlash log starts with a record header.
 fn dataflash_magic(bytes: &[u8]) -> bool {
-    bytes.len() >= 3 && bytes[0] == 0xA3 && bytes[1] == 0x95
+    bytes.len() >= 3 && bytes[..2] == holdfast_mav::dataflash::HEAD
 }
 
 /// How to fit.

@@ -1,7 +1,7 @@
 //! The messages of the SITL's DataFlash log: ArduPilot's `LogStructure` entries (id, name,
 //! format, labels, units, multipliers) and the UNIT and MULT tables they refer to.
 
-pub(super) const HEAD: [u8; 2] = [0xA3, 0x95];
+pub(super) use holdfast_mav::dataflash::{field_size, FMT_TYPE, HEAD};
 
 /// One message type: ArduPilot's `LogStructure` entry (id, name, format, labels).
 pub(super) struct Def {
@@ -15,7 +15,7 @@ pub(super) struct Def {
 }
 
 pub(super) const FMT: Def = Def {
-    id: 128,
+    id: FMT_TYPE,
     name: "FMT",
     format: "BBnNZ",
     labels: "Type,Length,Name,Format,Columns",
@@ -163,21 +163,6 @@ pub(super) const MULTS: [(u8, f64); 7] = [
     (b'G', 1e-7),
     (b'?', 1.0),
 ];
-
-/// Bytes of one field of format character `c` (AP_Logger/LogStructure.h's table); `None` for a
-/// character ArduPilot does not define.
-pub fn field_size(c: u8) -> Option<usize> {
-    Some(match c {
-        b'b' | b'B' | b'M' => 1,
-        b'h' | b'H' | b'c' | b'C' => 2,
-        b'i' | b'I' | b'f' | b'e' | b'E' | b'L' | b'n' => 4,
-        b'd' | b'q' | b'Q' => 8,
-        b'N' => 16,
-        b'Z' => 64,
-        b'a' => 64,
-        _ => return None,
-    })
-}
 
 pub(super) fn record_len(format: &str) -> usize {
     3 + format

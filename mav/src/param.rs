@@ -24,6 +24,26 @@ pub struct ParamDef<T: 'static> {
     pub set: fn(&mut T, f64),
 }
 
+/// A [`ParamDef`] over the settings `$T` from its name, type, range, units, doc and the
+/// bodies of its getter and setter: `param_def!(Settings; "NAME", ty, min, max, "units",
+/// "doc", |s| get, |s, v| set)`.
+#[macro_export]
+macro_rules! param_def {
+    ($T:ty; $name:literal, $ty:expr, $min:expr, $max:expr, $units:literal, $doc:literal,
+     |$s:ident| $get:expr, |$t:ident, $v:ident| $set:expr) => {
+        $crate::param::ParamDef {
+            name: $name,
+            doc: $doc,
+            units: $units,
+            min: $min,
+            max: $max,
+            ty: $ty,
+            get: |$s: &$T| $get,
+            set: |$t: &mut $T, $v: f64| $set,
+        }
+    };
+}
+
 /// Why a value cannot be set.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ParamError {

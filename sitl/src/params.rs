@@ -25,7 +25,7 @@ use holdfast_mav::dialect::MavParamType::{
     self, MAV_PARAM_TYPE_INT16 as INT16, MAV_PARAM_TYPE_INT32 as INT32,
     MAV_PARAM_TYPE_INT8 as INT8, MAV_PARAM_TYPE_REAL32 as REAL32,
 };
-use holdfast_mav::param::{ParamDef, ParamError, ParamTable};
+use holdfast_mav::param::{ParamError, ParamTable};
 
 use crate::autopilot_params::{implemented_mode, AutopilotParams};
 use crate::config::{EnvironmentConfig, LinkConfig, SensorConfig};
@@ -72,18 +72,8 @@ pub const READ_ONLY: &[&str] = &["FRAME_CLASS", "SYSID_THISMAV"];
 const FRAME_CLASS_BOAT: f64 = 2.0;
 
 macro_rules! p {
-    ($name:literal, $ty:expr, $min:expr, $max:expr, $units:literal, $doc:literal,
-     |$s:ident| $get:expr, |$t:ident, $v:ident| $set:expr) => {
-        ParamDef {
-            name: $name,
-            doc: $doc,
-            units: $units,
-            min: $min,
-            max: $max,
-            ty: $ty,
-            get: |$s: &Settings| $get,
-            set: |$t: &mut Settings, $v: f64| $set,
-        }
+    ($($def:tt)*) => {
+        holdfast_mav::param_def!(Settings; $($def)*)
     };
 }
 

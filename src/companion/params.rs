@@ -6,7 +6,7 @@
 
 use holdfast_core::control::{ControllerConfig, DpController, HeadingMode, HeadingParams};
 use holdfast_mav::dialect::{MavMessage, MavParamType, MavSeverity};
-use holdfast_mav::param::{ParamDef, ParamError, ParamRequest, ParamTable};
+use holdfast_mav::param::{ParamError, ParamRequest, ParamTable};
 use holdfast_mav::Address;
 
 /// What the parameters change.
@@ -44,159 +44,39 @@ impl Reach {
 
 const REAL: MavParamType = MavParamType::MAV_PARAM_TYPE_REAL32;
 
+/// A REAL32 parameter that is the field `$field` of [`Tunables`].
 macro_rules! p {
     ($name:literal, $units:literal, $min:expr, $max:expr, $doc:literal, |$t:ident| $field:expr) => {
-        ParamDef {
-            name: $name,
-            doc: $doc,
-            units: $units,
-            min: $min,
-            max: $max,
-            ty: REAL,
-            get: |$t: &Tunables| $field,
-            set: |$t: &mut Tunables, v: f64| $field = v,
-        }
+        holdfast_mav::param_def!(Tunables; $name, REAL, $min, $max, $units, $doc, |$t| $field, |$t, v| $field = v)
     };
 }
 
 /// Every parameter, in PARAM_VALUE index order.
+#[rustfmt::skip]
 pub static TABLE: ParamTable<Tunables> = ParamTable(&[
-    p!(
-        "HF_T_V",
-        "s",
-        0.5,
-        120.0,
-        "MCC time constant T_V, eq 24",
-        |t| t.controller.mcc.t_v
-    ),
-    p!(
-        "HF_Z2_TOL1",
-        "m",
-        0.01,
-        10.0,
-        "MCC off below |z2_inf|, Fig. 4",
-        |t| t.controller.mcc.z2_tol1
-    ),
-    p!(
-        "HF_Z2_TOL2",
-        "m",
-        0.01,
-        10.0,
-        "MCC on above |z2_inf|, Fig. 4",
-        |t| t.controller.mcc.z2_tol2
-    ),
-    p!("HF_Q_U", "", 0.0, 1e4, "LQR Q5 weight on u, eq 14", |t| t
-        .controller
-        .lqr
-        .q[0]),
-    p!("HF_Q_V", "", 0.0, 1e4, "LQR Q5 weight on v, eq 14", |t| t
-        .controller
-        .lqr
-        .q[1]),
-    p!("HF_Q_R", "", 0.0, 1e4, "LQR Q5 weight on r, eq 14", |t| t
-        .controller
-        .lqr
-        .q[2]),
-    p!("HF_Q_Z1", "", 0.0, 1e4, "LQR Q5 weight on z1, eq 14", |t| t
-        .controller
-        .lqr
-        .q[3]),
-    p!(
-        "HF_Q_PSI",
-        "",
-        0.0,
-        1e4,
-        "LQR Q5 weight on psi, eq 14",
-        |t| t.controller.lqr.q[4]
-    ),
-    p!(
-        "HF_R_X",
-        "",
-        1e-3,
-        1e4,
-        "LQR R weight on tau_x, eq 14",
-        |t| t.controller.lqr.r[0]
-    ),
-    p!(
-        "HF_R_Y",
-        "",
-        1e-3,
-        1e4,
-        "LQR R weight on tau_y, eq 14",
-        |t| t.controller.lqr.r[1]
-    ),
-    p!(
-        "HF_TAUX_MAX",
-        "",
-        0.01,
-        10.0,
-        "tau_x upper limit, eq 8 units",
-        |t| t.controller.limits.tau_x_max
-    ),
-    p!(
-        "HF_TAUX_MIN",
-        "",
-        -10.0,
-        0.0,
-        "tau_x lower limit, eq 8 units",
-        |t| t.controller.limits.tau_x_min
-    ),
-    p!(
-        "HF_TAUY_MAX",
-        "",
-        0.01,
-        10.0,
-        "|tau_y| limit, eq 8 units",
-        |t| t.controller.limits.tau_y_max
-    ),
-    p!(
-        "HF_DIST_E",
-        "N",
-        -200.0,
-        200.0,
-        "known force towards east in the predictor",
-        |t| t.controller.disturbance.force_east
-    ),
-    p!(
-        "HF_DIST_N",
-        "N",
-        -200.0,
-        200.0,
-        "known force towards north in the predictor",
-        |t| t.controller.disturbance.force_north
-    ),
-    p!(
-        "HF_STALE_S",
-        "s",
-        0.05,
-        10.0,
-        "telemetry older than this: let go",
-        |t| t.stale_limit_s
-    ),
-    p!("HF_RC_DZ", "PWM", 1.0, 500.0, "RC stick deadband", |t| t
-        .rc_deadband_pwm),
-    ParamDef {
-        name: "HF_HDG_MODE",
-        doc: "heading: 0 hold, 1 weathervane, 2 auto",
-        units: "",
-        min: 0.0,
-        max: 2.0,
-        ty: REAL,
-        get: |t: &Tunables| t.heading.mode.number(),
-        set: |t: &mut Tunables, v: f64| {
-            if let Some(m) = HeadingMode::from_number(v) {
-                t.heading.mode = m;
-            }
-        },
-    },
-    p!(
-        "HF_HDG_SIDE_N",
-        "N",
-        0.1,
-        100.0,
-        "auto: weathervane above this force across",
-        |t| t.heading.auto_side_force_n
-    ),
+    p!("HF_T_V", "s", 0.5, 120.0, "MCC time constant T_V, eq 24", |t| t.controller.mcc.t_v),
+    p!("HF_Z2_TOL1", "m", 0.01, 10.0, "MCC off below |z2_inf|, Fig. 4", |t| t.controller.mcc.z2_tol1),
+    p!("HF_Z2_TOL2", "m", 0.01, 10.0, "MCC on above |z2_inf|, Fig. 4", |t| t.controller.mcc.z2_tol2),
+    p!("HF_Q_U", "", 0.0, 1e4, "LQR Q5 weight on u, eq 14", |t| t.controller.lqr.q[0]),
+    p!("HF_Q_V", "", 0.0, 1e4, "LQR Q5 weight on v, eq 14", |t| t.controller.lqr.q[1]),
+    p!("HF_Q_R", "", 0.0, 1e4, "LQR Q5 weight on r, eq 14", |t| t.controller.lqr.q[2]),
+    p!("HF_Q_Z1", "", 0.0, 1e4, "LQR Q5 weight on z1, eq 14", |t| t.controller.lqr.q[3]),
+    p!("HF_Q_PSI", "", 0.0, 1e4, "LQR Q5 weight on psi, eq 14", |t| t.controller.lqr.q[4]),
+    p!("HF_R_X", "", 1e-3, 1e4, "LQR R weight on tau_x, eq 14", |t| t.controller.lqr.r[0]),
+    p!("HF_R_Y", "", 1e-3, 1e4, "LQR R weight on tau_y, eq 14", |t| t.controller.lqr.r[1]),
+    p!("HF_TAUX_MAX", "", 0.01, 10.0, "tau_x upper limit, eq 8 units", |t| t.controller.limits.tau_x_max),
+    p!("HF_TAUX_MIN", "", -10.0, 0.0, "tau_x lower limit, eq 8 units", |t| t.controller.limits.tau_x_min),
+    p!("HF_TAUY_MAX", "", 0.01, 10.0, "|tau_y| limit, eq 8 units", |t| t.controller.limits.tau_y_max),
+    p!("HF_DIST_E", "N", -200.0, 200.0, "known force towards east in the predictor", |t| t.controller.disturbance.force_east),
+    p!("HF_DIST_N", "N", -200.0, 200.0, "known force towards north in the predictor", |t| t.controller.disturbance.force_north),
+    p!("HF_STALE_S", "s", 0.05, 10.0, "telemetry older than this: let go", |t| t.stale_limit_s),
+    p!("HF_RC_DZ", "PWM", 1.0, 500.0, "RC stick deadband", |t| t.rc_deadband_pwm),
+    holdfast_mav::param_def!(Tunables; "HF_HDG_MODE", REAL, 0.0, 2.0, "", "heading: 0 hold, 1 weathervane, 2 auto", |t| t.heading.mode.number(), |t, v| {
+        if let Some(m) = HeadingMode::from_number(v) {
+            t.heading.mode = m;
+        }
+    }),
+    p!("HF_HDG_SIDE_N", "N", 0.1, 100.0, "auto: weathervane above this force across", |t| t.heading.auto_side_force_n),
 ]);
 
 /// `tunables` with `name` set to `value`: the table's range, then the controller's own

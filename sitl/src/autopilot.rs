@@ -403,6 +403,11 @@ mod tests {
         assert_eq!(a.set_mode(1, 15, &n), Ok(()));
     }
 
+    /// (steering, throttle) PWM.
+    fn pwm(o: Outputs) -> (u16, u16) {
+        (o.steering, o.throttle)
+    }
+
     #[test]
     fn override_rules() {
         let mut a = Autopilot::new(AutopilotParams::default());
@@ -413,45 +418,21 @@ mod tests {
         ch[0] = 1700;
         ch[2] = 1800;
         a.rc_override(200, ch, 0.0); // not the GCS
-        assert_eq!(
-            a.update(0.0, 0.01, &n),
-            Outputs {
-                steering: 1500,
-                throttle: 1500
-            }
-        );
+        assert_eq!(pwm(a.update(0.0, 0.01, &n)), (1500, 1500));
         a.rc_override(255, ch, 0.0);
-        assert_eq!(
-            a.update(0.1, 0.01, &n),
-            Outputs {
-                steering: 1700,
-                throttle: 1800
-            }
-        );
+        assert_eq!(pwm(a.update(0.1, 0.01, &n)), (1700, 1800));
         // 65535 leaves alone, 0 releases.
         let mut ch2 = [u16::MAX; 8];
         ch2[0] = 0;
         a.rc_override(255, ch2, 1.0);
-        assert_eq!(
-            a.update(1.0, 0.01, &n),
-            Outputs {
-                steering: 1500,
-                throttle: 1800
-            }
-        );
+        assert_eq!(pwm(a.update(1.0, 0.01, &n)), (1500, 1800));
         // Lapse after RC_OVERRIDE_TIME from the last override of that channel.
         assert_eq!(a.update(2.9, 0.01, &n).throttle, 1800);
         assert_eq!(a.update(3.1, 0.01, &n).throttle, 1500);
         // HOLD ignores pilot input.
         a.rc_override(255, ch, 4.0);
         a.set_mode(1, 4, &n).unwrap();
-        assert_eq!(
-            a.update(4.0, 0.01, &n),
-            Outputs {
-                steering: 1500,
-                throttle: 1500
-            }
-        );
+        assert_eq!(pwm(a.update(4.0, 0.01, &n)), (1500, 1500));
         // Disarmed: throttle at trim even in MANUAL.
         a.set_mode(1, 0, &n).unwrap();
         a.set_armed(false);

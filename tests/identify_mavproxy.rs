@@ -13,7 +13,7 @@ use std::process::Command;
 use std::time::{Duration, Instant};
 
 use companion_support::{
-    run_peer, scratch_dir, start_mavproxy, stdout_lines, venv_python, AnySitl,
+    paper_scaled, run_peer, scratch_dir, start_mavproxy, stdout_lines, venv_python, AnySitl,
 };
 use holdfast::companion::excitation::{Drive, Excitation, IdentifyConfig};
 use holdfast_core::actuator::ActuatorParams;
@@ -54,16 +54,7 @@ fn schedule() -> String {
 }
 
 fn truth() -> VesselParams {
-    let p = VesselParams::paper();
-    VesselParams {
-        a11: 1.5 * p.a11,
-        a22: 0.8 * p.a22,
-        a33: 1.4 * p.a33,
-        b1: 0.8 * p.b1,
-        b2: 1.3 * p.b2,
-        b3: 0.7 * p.b3,
-        ..p
-    }
+    paper_scaled([1.5, 0.8, 1.4, 0.8, 1.3, 0.7])
 }
 
 #[test]

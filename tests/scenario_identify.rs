@@ -3,6 +3,9 @@
 //! with the SITL's sensor noise and GPS wander; the fit judged against the truth; and the
 //! abort paths (mode change, sticks, stale telemetry) with the release rules of `holdfast run`.
 
+mod companion_support;
+
+use companion_support::paper_scaled;
 use holdfast::companion::guided::{RunEnd, RunResult, IDENTIFY_COMMAND};
 use holdfast::companion::PhaseKind;
 use holdfast::identify::log::{DriveLog, DriveSample, LogKind};
@@ -46,54 +49,24 @@ fn run_to_result(s: &mut Session, t_max: f64) -> Option<RunResult> {
 }
 
 fn hulls() -> [(&'static str, VesselParams); 4] {
-    let p = VesselParams::paper();
     [
         (
             "light damping, strong thrust",
-            VesselParams {
-                a11: 0.5 * p.a11,
-                a22: 0.6 * p.a22,
-                a33: 0.7 * p.a33,
-                b1: 1.5 * p.b1,
-                b2: 1.4 * p.b2,
-                b3: 1.3 * p.b3,
-                ..p
-            },
+            paper_scaled([0.5, 0.6, 0.7, 1.5, 1.4, 1.3]),
         ),
         (
             "heavy damping, weak thrust",
-            VesselParams {
-                a11: 2.0 * p.a11,
-                a22: 1.8 * p.a22,
-                a33: 1.5 * p.a33,
-                b1: 0.6 * p.b1,
-                b2: 0.5 * p.b2,
-                b3: 0.7 * p.b3,
-                ..p
-            },
+            paper_scaled([2.0, 1.8, 1.5, 0.6, 0.5, 0.7]),
         ),
         (
             "coupled sway and yaw",
             VesselParams {
                 a23: 0.05,
                 a32: -0.04,
-                a22: 1.3 * p.a22,
-                b3: 1.5 * p.b3,
-                ..p
+                ..paper_scaled([1.0, 1.3, 1.0, 1.0, 1.0, 1.5])
             },
         ),
-        (
-            "mixed",
-            VesselParams {
-                a11: 1.4 * p.a11,
-                a22: 0.5 * p.a22,
-                a33: 2.0 * p.a33,
-                b1: 0.8 * p.b1,
-                b2: 2.0 * p.b2,
-                b3: 0.5 * p.b3,
-                ..p
-            },
-        ),
+        ("mixed", paper_scaled([1.4, 0.5, 2.0, 0.8, 2.0, 0.5])),
     ]
 }
 

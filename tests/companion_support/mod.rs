@@ -9,6 +9,7 @@ use std::time::Duration;
 
 use holdfast::companion::CompanionConfig;
 use holdfast_core::model::frames::{wrap_pi, GeoPoint, LocalFrame};
+use holdfast_core::model::vessel::VesselParams;
 use holdfast_sitl::{Sitl, SitlConfig, SitlHandle};
 use holdfast_testkit::SitlProcess;
 use mavlink::dialects::ardupilotmega::*;
@@ -54,6 +55,21 @@ pub fn holdfast_config(sitl: &SitlHandle) -> CompanionConfig {
         c.log.csv = Some(p.into());
     }
     c
+}
+
+/// The paper's hull with its damping a11 a22 a33 and thrust gains b1 b2 b3 (eq 7-8) scaled by
+/// `k`, in that order: a truth hull for the identification tests.
+pub fn paper_scaled(k: [f64; 6]) -> VesselParams {
+    let p = VesselParams::paper();
+    VesselParams {
+        a11: k[0] * p.a11,
+        a22: k[1] * p.a22,
+        a33: k[2] * p.a33,
+        b1: k[3] * p.b1,
+        b2: k[4] * p.b2,
+        b3: k[5] * p.b3,
+        ..p
+    }
 }
 
 /// The SITL's truth position in its local NED frame, and NED yaw.

@@ -14,6 +14,18 @@ impl Log {
         l
     }
 
+    /// The FMT of ATT (AP_AHRS's `log_Attitude`) as [`ATT`].
+    fn fmt_att(&mut self) {
+        let labels = "TimeUS,DesRoll,Roll,DesPitch,Pitch,DesYaw,Yaw,ErrRP,ErrYaw,AEKF";
+        self.fmt(ATT, "ATT", "QccccCCCCB", labels);
+    }
+
+    /// The FMT of POS (AP_AHRS's `log_POS`) as [`POS`].
+    fn fmt_pos(&mut self) {
+        let labels = "TimeUS,Lat,Lng,Alt,RelHomeAlt,RelOriginAlt";
+        self.fmt(POS, "POS", "QLLfff", labels);
+    }
+
     fn fmt(&mut self, ty: u8, name: &str, format: &str, labels: &str) {
         let len = 3 + format
             .bytes()
@@ -52,18 +64,8 @@ fn drive() -> Vec<u8> {
 /// [`drive`] for `n` tenths of a second.
 fn drive_for(n: u64) -> Vec<u8> {
     let mut l = Log::new();
-    l.fmt(
-        ATT,
-        "ATT",
-        "QccccCCCCB",
-        "TimeUS,DesRoll,Roll,DesPitch,Pitch,DesYaw,Yaw,ErrRP,ErrYaw,AEKF",
-    );
-    l.fmt(
-        POS,
-        "POS",
-        "QLLfff",
-        "TimeUS,Lat,Lng,Alt,RelHomeAlt,RelOriginAlt",
-    );
+    l.fmt_att();
+    l.fmt_pos();
     l.fmt(RCOU, "RCOU", "QHHH", "TimeUS,C1,C2,C3");
     l.fmt(PARM, "PARM", "QNff", "TimeUS,Name,Value,Default");
     let mut name = [0u8; 16];
@@ -198,22 +200,12 @@ fn a_bad_fmt_is_an_error() {
 #[test]
 fn missing_heading_or_position_is_named() {
     let mut l = Log::new();
-    l.fmt(
-        POS,
-        "POS",
-        "QLLfff",
-        "TimeUS,Lat,Lng,Alt,RelHomeAlt,RelOriginAlt",
-    );
+    l.fmt_pos();
     assert!(matches!(read(&l.0), Err(LogError::Missing(m)) if m.contains("ATT")));
     let b = drive();
     // Only FMT and ATT: drop POS records by giving POS a type no record uses.
     let mut l = Log::new();
-    l.fmt(
-        ATT,
-        "ATT",
-        "QccccCCCCB",
-        "TimeUS,DesRoll,Roll,DesPitch,Pitch,DesYaw,Yaw,ErrRP,ErrYaw,AEKF",
-    );
+    l.fmt_att();
     l.rec(ATT, &b[b.len() - 15 - 25..b.len() - 15]);
     assert!(matches!(read(&l.0), Err(LogError::Missing(m)) if m.contains("position")));
 }

@@ -91,12 +91,8 @@ async fn packet_loss_on_one_link_spares_the_other() {
     let mut c = quiet_config(20.0);
     c.links.udp_loss = 1.0;
     let sitl = spawn(c).await;
-    let mut tcp = Gcs::tcp(sitl.tcp_addr().unwrap(), Address::new(255, 190))
-        .await
-        .unwrap();
-    let mut udp = Gcs::udp(sitl.udp_addr().unwrap(), Address::new(254, 190))
-        .await
-        .unwrap();
+    let mut tcp = tcp_as(&sitl, 255, 190).await;
+    let mut udp = udp_as(&sitl, 254, 190).await;
     udp.send(&MavMessage::HEARTBEAT(HEARTBEAT_DATA {
         base_mode: MavModeFlag::empty(),
         ..Default::default()

@@ -13,9 +13,7 @@ use mavlink::MavlinkVersion;
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn heartbeat_is_rover_boat_and_arming_sets_the_flag() {
     let sitl = spawn(quiet_config(20.0)).await;
-    let mut g = Gcs::tcp(sitl.tcp_addr().unwrap(), Address::new(255, 190))
-        .await
-        .unwrap();
+    let mut g = tcp_as(&sitl, 255, 190).await;
     let hb = g.wait_heartbeat().await.unwrap();
     assert_eq!(hb.mavtype, MavType::MAV_TYPE_SURFACE_BOAT);
     assert_eq!(hb.autopilot, MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA);
@@ -181,9 +179,7 @@ async fn overrides_lapse_after_rc_override_time_and_respect_sysid() {
     rate_ok(&mut g, SERVO_OUTPUT_RAW_DATA::ID, 20.0).await;
     accepted(g.arm(true).await.unwrap());
     // A companion with another sysid is not the GCS: ignored.
-    let mut other = Gcs::tcp(sitl.tcp_addr().unwrap(), Address::new(42, 191))
-        .await
-        .unwrap();
+    let mut other = tcp_as(&sitl, 42, 191).await;
     other.send(&rc(1500, 1700)).await.unwrap();
     // The GCS sends one override and stops.
     g.send(&rc(1600, 1800)).await.unwrap();
@@ -227,9 +223,7 @@ async fn overrides_lapse_after_rc_override_time_and_respect_sysid() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn stream_rates_change_on_request() {
     let sitl = spawn(quiet_config(20.0)).await;
-    let mut g = Gcs::udp(sitl.udp_addr().unwrap(), Address::new(255, 190))
-        .await
-        .unwrap();
+    let mut g = udp_as(&sitl, 255, 190).await;
     // A UDP server answers once a peer has spoken.
     g.send(&MavMessage::HEARTBEAT(HEARTBEAT_DATA {
         mavtype: MavType::MAV_TYPE_GCS,
@@ -438,9 +432,7 @@ async fn bad_packets_neither_crash_nor_move_the_boat() {
     // A stray start marker near the end may open a frame that swallows what follows until
     // its length is reached and its CRC fails; fill it, as a GCS's retries would.
     g.send_raw(&[0u8; 600]).await.unwrap();
-    let mut u = Gcs::udp(sitl.udp_addr().unwrap(), Address::new(255, 190))
-        .await
-        .unwrap();
+    let mut u = udp_as(&sitl, 255, 190).await;
     for chunk in junk.chunks(300) {
         u.send_raw(chunk).await.unwrap();
     }
@@ -521,9 +513,7 @@ async fn routes_between_links_and_accepts_mavlink1() {
     let addr = sitl.tcp_addr().unwrap();
     let mut gcs = Gcs::tcp(addr, Address::new(255, 190)).await.unwrap();
     let mut companion = Gcs::tcp(addr, Address::new(1, 191)).await.unwrap();
-    let mut udp_gcs = Gcs::udp(sitl.udp_addr().unwrap(), Address::new(254, 190))
-        .await
-        .unwrap();
+    let mut udp_gcs = udp_as(&sitl, 254, 190).await;
     udp_gcs.version = MavlinkVersion::V1;
     gcs.wait_heartbeat().await.unwrap();
     companion.wait_heartbeat().await.unwrap();
@@ -662,16 +652,9 @@ async fn unknown_command_id_is_answered_unsupported() {
 async fn random_crc_valid_frames_do_not_crash() {
     use mavlink::Message;
     let sitl = spawn(quiet_config(20.0)).await;
-    let mut clean = Gcs::tcp(sitl.tcp_addr().unwrap(), Address::new(255, 190))
-        .await
-        .unwrap();
-    clean.wait_heartbeat().await.unwrap();
-    let mut fuzz = Gcs::tcp(sitl.tcp_addr().unwrap(), Address::new(77, 1))
-        .await
-        .unwrap();
-    let mut udp = Gcs::udp(sitl.udp_addr().unwrap(), Address::new(78, 1))
-        .await
-        .unwrap();
+    let mut clean = gcs(&sitl).await;
+    let mut fuzz = tcp_as(&sitl, 77, 1).await;
+    let mut udp = udp_as(&sitl, 78, 1).await;
     let mut x: u64 = 0x9E37_79B9_7F4A_7C15;
     let mut rnd = move || {
         x ^= x << 13;

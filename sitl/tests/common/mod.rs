@@ -35,12 +35,26 @@ pub fn rc(steering: u16, throttle: u16) -> MavMessage {
         .build()
 }
 
+/// A peer as `(sysid, compid)` on the SITL's TCP server (nothing awaited).
+pub async fn tcp_as(sitl: &SitlHandle, sysid: u8, compid: u8) -> Gcs {
+    let addr = sitl.tcp_addr().expect("TCP server");
+    Gcs::tcp(addr, Address::new(sysid, compid))
+        .await
+        .expect("TCP peer connects")
+}
+
+/// A peer as `(sysid, compid)` on the SITL's UDP port (nothing awaited).
+pub async fn udp_as(sitl: &SitlHandle, sysid: u8, compid: u8) -> Gcs {
+    let addr = sitl.udp_addr().expect("UDP port");
+    Gcs::udp(addr, Address::new(sysid, compid))
+        .await
+        .expect("UDP peer binds")
+}
+
 /// A ground station (sysid 255, compid 190) on the SITL's TCP server that has seen the
 /// autopilot's HEARTBEAT.
 pub async fn gcs(sitl: &SitlHandle) -> Gcs {
-    let mut g = Gcs::tcp(sitl.tcp_addr().expect("TCP server"), Address::new(255, 190))
-        .await
-        .expect("GCS connects");
+    let mut g = tcp_as(sitl, 255, 190).await;
     g.wait_heartbeat().await.expect("autopilot HEARTBEAT");
     g
 }

@@ -10,7 +10,8 @@ use std::net::SocketAddr;
 use std::time::Duration;
 
 use mavlink::dialects::ardupilotmega::{
-    MavCmd, MavMessage, MavResult, GLOBAL_POSITION_INT_DATA, HEARTBEAT_DATA, SERVO_OUTPUT_RAW_DATA,
+    MavCmd, MavMessage, MavResult, ATTITUDE_DATA, GLOBAL_POSITION_INT_DATA, HEARTBEAT_DATA,
+    SERVO_OUTPUT_RAW_DATA,
 };
 use mavlink::error::MessageWriteError;
 use mavlink::{AsyncMavlinkReader, MavHeader, MavlinkVersion};
@@ -398,30 +399,37 @@ impl Gcs {
         self.wait_mode(None).await
     }
 
+    /// The next message `pick` takes (`what` names it in a timeout).
+    async fn next_of<T>(&mut self, what: &str, pick: fn(&MavMessage) -> Option<T>) -> Result<T> {
+        let m = self.recv_match(what, |_, m| pick(m).is_some()).await?;
+        Ok(pick(&m).expect("recv_match returns what pick took"))
+    }
+
     /// The next SERVO_OUTPUT_RAW.
     pub async fn servo(&mut self) -> Result<SERVO_OUTPUT_RAW_DATA> {
-        match self
-            .recv_match("SERVO_OUTPUT_RAW", |_, m| {
-                matches!(m, MavMessage::SERVO_OUTPUT_RAW(_))
-            })
-            .await?
-        {
-            MavMessage::SERVO_OUTPUT_RAW(s) => Ok(s),
-            _ => unreachable!("matched a SERVO_OUTPUT_RAW"),
-        }
+        self.next_of("SERVO_OUTPUT_RAW", |m| match m {
+            MavMessage::SERVO_OUTPUT_RAW(s) => Some(s.clone()),
+            _ => None,
+        })
+        .await
     }
 
     /// The next GLOBAL_POSITION_INT.
     pub async fn position(&mut self) -> Result<GLOBAL_POSITION_INT_DATA> {
-        match self
-            .recv_match("GLOBAL_POSITION_INT", |_, m| {
-                matches!(m, MavMessage::GLOBAL_POSITION_INT(_))
-            })
-            .await?
-        {
-            MavMessage::GLOBAL_POSITION_INT(g) => Ok(g),
-            _ => unreachable!("matched a GLOBAL_POSITION_INT"),
-        }
+        self.next_of("GLOBAL_POSITION_INT", |m| match m {
+            MavMessage::GLOBAL_POSITION_INT(g) => Some(g.clone()),
+            _ => None,
+        })
+        .await
+    }
+
+    /// The next ATTITUDE.
+    pub async fn attitude(&mut self) -> Result<ATTITUDE_DATA> {
+        self.next_of("ATTITUDE", |m| match m {
+            MavMessage::ATTITUDE(a) => Some(a.clone()),
+            _ => None,
+        })
+        .await
     }
 }
 

@@ -152,13 +152,7 @@ async fn latency_delays_packets_by_simulated_time() {
     let sitl = spawn(c).await;
     let mut g = gcs(&sitl).await;
     for _ in 0..5 {
-        let MavMessage::ATTITUDE(a) = g
-            .recv_match("ATTITUDE", |_, m| matches!(m, MavMessage::ATTITUDE(_)))
-            .await
-            .unwrap()
-        else {
-            unreachable!()
-        };
+        let a = g.attitude().await.unwrap();
         // When it arrives, the simulation is at least the latency past the message's time.
         let now_ms = sitl.truth().t * 1000.0;
         let lag = now_ms - a.time_boot_ms as f64;

@@ -235,23 +235,10 @@ async fn stream_rates_change_on_request() {
     .unwrap();
     g.wait_heartbeat().await.unwrap();
     async fn attitudes_in(g: &mut Gcs, sim_ms: u32) -> usize {
-        let first = match g
-            .recv_match("ATTITUDE", |_, m| matches!(m, MavMessage::ATTITUDE(_)))
-            .await
-            .unwrap()
-        {
-            MavMessage::ATTITUDE(a) => a.time_boot_ms,
-            _ => unreachable!(),
-        };
+        let first = g.attitude().await.unwrap().time_boot_ms;
         let mut n = 0;
         loop {
-            let MavMessage::ATTITUDE(a) = g
-                .recv_match("ATTITUDE", |_, m| matches!(m, MavMessage::ATTITUDE(_)))
-                .await
-                .unwrap()
-            else {
-                unreachable!()
-            };
+            let a = g.attitude().await.unwrap();
             if a.time_boot_ms > first + sim_ms {
                 return n;
             }
@@ -273,12 +260,8 @@ async fn stream_rates_change_on_request() {
     .await
     .unwrap();
     // Let the change take effect, then count.
-    g.recv_match("ATTITUDE", |_, m| matches!(m, MavMessage::ATTITUDE(_)))
-        .await
-        .unwrap();
-    g.recv_match("ATTITUDE", |_, m| matches!(m, MavMessage::ATTITUDE(_)))
-        .await
-        .unwrap();
+    g.attitude().await.unwrap();
+    g.attitude().await.unwrap();
     let n = attitudes_in(&mut g, 5000).await;
     assert!((9..=11).contains(&n), "2 Hz for 5 s gave {n}");
     // Stop it; REQUEST_MESSAGE still answers once.

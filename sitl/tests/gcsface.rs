@@ -22,19 +22,6 @@ fn gcs_heartbeat() -> MavMessage {
     })
 }
 
-/// GLOBAL_POSITION_INT messages in `span_ms` of simulated time.
-async fn positions_in(g: &mut Gcs, span_ms: u32) -> usize {
-    let first = g.position().await.unwrap().time_boot_ms;
-    let mut n = 0;
-    loop {
-        let p = g.position().await.unwrap();
-        if p.time_boot_ms > first + span_ms {
-            return n;
-        }
-        n += 1;
-    }
-}
-
 async fn count(g: &mut Gcs, kind: MavMissionType) -> u16 {
     g.send(&MavMessage::MISSION_REQUEST_LIST(
         MISSION_REQUEST_LIST_DATA {
@@ -86,13 +73,13 @@ async fn shared_channel_rates_are_the_channels() {
                 .unwrap(),
         );
         a.drain();
-        let n = positions_in(&mut a, 2000).await;
+        let n = count_in(&mut a, GLOBAL_POSITION_INT_DATA::ID, 2000).await;
         assert!((18..=21).contains(&n), "10 Hz asked: {n} in 2 s");
         b.send(&rds(2)).await.unwrap();
         // Let the request land, then count.
         let _ = a.position().await.unwrap();
         let _ = a.position().await.unwrap();
-        let n = positions_in(&mut a, 4000).await;
+        let n = count_in(&mut a, GLOBAL_POSITION_INT_DATA::ID, 4000).await;
         if shared {
             assert!(
                 (7..=9).contains(&n),

@@ -234,20 +234,9 @@ async fn stream_rates_change_on_request() {
     .await
     .unwrap();
     g.wait_heartbeat().await.unwrap();
-    async fn attitudes_in(g: &mut Gcs, sim_ms: u32) -> usize {
-        let first = g.attitude().await.unwrap().time_boot_ms;
-        let mut n = 0;
-        loop {
-            let a = g.attitude().await.unwrap();
-            if a.time_boot_ms > first + sim_ms {
-                return n;
-            }
-            n += 1;
-        }
-    }
     rate_ok(&mut g, ATTITUDE_DATA::ID, 10.0).await;
     g.drain();
-    let n = attitudes_in(&mut g, 3000).await;
+    let n = count_in(&mut g, ATTITUDE_DATA::ID, 3000).await;
     assert!((29..=31).contains(&n), "10 Hz for 3 s gave {n}");
     // REQUEST_DATA_STREAM EXTRA1 (ATTITUDE) at 2 Hz.
     g.send(&MavMessage::REQUEST_DATA_STREAM(REQUEST_DATA_STREAM_DATA {
@@ -262,7 +251,7 @@ async fn stream_rates_change_on_request() {
     // Let the change take effect, then count.
     g.attitude().await.unwrap();
     g.attitude().await.unwrap();
-    let n = attitudes_in(&mut g, 5000).await;
+    let n = count_in(&mut g, ATTITUDE_DATA::ID, 5000).await;
     assert!((9..=11).contains(&n), "2 Hz for 5 s gave {n}");
     // Stop it; REQUEST_MESSAGE still answers once.
     accepted(

@@ -90,6 +90,24 @@ pub async fn rate_ok(g: &mut Gcs, id: u32, hz: f64) {
     assert_eq!(r, MavResult::MAV_RESULT_ACCEPTED, "message {id} at {hz} Hz");
 }
 
+/// How many messages of id `id` follow the next one within `span_ms` of its simulated time
+/// (`time_boot_ms`): a stream's rate.
+pub async fn count_in(g: &mut Gcs, id: u32, span_ms: u32) -> usize {
+    use mavlink::Message;
+    let mut next = async || {
+        let m = g
+            .recv_match("a timed message", |_, m| m.message_id() == id)
+            .await;
+        holdfast_mav::gcs::sim_ms_of(&m.expect("the stream")).expect("a message with time_boot_ms")
+    };
+    let first = next().await;
+    let mut n = 0;
+    while next().await <= first + span_ms {
+        n += 1;
+    }
+    n
+}
+
 /// The SITL on [`quiet_config`] at `speedup` and a [`gcs`] on it.
 pub async fn quiet_with_gcs(speedup: f64) -> (SitlHandle, Gcs) {
     let sitl = spawn(quiet_config(speedup)).await;

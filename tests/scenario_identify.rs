@@ -3,6 +3,9 @@
 //! with the SITL's sensor noise and GPS wander; the fit judged against the truth; and the
 //! abort paths (mode change, sticks, stale telemetry) with the release rules of `holdfast run`.
 
+mod companion_support;
+
+use companion_support::paper_scaled;
 use holdfast::companion::guided::{RunEnd, RunResult, IDENTIFY_COMMAND};
 use holdfast::companion::PhaseKind;
 use holdfast::identify::log::{DriveLog, DriveSample, LogKind};
@@ -46,54 +49,24 @@ fn run_to_result(s: &mut Session, t_max: f64) -> Option<RunResult> {
 }
 
 fn hulls() -> [(&'static str, VesselParams); 4] {
-    let p = VesselParams::paper();
     [
         (
             "light damping, strong thrust",
-            VesselParams {
-                a11: 0.5 * p.a11,
-                a22: 0.6 * p.a22,
-                a33: 0.7 * p.a33,
-                b1: 1.5 * p.b1,
-                b2: 1.4 * p.b2,
-                b3: 1.3 * p.b3,
-                ..p
-            },
+            paper_scaled([0.5, 0.6, 0.7, 1.5, 1.4, 1.3]),
         ),
         (
             "heavy damping, weak thrust",
-            VesselParams {
-                a11: 2.0 * p.a11,
-                a22: 1.8 * p.a22,
-                a33: 1.5 * p.a33,
-                b1: 0.6 * p.b1,
-                b2: 0.5 * p.b2,
-                b3: 0.7 * p.b3,
-                ..p
-            },
+            paper_scaled([2.0, 1.8, 1.5, 0.6, 0.5, 0.7]),
         ),
         (
             "coupled sway and yaw",
             VesselParams {
                 a23: 0.05,
                 a32: -0.04,
-                a22: 1.3 * p.a22,
-                b3: 1.5 * p.b3,
-                ..p
+                ..paper_scaled([1.0, 1.3, 1.0, 1.0, 1.0, 1.5])
             },
         ),
-        (
-            "mixed",
-            VesselParams {
-                a11: 1.4 * p.a11,
-                a22: 0.5 * p.a22,
-                a33: 2.0 * p.a33,
-                b1: 0.8 * p.b1,
-                b2: 2.0 * p.b2,
-                b3: 0.5 * p.b3,
-                ..p
-            },
-        ),
+        ("mixed", paper_scaled([1.4, 0.5, 2.0, 0.8, 2.0, 0.5])),
     ]
 }
 
@@ -222,14 +195,20 @@ fn fit_all(
     worst
 }
 
+/// Issue 12's acceptance over [`four_runs`]: the fit of the recorded (else the truth-side) log
+/// gives a11 a22 a33 b1 b2 b3 within 10 % and a23 a32 within 0.02 on every hull.
+fn four_hulls_within_the_issue(exact_sensors: bool, recorded: bool) {
+    let runs = four_runs(exact_sensors);
+    let (rel, abs) = fit_all(&runs, recorded);
+    assert!(rel < 0.10 && abs < 0.02, "{rel} {abs}");
+}
+
 /// The manoeuvre excites every parameter of eq (7-8): with noise and GPS wander in the loop
 /// (the boat steered back on what holdfast measured), the truth side of each run, fitted,
 /// gives a11 a22 a33 b1 b2 b3 within 10 % and a23 a32 within 0.02 on all four hulls.
 #[test]
 fn a_five_minute_run_excites_every_parameter_of_four_hulls() {
-    let runs = four_runs(false);
-    let (rel, abs) = fit_all(&runs, false);
-    assert!(rel < 0.10 && abs < 0.02, "{rel} {abs}");
+    four_hulls_within_the_issue(false, false);
 }
 
 /// What holdfast records is what the hull did: with exact sensors at 10 Hz the recorded log
@@ -238,9 +217,7 @@ fn a_five_minute_run_excites_every_parameter_of_four_hulls() {
 /// With the steering-heavy excitation: worst 5.3 %, coupling 0.0183 (the heavy hull's).
 #[test]
 fn the_recorded_log_is_the_truth_with_exact_sensors() {
-    let runs = four_runs(true);
-    let (rel, abs) = fit_all(&runs, true);
-    assert!(rel < 0.10 && abs < 0.02, "{rel} {abs}");
+    four_hulls_within_the_issue(true, true);
 }
 
 /// Issue 12's acceptance on the recorded log with the default noise and 0.3 m GPS wander.
@@ -252,9 +229,7 @@ fn the_recorded_log_is_the_truth_with_exact_sensors() {
 #[test]
 #[ignore = "issue 12: heavy hull a22 16.7 % off and a23 0.081 (sway at the noise level), coupled hull b2 10.0 % and a23 0.025 (measured)"]
 fn a_five_minute_run_recovers_four_truth_hulls_from_what_holdfast_recorded() {
-    let runs = four_runs(false);
-    let (rel, abs) = fit_all(&runs, true);
-    assert!(rel < 0.10 && abs < 0.02, "{rel} {abs}");
+    four_hulls_within_the_issue(false, true);
 }
 
 /// Each abort path lets go as `holdfast run` does (its STATUSTEXT, neutral then 0), ends

@@ -35,12 +35,26 @@ pub fn rc(steering: u16, throttle: u16) -> MavMessage {
         .build()
 }
 
+/// A peer as `(sysid, compid)` on the SITL's TCP server (nothing awaited).
+pub async fn tcp_as(sitl: &SitlHandle, sysid: u8, compid: u8) -> Gcs {
+    let addr = sitl.tcp_addr().expect("TCP server");
+    Gcs::tcp(addr, Address::new(sysid, compid))
+        .await
+        .expect("TCP peer connects")
+}
+
+/// A peer as `(sysid, compid)` on the SITL's UDP port (nothing awaited).
+pub async fn udp_as(sitl: &SitlHandle, sysid: u8, compid: u8) -> Gcs {
+    let addr = sitl.udp_addr().expect("UDP port");
+    Gcs::udp(addr, Address::new(sysid, compid))
+        .await
+        .expect("UDP peer binds")
+}
+
 /// A ground station (sysid 255, compid 190) on the SITL's TCP server that has seen the
 /// autopilot's HEARTBEAT.
 pub async fn gcs(sitl: &SitlHandle) -> Gcs {
-    let mut g = Gcs::tcp(sitl.tcp_addr().expect("TCP server"), Address::new(255, 190))
-        .await
-        .expect("GCS connects");
+    let mut g = tcp_as(sitl, 255, 190).await;
     g.wait_heartbeat().await.expect("autopilot HEARTBEAT");
     g
 }
@@ -74,6 +88,24 @@ pub async fn servo_until(
 pub async fn rate_ok(g: &mut Gcs, id: u32, hz: f64) {
     let r = g.set_rate(id, hz).await.expect("COMMAND_ACK");
     assert_eq!(r, MavResult::MAV_RESULT_ACCEPTED, "message {id} at {hz} Hz");
+}
+
+/// How many messages of id `id` follow the next one within `span_ms` of its simulated time
+/// (`time_boot_ms`): a stream's rate.
+pub async fn count_in(g: &mut Gcs, id: u32, span_ms: u32) -> usize {
+    use mavlink::Message;
+    let mut next = async || {
+        let m = g
+            .recv_match("a timed message", |_, m| m.message_id() == id)
+            .await;
+        holdfast_mav::gcs::sim_ms_of(&m.expect("the stream")).expect("a message with time_boot_ms")
+    };
+    let first = next().await;
+    let mut n = 0;
+    while next().await <= first + span_ms {
+        n += 1;
+    }
+    n
 }
 
 /// The SITL on [`quiet_config`] at `speedup` and a [`gcs`] on it.

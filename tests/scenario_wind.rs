@@ -246,7 +246,7 @@ fn still_water_with_the_default_noise() {
 
 /// 5 N from any side in `auto`: p95 <= 0.6 m; weathervaning, RMS about the force <= 5 deg.
 #[test]
-#[ignore = "issue 11 not met: p95 0.36-1.51 m, 10 of 15 holds over 0.6 m (45-135 deg 0.50-1.51, head-on seed 3 0.87, astern seed 3 0.62); weathervaned heading sd 3.2-13.8 deg"]
+#[ignore = "issue 11 not met: p95 0.36-1.51 m, 10 of 15 holds over 0.6 m (seeds 4-8: 0.35-1.61 m, 20 of 25); weathervaned heading sd 3.2-13.8 deg; the lean loop's right-half-plane zero (weather::lean_zero, 0.058 1/s at 5 N) bounds the trim: stiffer gains measured worse"]
 fn acceptance_five_newtons_auto() {
     for rel in [0.0, 45.0, 90.0, 135.0, 180.0] {
         for seed in SEEDS {
@@ -262,7 +262,7 @@ fn acceptance_five_newtons_auto() {
 
 /// 5 N head-on in `hold`: p95 <= 0.5 m and RMS heading <= 3 deg.
 #[test]
-#[ignore = "issue 11 not met on seed 3: p95 1.16 m, RMS heading 5.5 deg (seeds 1, 2: 0.42 and 0.46 m); hold has no trim"]
+#[ignore = "issue 11 not met on seed 3: p95 1.16 m, RMS heading 5.5 deg (seeds 1, 2: 0.42 and 0.46 m; seeds 4-8 0.47-1.04 m, 2.3-4.9 deg); hold has no trim, and mcc.z2_tol2 0.15-0.2 or near_max 0.08 gave no better"]
 fn acceptance_head_on_in_hold() {
     for seed in SEEDS {
         let (h, _) = hold(base(seed, HeadingMode::Hold), 5.0, 0.0);

@@ -10,8 +10,41 @@
 //! The rotation is the same whether the thruster pushes ahead (bow into the force) or astern
 //! (force from behind): turning the bow counter-clockwise by `delta` turns `-F`, the thrust,
 //! counter-clockwise by `delta`.
+//!
+//! **Why the trim is slow.** The lean is made by the same `tau_y` that pushes the stern
+//! sideways (`b2`, `b3` of eq 8 are tied): a turn by `delta` first moves the boat the wrong way,
+//! by [`lean_sway_m_per_rad`] `delta` (1.8 m/rad on the paper's hull), while the lean's force
+//! `|F| sin(delta)` needs tens of seconds to win against the sway damping. The lateral loop
+//! therefore has a right-half-plane zero ([`lean_zero`], 0.058 1/s at 5 N, 0.13 1/s at 15 N)
+//! and no gain brings its bandwidth beyond it: pole placement at `m22 y'' + d y' = F_lat` with a
+//! 10 s time constant (`kp` 2.1 N/m) made issue 11's 5 N holds worse (mean p95 0.85 -> 1.08 m,
+//! seeds 1-3; 0.81 -> 1.04 m, seeds 4-8), as did every `kp` tried from `m22 z^2` (0.7 N/m at 5 N)
+//! to 3.3 N/m.
 
 use nalgebra::Vector2;
+
+use crate::model::vessel::VesselParams;
+
+/// The sway (m, positive to the boat's left) that the heading loop's `tau_y` makes per radian of
+/// counter-clockwise turn, once the turn is over: `int r dt = delta` takes `int tau_y dt =
+/// -a33 delta / b3` (eq 8, r at rest before and after) and that gives `int v dt = -b2 / a22
+/// int tau_y dt`; negative for a stern thruster (the stern is pushed out, the boat moves right).
+/// Couplings `a23`, `a32` are neglected.
+pub fn lean_sway_m_per_rad(v: &VesselParams) -> f64 {
+    v.b2 * v.a33 / (v.a22 * v.b3)
+}
+
+/// The low-frequency right-half-plane zero (1/s) of the lateral trim's loop from the lean
+/// `delta` to the position across a force of `force_n` N: `y(s)/delta(s) ~ |F| / (m22 s (s -
+/// a22)) + L`, `L` = [`lean_sway_m_per_rad`], is zero at `s^2 - a22 s = |F| / (m22 |L|)`. The
+/// trim's bandwidth must stay below it. `None` when `L` is not negative (no wrong-way sway) or
+/// the inputs are not finite and positive.
+pub fn lean_zero(v: &VesselParams, force_n: f64) -> Option<f64> {
+    let l = lean_sway_m_per_rad(v);
+    let c = force_n / (v.m22 * -l);
+    let z = 0.5 * (v.a22 + (v.a22 * v.a22 + 4.0 * c).sqrt());
+    (l < 0.0 && force_n > 0.0 && z.is_finite() && z > 0.0).then_some(z)
+}
 
 /// The lateral trim's gains (`trim_*` of [`super::heading::HeadingParams`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -80,6 +113,54 @@ impl LateralTrim {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::control::closed_loop::ClosedLoop;
+    use crate::control::config::ControllerConfig;
+    use crate::control::lqr::lqr_gain;
+    use crate::model::vessel::{ix, Disturbance, State};
+
+    #[test]
+    fn a_lean_made_by_the_heading_loop_first_moves_the_boat_the_wrong_way() {
+        let cfg = ControllerConfig::paper();
+        let gain = lqr_gain(&cfg.vessel, &cfg.lqr).unwrap();
+        let cl = ClosedLoop::new(cfg.vessel, &gain, cfg.limits, Disturbance::default());
+        // The goal heading turned 2 deg counter-clockwise: psi - goal = -2 deg, at rest.
+        let delta = 2f64.to_radians();
+        let mut x = State::zeros();
+        x[ix::PSI] = -delta;
+        let (dt, mut sway, mut worst) = (0.01, 0.0, 0.0f64);
+        for _ in 0..12_000 {
+            let k1 = cl.f_cl(&x);
+            let k2 = cl.f_cl(&(x + k1 * (dt / 2.0)));
+            let k3 = cl.f_cl(&(x + k2 * (dt / 2.0)));
+            let k4 = cl.f_cl(&(x + k3 * dt));
+            x += (k1 + 2.0 * k2 + 2.0 * k3 + k4) * (dt / 6.0);
+            sway += x[ix::V] * dt;
+            worst = worst.min(sway);
+        }
+        let want = lean_sway_m_per_rad(&cfg.vessel) * delta;
+        assert!(x[ix::PSI].abs() < 1e-4, "the turn is over: {}", x[ix::PSI]);
+        assert!(want < 0.0, "a stern thruster pushes the boat right: {want}");
+        assert!((sway - want).abs() < 0.02 * want.abs(), "{sway} {want}");
+        assert!(
+            worst >= 1.05 * want,
+            "no overshoot beyond it: {worst} {want}"
+        );
+    }
+
+    #[test]
+    fn the_lean_zero_grows_with_the_force_and_needs_the_wrong_way_sway() {
+        let v = VesselParams::paper();
+        let z5 = lean_zero(&v, 5.0).unwrap();
+        let z15 = lean_zero(&v, 15.0).unwrap();
+        assert!(z5 > 0.05 && z5 < 0.07 && z15 > 2.0 * z5, "{z5} {z15}");
+        // At the zero, the lean's force and the wrong-way sway cancel.
+        let l = lean_sway_m_per_rad(&v);
+        let balance = 5.0 / (v.m22 * z5 * (z5 - v.a22)) + l;
+        assert!(balance.abs() < 1e-9, "{balance}");
+        assert_eq!(lean_zero(&v, 0.0), None);
+        assert_eq!(lean_zero(&v, f64::NAN), None);
+        assert_eq!(lean_zero(&VesselParams { b2: 0.0, ..v }, 5.0), None);
+    }
 
     const P: TrimParams = TrimParams {
         kp_n_m: 2.0,

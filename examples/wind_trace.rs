@@ -1,17 +1,21 @@
 //! One hold of `WindCase` with its flight log and truth written out, to see where a hold's
 //! error comes from: `cargo run --release --features sim --example wind_trace -- FORCE_N
-//! FROM_REL_DEG SEED [hold|weathervane|auto] [GPS_NOISE_M COMPASS_NOISE_DEG] OUT_PREFIX`
-//! writes `OUT_PREFIX.flight.csv` (the companion's flight log) and `OUT_PREFIX.truth.csv`.
+//! FROM_REL_DEG SEED [hold|weathervane|auto] [GPS_NOISE_M COMPASS_NOISE_DEG] OUT_PREFIX
+//! [SECTION.KEY=VALUE ...]` writes `OUT_PREFIX.flight.csv` (the companion's flight log) and
+//! `OUT_PREFIX.truth.csv`; the settings override the shipped companion configuration (as
+//! `wind_sweep`'s do).
 use std::io::Write;
 
 use anyhow::Context;
+use holdfast::companion::config::{CompanionConfig, SHIPPED_TOML};
 use holdfast::lockstep::{Scenario, WindCase};
 use holdfast_core::control::HeadingMode;
 use holdfast_mav::RoverMode;
 use holdfast_sitl::physics::TruthLog;
 
 fn main() -> anyhow::Result<()> {
-    let args: Vec<String> = std::env::args().skip(1).collect();
+    let (sets, args): (Vec<String>, Vec<String>) =
+        std::env::args().skip(1).partition(|a| a.contains('='));
     let num = |i: usize| -> anyhow::Result<f64> {
         args.get(i)
             .context("FORCE_N FROM_REL_DEG SEED MODE [GPS_M COMPASS_DEG] OUT_PREFIX")?
@@ -23,6 +27,7 @@ fn main() -> anyhow::Result<()> {
     let noisy = args.len() >= 7;
     let out = args.last().context("OUT_PREFIX")?;
     let mut base = Scenario::quiet(seed).with_noise();
+    base.companion = CompanionConfig::from_toml_with_overrides(SHIPPED_TOML, &sets)?;
     base.companion.heading.mode = mode;
     if noisy {
         base.sitl.sensors.gps_noise_m = num(4)?;

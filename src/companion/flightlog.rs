@@ -177,15 +177,7 @@ mod tests {
 
     /// Rows at `ts` (one control step each), written to a fresh log at `path`.
     fn write_rows(log: &mut FlightLog, ts: &[f64]) {
-        let step = DpStep {
-            tau: Tau::zeros(),
-            tau_sf: Tau::zeros(),
-            tau_mc: Tau::zeros(),
-            z2_inf: None,
-            lyapunov_v: None,
-            mcc_on: false,
-            fallback: None,
-        };
+        let step = DpStep::idle(None);
         for &t in ts {
             log.write(&Row {
                 t,

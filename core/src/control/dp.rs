@@ -73,6 +73,21 @@ pub struct DpStep {
     pub fallback: Option<Fallback>,
 }
 
+impl DpStep {
+    /// A step that commands nothing, the MCC off, for `fallback`.
+    pub fn idle(fallback: Option<Fallback>) -> DpStep {
+        DpStep {
+            tau: Tau::zeros(),
+            tau_sf: Tau::zeros(),
+            tau_mc: Tau::zeros(),
+            z2_inf: None,
+            lyapunov_v: None,
+            mcc_on: false,
+            fallback,
+        }
+    }
+}
+
 /// The DP controller. Stateless apart from the MCC hysteresis.
 #[derive(Debug, Clone)]
 pub struct DpController {
@@ -185,15 +200,7 @@ impl DpController {
     /// One control step at state `x` (eq 5, relative to the goal).
     pub fn step(&mut self, x: &State) -> DpStep {
         if !x.iter().all(|v| v.is_finite()) {
-            return DpStep {
-                tau: Tau::zeros(),
-                tau_sf: Tau::zeros(),
-                tau_mc: Tau::zeros(),
-                z2_inf: None,
-                lyapunov_v: None,
-                mcc_on: false,
-                fallback: Some(Fallback::NonFiniteState),
-            };
+            return DpStep::idle(Some(Fallback::NonFiniteState));
         }
         let cl = &self.predictor.cl;
         let tau_sf = cl.tau_sf(x);

@@ -12,6 +12,12 @@
 //!   up to a sample period, hence the window rather than the last override alone; with two
 //!   sources alternating the samples show one or the other, hence a count over the last
 //!   [`SAMPLES`] samples rather than a run.
+//!
+//! A release (0) of holdfast's channels heard from the ground station is no rival (it drives
+//! nothing; holdfast's next override takes the channel back): MAVProxy's `rc 3 0` sends ten
+//! all-zero overrides over a second (`mavproxy_rc.py` `set_override`, `override_counter =
+//! 10`), each putting the receiver's value in force until then, so RC_CHANNELS samples within
+//! the echo window of a heard release are explained.
 
 use std::collections::VecDeque;
 
@@ -50,6 +56,10 @@ pub struct RivalWatch {
     samples: VecDeque<bool>,
     /// The last other sender seen driving holdfast's channels on the link.
     heard: Option<Address>,
+    /// A release of holdfast's channels heard since the last RC_CHANNELS sample.
+    release_heard: bool,
+    /// The RC_CHANNELS sample time after the last heard release.
+    released: Option<WallTime>,
 }
 
 /// Whether `v` sets an RC channel (0 releases it on channels 1-8, 65535 leaves it alone).
@@ -66,6 +76,8 @@ impl RivalWatch {
             first: None,
             samples: VecDeque::new(),
             heard: None,
+            release_heard: false,
+            released: None,
         }
     }
 
@@ -84,6 +96,8 @@ impl RivalWatch {
         self.first = None;
         self.samples.clear();
         self.heard = None;
+        self.release_heard = false;
+        self.released = None;
     }
 
     /// A frame heard on holdfast's link from `from`: whether it is RC_CHANNELS_OVERRIDE or
@@ -99,11 +113,21 @@ impl RivalWatch {
         let drives = match m {
             MavMessage::RC_CHANNELS_OVERRIDE(r) => {
                 let ch = msg::override_channels(r);
-                let on = |c: u8| {
-                    (1..=8).contains(&c) && ch.get(c as usize - 1).copied().is_some_and(sets)
+                let value = |c: u8| {
+                    (1..=8)
+                        .contains(&c)
+                        .then(|| ch.get(c as usize - 1).copied())
+                        .flatten()
                 };
-                (r.target_system == vehicle || r.target_system == 0)
-                    && (on(self.steering_channel) || on(self.throttle_channel))
+                let on = |c: u8| value(c).is_some_and(sets);
+                let ours = r.target_system == vehicle || r.target_system == 0;
+                if ours
+                    && (value(self.steering_channel) == Some(0)
+                        || value(self.throttle_channel) == Some(0))
+                {
+                    self.release_heard = true;
+                }
+                ours && (on(self.steering_channel) || on(self.throttle_channel))
             }
             MavMessage::MANUAL_CONTROL(c) => {
                 c.target == vehicle && (c.y != i16::MAX || c.z != i16::MAX)
@@ -125,17 +149,24 @@ impl RivalWatch {
     /// overrides may still be what the autopilot reports: whether [`UNEXPLAINED`] of the last
     /// [`SAMPLES`] showed holdfast's steering or throttle at a value it did not send. Judged
     /// only once holdfast's first override is older than the window (before that the
-    /// autopilot may still report what was in force before holdfast took over).
+    /// autopilot may still report what was in force before holdfast took over). A sample
+    /// within the window of a heard release is explained.
     pub fn on_rc_channels(&mut self, now: WallTime, window: f64, rc: &RC_CHANNELS_DATA) -> bool {
         let since = WallTime(now.secs() - window);
         // Keep the newest overrides sent before the window: they may still be in force.
         while self.sent.len() > LAST_SENT && self.sent[1].0 < since {
             self.sent.pop_front();
         }
+        if std::mem::take(&mut self.release_heard) {
+            self.released = Some(now);
+        }
         match self.first {
             Some(f) if f < since => {}
             _ => return false,
         }
+        let released = self
+            .released
+            .is_some_and(|r| now.secs() - r.secs() <= window);
         let raw = rc_channels(rc);
         let value = |c: u8| raw.get((c as usize).wrapping_sub(1)).copied();
         let strange = |c: u8, pick: fn(&(u16, u16)) -> u16| {
@@ -147,8 +178,8 @@ impl RivalWatch {
                         .any(|(_, p)| pick(p).abs_diff(v) <= TOLERANCE_US)
             })
         };
-        let unexplained =
-            strange(self.steering_channel, |p| p.0) || strange(self.throttle_channel, |p| p.1);
+        let unexplained = !released
+            && (strange(self.steering_channel, |p| p.0) || strange(self.throttle_channel, |p| p.1));
 
         self.samples.push_back(unexplained);
         while self.samples.len() > SAMPLES {
@@ -244,6 +275,38 @@ mod tests {
             }
         }
         assert_eq!(seen, Some(2 * UNEXPLAINED - 1));
+    }
+
+    /// MAVProxy's `rc 3 0` as HOLD is pressed: ten all-zero overrides over a second, each
+    /// leaving the receiver's value in RC_CHANNELS until holdfast's next override.
+    #[test]
+    fn a_burst_of_releases_from_the_ground_station_is_explained() {
+        let mut w = RivalWatch::new(1, 3);
+        let gcs = Address::new(255, 190);
+        let release = msg::RcOverride::new(Address::new(1, 0))
+            .set(1, 0)
+            .set(3, 0)
+            .build();
+        for i in 0..10 {
+            w.sent(WallTime(i as f64 * 0.1), (1600, 1700));
+        }
+        let mut t = 1.0;
+        for _ in 0..5 {
+            // Two releases per 5 Hz sample, then the receiver's trim in force.
+            assert!(!w.on_frame(gcs, ME, 1, &release));
+            assert!(!w.on_frame(gcs, ME, 1, &release));
+            assert!(!w.on_rc_channels(WallTime(t), 0.5, &rc(1500, 1500)), "{t}");
+            t += 0.2;
+        }
+        // The burst over, the same values are someone else's again.
+        let rival = (0..UNEXPLAINED).map(|k| {
+            w.sent(WallTime(t + 0.6 + k as f64 * 0.1), (1600, 1700));
+            w.on_rc_channels(WallTime(t + 0.6 + k as f64 * 0.1), 0.5, &rc(1500, 1500))
+        });
+        assert!(
+            rival.last().unwrap(),
+            "a rival once the releases stop explaining"
+        );
     }
 
     #[test]

@@ -35,11 +35,7 @@ fn run(row: &Row, seed: u64, rel: f64, keeper: RoverMode) -> anyhow::Result<Wind
         base.sitl.sensors.gps_noise_m = 0.7;
         base.sitl.sensors.compass_noise_deg = 3.0;
     }
-    let mut case = WindCase::new(base, row.force_n, rel, keeper);
-    if row.force_n == 0.0 {
-        case.gust_std_n = 0.0;
-    }
-    case.run()
+    WindCase::new(base, row.force_n, rel, keeper).run()
 }
 
 fn range(v: &[f64]) -> String {

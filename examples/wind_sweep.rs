@@ -19,11 +19,7 @@ fn base(seed: u64, mode: HeadingMode) -> Scenario {
 }
 
 fn run(b: Scenario, force: f64, rel: f64) -> anyhow::Result<WindResult> {
-    let mut c = WindCase::new(b, force, rel, RoverMode::Hold);
-    if force == 0.0 {
-        c.gust_std_n = 0.0;
-    }
-    c.run()
+    WindCase::new(b, force, rel, RoverMode::Hold).run()
 }
 
 fn row(name: &str, r: &WindResult) {

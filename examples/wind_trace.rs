@@ -34,11 +34,7 @@ fn main() -> anyhow::Result<()> {
         base.sitl.sensors.compass_noise_deg = num(5)?;
     }
     base.companion.log.csv = Some(format!("{out}.flight.csv").into());
-    let mut case = WindCase::new(base, force, rel, RoverMode::Hold);
-    if force == 0.0 {
-        case.gust_std_n = 0.0;
-    }
-    let r = case.run()?;
+    let r = WindCase::new(base, force, rel, RoverMode::Hold).run()?;
     let mut truth = TruthLog::new(std::io::BufWriter::new(std::fs::File::create(format!(
         "{out}.truth.csv"
     ))?))?;

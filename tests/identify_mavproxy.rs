@@ -4,7 +4,7 @@
 //! (`tests/interop/drive_manoeuvre.py`, through MAVProxy's `--out`) drives the guided run's
 //! manoeuvre in MANUAL with RC_CHANNELS_OVERRIDE as the GCS sysid, with the SITL's default
 //! sensor noise (GPS wander included). The tlog is then read with
-//! pymavlink's own reader, and with `holdfast identify --log` where this build has it.
+//! pymavlink's own reader, and with `holdfast identify --log`.
 
 mod companion_support;
 
@@ -148,17 +148,8 @@ print(n['GLOBAL_POSITION_INT'], n['ATTITUDE'], n['SERVO_OUTPUT_RAW'], n['RC_CHAN
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-/// `holdfast identify --log mav.tlog` recovers the truth hull, where this build has the
-/// reader (the `ident` helper's `--log`; without it, said and skipped).
+/// `holdfast identify --log mav.tlog` recovers the truth hull.
 fn identify_from_the_tlog(tlog: &std::path::Path, dir: &std::path::Path) {
-    let help = Command::new(env!("CARGO_BIN_EXE_holdfast"))
-        .args(["identify", "--help"])
-        .output()
-        .unwrap();
-    if !String::from_utf8_lossy(&help.stdout).contains("--log") {
-        eprintln!("this build's holdfast identify has no --log: the tlog fit is not run");
-        return;
-    }
     let out = dir.join("vessel.toml");
     let run = Command::new(env!("CARGO_BIN_EXE_holdfast"))
         .args(["identify", "--log"])

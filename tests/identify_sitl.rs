@@ -85,9 +85,12 @@ fn errors(id: &Identified, v: &VesselParams) -> ([f64; 6], [f64; 2]) {
 #[test]
 fn four_hulls_are_recovered_from_a_tlog_and_the_autopilots_bin() {
     let mut bad = Vec::new();
-    for (k, kind) in (0..4).flat_map(|k| [(k, "tlog"), (k, "bin")]) {
+    let recordings: Vec<_> = (0..4).map(|k| (k, record_hull(k))).collect();
+    for (k, rec, kind) in recordings
+        .iter()
+        .flat_map(|(k, rec)| [(*k, rec, "tlog"), (*k, rec, "bin")])
+    {
         let v = hull(k);
-        let rec = record_hull(k);
         let id = identify_bytes(if kind == "tlog" { &rec.tlog } else { &rec.bin });
         let (rel, abs) = errors(&id, &v);
         let k = format!("{k} ({kind})");

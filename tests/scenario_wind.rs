@@ -18,12 +18,8 @@ fn base(seed: u64, mode: HeadingMode) -> Scenario {
 }
 
 fn hold(base: Scenario, force_n: f64, from_rel: f64) -> (WindResult, WindResult) {
-    let mut h = WindCase::new(base.clone(), force_n, from_rel, RoverMode::Hold);
-    let mut l = WindCase::new(base, force_n, from_rel, RoverMode::Loiter);
-    if force_n == 0.0 {
-        h.gust_std_n = 0.0;
-        l.gust_std_n = 0.0;
-    }
+    let h = WindCase::new(base.clone(), force_n, from_rel, RoverMode::Hold);
+    let l = WindCase::new(base, force_n, from_rel, RoverMode::Loiter);
     let (h, l) = (h.run().unwrap(), l.run().unwrap());
     eprintln!(
         "{force_n} N from {from_rel}: holdfast p95 {:.2} m RMS hdg {:.1} deg (off force {:.1}/{:.1}), \
@@ -81,13 +77,15 @@ fn five_newtons_from_every_side_in_auto() {
 }
 
 /// 15 N + gusts, mode `auto`: head-on and from astern it holds, across it weathervanes; better
-/// than LOITER.
+/// than LOITER; p95 <= 1.5 m from any direction (issue 11's bullet; met since the MCC keeps
+/// eq (24)'s rate at saturation, issue 13; worst 1.23 m with the lateral trim).
 #[test]
 fn fifteen_newtons_in_auto() {
     for rel in [0.0, 45.0, 90.0, 135.0, 180.0] {
         for seed in SEEDS {
             let (h, l) = hold(base(seed, HeadingMode::Auto), 15.0, rel);
             better_than_loiter(&h, &l);
+            assert!(h.metrics.p95_position_m <= 1.5, "{rel} seed {seed}");
             assert_eq!(weathervaned_into_the_force(&h), rel != 0.0 && rel != 180.0);
         }
     }
@@ -271,18 +269,6 @@ fn acceptance_head_on_in_hold() {
             m.p95_position_m <= 0.5 && m.rms_heading_deg <= 3.0,
             "seed {seed}: {m:?}"
         );
-    }
-}
-
-/// 15 N from any direction in `auto`: p95 <= 1.5 m. Met since the MCC keeps eq (24)'s rate at
-/// saturation (issue 13); worst 1.23 m with the lateral trim.
-#[test]
-fn acceptance_fifteen_newtons_auto() {
-    for rel in [0.0, 45.0, 90.0, 135.0, 180.0] {
-        for seed in SEEDS {
-            let (h, _) = hold(base(seed, HeadingMode::Auto), 15.0, rel);
-            assert!(h.metrics.p95_position_m <= 1.5, "{rel} seed {seed}");
-        }
     }
 }
 

@@ -35,7 +35,7 @@ pub struct ControlLoop {
     /// Forward/reverse branch of the thruster for the last command (with hysteresis).
     reverse_thrust: bool,
     station: Station,
-    /// What the thruster renders of the last command.
+    /// The tau of the last PWM sent (the static map; the thruster's lag is the station's).
     last_tau: Tau,
 }
 

@@ -11,7 +11,7 @@ use holdfast_core::control::{
 };
 use holdfast_core::estimator::{Estimator, EstimatorParams, HeadingFix, PositionFix};
 use holdfast_core::model::frames::{yaw_ned_to_psi, Pose};
-use holdfast_core::model::vessel::{ix, State, Tau, VesselParams};
+use holdfast_core::model::vessel::{eta_dot, ix, State, Tau, VesselParams};
 use holdfast_core::model::Disturbance;
 use nalgebra::{Vector2, Vector3};
 
@@ -205,8 +205,8 @@ impl Station {
         target: &Pose,
     ) -> Environment {
         let offset = Vector2::new(pose.x - target.x, pose.y - target.y);
-        let (s, c) = pose.psi.sin_cos();
-        let velocity = Vector2::new(c * nu[0] - s * nu[1], s * nu[0] + c * nu[1]);
+        let v = eta_dot(pose.psi, nu);
+        let velocity = Vector2::new(v[0], v[1]);
         self.heading.set_lateral(&offset, &velocity, dt);
         let converged = self.est.converged();
         let force = self.est.force();

@@ -316,6 +316,7 @@ pub fn read(bytes: &[u8]) -> Result<DriveLog, LogError> {
         &mut c.pos,
         &mut c.gps_pos,
         &mut c.xkf_vel,
+        &mut c.nkf_vel,
         &mut c.gps_vel,
         &mut c.rcou,
     ] {
@@ -333,11 +334,10 @@ pub fn read(bytes: &[u8]) -> Result<DriveLog, LogError> {
         ));
     };
     let frame = LocalFrame::new(GeoPoint::new(lat0, lon0, 0.0));
-    let vel = if c.xkf_vel.is_empty() {
-        &c.gps_vel
-    } else {
-        &c.xkf_vel
-    };
+    let vel = [&c.xkf_vel, &c.nkf_vel, &c.gps_vel]
+        .into_iter()
+        .find(|s| !s.is_empty())
+        .unwrap_or(&c.gps_vel);
     let mut samples = Vec::with_capacity(c.att.len());
     let mut t0 = None;
     for &(t, [yaw_deg]) in &c.att {

@@ -1,12 +1,12 @@
 //! A scripted drive in MANUAL through RC overrides on the lock-step harness, recorded as the
-//! ground station sees it: a `.tlog` (as MAVProxy writes it, `identify::tlog`) and the truth.
+//! ground station sees it: a `.tlog` (as MAVProxy writes it, `identify::tlog`) and the
+//! autopilot's DataFlash `.bin`.
 //! The data the identification tests and benchmark fit.
 
 use holdfast_mav::dialect::{
     MavMessage, ATTITUDE_DATA, GLOBAL_POSITION_INT_DATA, RC_CHANNELS_DATA, SERVO_OUTPUT_RAW_DATA,
 };
 use holdfast_mav::{msg, Address, RoverMode};
-use holdfast_sitl::physics::Truth;
 use holdfast_sitl::SitlConfig;
 use mavlink::MessageData;
 
@@ -23,8 +23,6 @@ pub struct Recording {
     pub tlog: Vec<u8>,
     /// The autopilot's DataFlash log of the same drive, as its SD card would hold it.
     pub bin: Vec<u8>,
-    /// The truth at 10 Hz.
-    pub truth: Vec<Truth>,
 }
 
 /// Surge steps forward and astern, a zig-zag, turns both ways and a pseudo-random sequence of
@@ -88,7 +86,6 @@ pub fn record(
     let ap = Address::AUTOPILOT;
     let gcs = h.gcs();
     let mut out = Vec::new();
-    let mut truth = Vec::new();
     // A fixed epoch for the ground station's clock: 2026-01-01.
     let epoch_us: u64 = 1_767_225_600_000_000;
     let record = |out: &mut Vec<u8>, t: f64, hd: &mavlink::MavHeader, m: &MavMessage| {
@@ -114,7 +111,6 @@ pub fn record(
     let (mut armed, mut manual) = (false, false);
     let mut k = 0;
     let mut next_override = 0.0;
-    let mut next_truth = 0.0;
     while h.t() + 0.5 * dt < duration_s {
         let t = h.t();
         if !armed && t >= 1.0 {
@@ -139,15 +135,7 @@ pub fn record(
         for (hd, m) in h.gcs_take() {
             record(&mut out, h.t(), &hd, &m);
         }
-        if h.t() + 1e-9 >= next_truth {
-            next_truth += 0.1;
-            truth.push(h.truth());
-        }
     }
     let bin = h.vehicle.dataflash().map(|d| d.take()).unwrap_or_default();
-    Ok(Recording {
-        tlog: out,
-        bin,
-        truth,
-    })
+    Ok(Recording { tlog: out, bin })
 }

@@ -24,6 +24,7 @@ pub struct WindCase {
     pub force_n: f64,
     /// Where the force comes from, relative to the heading at the press (deg, clockwise).
     pub from_rel_deg: f64,
+    /// Gusts' standard deviation (N): 1 N on a steady force, none in still water.
     pub gust_std_n: f64,
     pub keeper: RoverMode,
 }
@@ -51,7 +52,7 @@ impl WindCase {
             base,
             force_n,
             from_rel_deg,
-            gust_std_n: 1.0,
+            gust_std_n: if force_n == 0.0 { 0.0 } else { 1.0 },
             keeper,
         }
     }

@@ -144,6 +144,7 @@ fn manifold_png(path: &Path, g: &ManifoldGrid, values: &[Option<Option<f64>>]) -
         .fold(0.0f64, |m, z| m.max(z.abs()))
         .max(1e-3);
     let (hx, hy) = (g.x.half_step(), g.y.half_step());
+    let pts = g.points();
     for (k, area) in panels.split_evenly((rows, cols)).iter().enumerate() {
         let Some(&psi) = g.psi.get(k) else { break };
         let vals = &values[k * per..(k + 1) * per];
@@ -162,7 +163,6 @@ fn manifold_png(path: &Path, g: &ManifoldGrid, values: &[Option<Option<f64>>]) -
             .label_style((FAMILY, 12))
             .draw()
             .map_err(err)?;
-        let pts = g.points();
         let rects = pts[k * per..(k + 1) * per]
             .iter()
             .zip(vals)

@@ -243,11 +243,6 @@ impl HeadingPolicy {
         self.weathervaning
     }
 
-    /// The mean force (earth frame, N) the policy works from.
-    pub fn mean_force(&self) -> Option<Vector2<f64>> {
-        self.mean
-    }
-
     /// Trim the heading to hold the position across the mean force ([`LateralTrim`]): the
     /// boat's `offset` from the target and its `velocity` (earth frame, m and m/s), `dt` s
     /// after the last call. Nothing in

@@ -44,16 +44,6 @@ pub enum MccMove {
     Yield,
 }
 
-impl MccMove {
-    /// The command to apply, given the state-feedback command `tau_sf`.
-    pub fn command(&self, limits: &TauLimits, tau_sf: &Tau) -> Tau {
-        match self {
-            MccMove::Gradient(t) | MccMove::Probe(t) => *t,
-            MccMove::Yield => saturate(limits, tau_sf).0,
-        }
-    }
-}
-
 /// The MCC's move at `x` (MCC on): eq (24) when the inputs can move `z2_inf` at a useful share
 /// of the requested rate, else a [`probe`] while `|z2_inf| > z2_tol2`, else [`MccMove::Yield`].
 ///

@@ -113,15 +113,6 @@ impl Estimator {
         }
     }
 
-    pub fn params(&self) -> &EstimatorParams {
-        &self.params
-    }
-
-    /// New model or noise parameters; the estimate starts again.
-    pub fn reconfigure(&mut self, vessel: VesselParams, params: EstimatorParams) {
-        *self = Estimator::new(vessel, params);
-    }
-
     /// Forget everything (a reboot, a lost link).
     pub fn reset(&mut self) {
         *self = Estimator::new(self.vessel, self.params);
@@ -162,10 +153,6 @@ impl Estimator {
 
     pub fn state(&self) -> &Vec9 {
         &self.s
-    }
-
-    pub fn covariance(&self) -> &Mat9 {
-        &self.p
     }
 
     /// `(X, Y, psi)` and `(u, v, r)`.

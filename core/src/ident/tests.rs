@@ -109,7 +109,7 @@ fn output_error_recovers_a_noisy_model_with_a_force() {
     // (a22 by 7 %, b2 by 13 %, a23 by 0.046 here); surge and yaw within 3 %. `identify` keeps whichever of
     // the two estimates predicts the held-out part better.
     assert_close(&oe, &v, force, 0.15, 0.05);
-    // The reported uncertainty covers the error.
+    // Every parameter has a finite, positive reported uncertainty.
     for p in Param::ALL {
         assert!(oe.std(p).is_finite() && oe.std(p) > 0.0, "{}", p.name());
     }

@@ -229,7 +229,7 @@ impl Station {
     /// the force along the goal heading for the predictor (across it, one thruster cannot
     /// hold it and the prediction would not converge), and `env.tau_ff[1]`, the moment's
     /// feed-forward, added after the MCC (it cancels a moment the predictor does not model,
-    /// so the predictor must not see it either). Nothing is used before the estimate
+    /// so the predictor must not see it either). Nothing of the estimate is used before it
     /// converged.
     pub fn apply(
         &mut self,
@@ -246,7 +246,10 @@ impl Station {
         };
         ctl.set_mcc_band_scale(band);
         if !env.converged {
-            ctl.set_environment(Disturbance::default(), Tau::zeros(), Tau::zeros());
+            // Until then the configured known force (`[disturbance]`, HF_DIST_E/N) is the
+            // predictor's; the estimate, once converged, measures it with the rest.
+            let known = ctl.config().disturbance.rotated(env.goal_psi);
+            ctl.set_environment(known, Tau::zeros(), Tau::zeros());
             return;
         }
         let psi = env.goal_psi + x[ix::PSI];
@@ -375,6 +378,18 @@ mod tests {
         assert_eq!(ctl.predictor().cl.bias, Tau::zeros());
         assert!(ctl.predictor().cl.disturbance.is_zero());
         assert_eq!(env.goal_psi, FRAC_PI_2);
+        // A configured known force is the predictor's until then.
+        let mut cfg = ControllerConfig::paper();
+        cfg.disturbance = Disturbance {
+            force_east: 3.0,
+            force_north: -1.0,
+        };
+        let mut known = DpController::new(&cfg).unwrap();
+        s.apply(&mut env, &mut known, &State::zeros(), 0.1, &Tau::zeros());
+        assert_eq!(
+            known.predictor().cl.disturbance,
+            cfg.disturbance.rotated(FRAC_PI_2)
+        );
         // At rest for a minute with the thruster idle: the force converges near zero and the
         // goal heading stays.
         for k in 1..=600 {

@@ -244,7 +244,7 @@ fn still_water_with_the_default_noise() {
 
 /// 5 N from any side in `auto`: p95 <= 0.6 m; weathervaning, RMS about the force <= 5 deg.
 #[test]
-#[ignore = "issue 11 not met: p95 0.36-1.51 m, 10 of 15 holds over 0.6 m (seeds 4-8: 0.35-1.61 m, 20 of 25); weathervaned heading sd 3.2-13.8 deg; the lean loop's right-half-plane zero (weather::lean_zero, 0.058 1/s at 5 N) bounds the trim: stiffer gains measured worse"]
+#[ignore = "issue 11 not met: p95 0.34-1.49 m, 10 of 15 holds over 0.6 m (seeds 4-8: 0.35-1.65 m, 19 of 25); weathervaned heading sd 3.3-13.8 deg; the lean loop's right-half-plane zero (weather::lean_zero, 0.058 1/s at 5 N) bounds the trim: stiffer gains measured worse"]
 fn acceptance_five_newtons_auto() {
     for rel in [0.0, 45.0, 90.0, 135.0, 180.0] {
         for seed in SEEDS {
@@ -260,7 +260,7 @@ fn acceptance_five_newtons_auto() {
 
 /// 5 N head-on in `hold`: p95 <= 0.5 m and RMS heading <= 3 deg.
 #[test]
-#[ignore = "issue 11 not met on seed 3: p95 1.16 m, RMS heading 5.5 deg (seeds 1, 2: 0.42 and 0.46 m; seeds 4-8 0.47-1.04 m, 2.3-4.9 deg); hold has no trim, and mcc.z2_tol2 0.15-0.2 or near_max 0.08 gave no better"]
+#[ignore = "issue 11 not met on seed 3: p95 1.07 m, RMS heading 5.9 deg (seeds 1, 2: 0.41 m / 2.95 deg and 0.46 m / 2.1 deg; seeds 4-8 0.45-1.10 m, 2.2-4.6 deg); hold has no trim, and mcc.z2_tol2 0.15-0.2 or near_max 0.08 gave no better"]
 fn acceptance_head_on_in_hold() {
     for seed in SEEDS {
         let (h, _) = hold(base(seed, HeadingMode::Hold), 5.0, 0.0);
@@ -272,9 +272,9 @@ fn acceptance_head_on_in_hold() {
     }
 }
 
-/// GPS 0.7 m and compass 3 deg: the MCC switched on at most 5 times in 180 s.
+/// GPS 0.7 m and compass 3 deg: the MCC switched on at most 5 times in 180 s. (Measured 2, 3,
+/// 4 with the shipped `mcc.on_steps` 5; 6, 5, 6 without it. Seeds 4-8: 4, 6, 2, 5, 3.)
 #[test]
-#[ignore = "issue 11 not met on seed 1: 6 switch-ons (5, 6 on seeds 2, 3); mcc.z2_tol2 0.32 gave 3, 4, 5 but the damping-0.5x hull then holds 0.53 m"]
 fn acceptance_noisy_mcc_switch_ons() {
     for seed in SEEDS {
         let mut b = base(seed, HeadingMode::Auto);

@@ -26,6 +26,11 @@ use super::lqr::LqrWeights;
 /// thruster gives (measured: `tau_MC = (3.6, -0.9)` for a 0.3 m offset at rest), and the
 /// saturated kick swings the heading by 10 deg; capped, the MCC takes longer instead. Without
 /// it, no cap: the paper's law.
+///
+/// `on_steps` debounces Figure 4's switch-on: the MCC starts only after that many consecutive
+/// control steps with `|z2_inf| > z2_tol2` (see [`super::mcc::Hysteresis`]). With a 0.7 m GPS
+/// and a 3 deg compass, 5 steps (0.5 s at 10 Hz) took the MCC's switch-ons in 180 s from
+/// 6, 5, 6 to 2, 3, 4 (seeds 1-3, `tests/scenario_wind.rs`). Without it, 1: the paper's law.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct MccParams {
@@ -36,6 +41,8 @@ pub struct MccParams {
     pub t_v_min: Option<f64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub near_max: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub on_steps: Option<u32>,
 }
 
 impl MccParams {
@@ -46,6 +53,7 @@ impl MccParams {
             z2_tol2: 0.2,
             t_v_min: None,
             near_max: None,
+            on_steps: None,
         }
     }
 
@@ -65,6 +73,14 @@ impl MccParams {
         positive(&format!("{section}.z2_tol2"), self.z2_tol2)?;
         if let Some(max) = self.near_max {
             positive(&format!("{section}.near_max"), max)?;
+        }
+        if let Some(n) = self.on_steps {
+            if !(1..=100).contains(&n) {
+                return Err(ConfigError::invalid(
+                    format!("{section}.on_steps"),
+                    "must be 1..100 control steps",
+                ));
+            }
         }
         if let Some(min) = self.t_v_min {
             positive(&format!("{section}.t_v_min"), min)?;

@@ -210,10 +210,12 @@ impl DpController {
             Ok((p, g_dirs)) => {
                 let m = &self.cfg.mcc;
                 let k = self.band_scale;
-                let mv = if self
-                    .hysteresis
-                    .update(p.z2_inf, k * m.z2_tol1, k * m.z2_tol2)
-                {
+                let mv = if self.hysteresis.update(
+                    p.z2_inf,
+                    k * m.z2_tol1,
+                    k * m.z2_tol2,
+                    m.on_steps.unwrap_or(1),
+                ) {
                     // T_V shortened for large offsets (Section 4 allows a varying T_V).
                     let m = MccParams {
                         t_v: m.t_v_at(p.z2_inf),

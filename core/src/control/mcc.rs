@@ -242,19 +242,30 @@ pub fn saturate_keeping_rate(limits: &TauLimits, gb: &Tau, tau: &Tau) -> Tau {
 }
 
 /// The hysteresis of Figure 4: the MCC switches off when `|z2_inf| < z2_tol1` and back on when
-/// `|z2_inf| > z2_tol2`; in between it keeps its state.
+/// `|z2_inf| > z2_tol2`; in between it keeps its state. With `on_steps` n > 1 it switches on
+/// only after n consecutive predictions beyond `z2_tol2`: a single noisy prediction (a GPS
+/// jump moves `z2_inf` with the estimated position) does not start a run, a real offset
+/// starts it n - 1 steps later.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct Hysteresis {
     pub on: bool,
+    /// Consecutive predictions beyond `z2_tol2` so far.
+    above: u32,
 }
 
 impl Hysteresis {
-    pub fn update(&mut self, z2_inf: f64, tol1: f64, tol2: f64) -> bool {
+    pub fn update(&mut self, z2_inf: f64, tol1: f64, tol2: f64, on_steps: u32) -> bool {
         let a = z2_inf.abs();
         if a > tol2 {
-            self.on = true;
-        } else if a < tol1 {
-            self.on = false;
+            self.above = self.above.saturating_add(1);
+            if self.above >= on_steps {
+                self.on = true;
+            }
+        } else {
+            self.above = 0;
+            if a < tol1 {
+                self.on = false;
+            }
         }
         self.on
     }
@@ -305,13 +316,30 @@ mod tests {
     fn hysteresis_follows_figure_4() {
         let mut h = Hysteresis::default();
         assert!(
-            !h.update(0.15, 0.1, 0.2),
+            !h.update(0.15, 0.1, 0.2, 1),
             "starts off and stays off inside the band"
         );
-        assert!(h.update(0.25, 0.1, 0.2));
-        assert!(h.update(0.15, 0.1, 0.2), "stays on inside the band");
-        assert!(!h.update(0.05, 0.1, 0.2));
-        assert!(!h.update(-0.15, 0.1, 0.2));
-        assert!(h.update(-0.3, 0.1, 0.2), "negative side too");
+        assert!(h.update(0.25, 0.1, 0.2, 1));
+        assert!(h.update(0.15, 0.1, 0.2, 1), "stays on inside the band");
+        assert!(!h.update(0.05, 0.1, 0.2, 1));
+        assert!(!h.update(-0.15, 0.1, 0.2, 1));
+        assert!(h.update(-0.3, 0.1, 0.2, 1), "negative side too");
+    }
+
+    #[test]
+    fn the_switch_on_waits_for_on_steps_in_a_row() {
+        let mut h = Hysteresis::default();
+        for k in 1..3 {
+            assert!(!h.update(0.3, 0.1, 0.2, 3), "step {k} of 3");
+        }
+        assert!(
+            !h.update(0.15, 0.1, 0.2, 3),
+            "a dip into the band restarts the count"
+        );
+        assert!(!h.update(-0.3, 0.1, 0.2, 3));
+        assert!(!h.update(0.3, 0.1, 0.2, 3));
+        assert!(h.update(0.3, 0.1, 0.2, 3), "third in a row, either side");
+        assert!(h.update(0.15, 0.1, 0.2, 3), "then Figure 4 as before");
+        assert!(!h.update(0.05, 0.1, 0.2, 3));
     }
 }

@@ -3,11 +3,9 @@
 //! stability and error cases.
 
 use holdfast_core::control::lqr::{care, lqr_gain, relative_residual, LqrError, LqrWeights};
-use holdfast_core::model::vessel::VesselParams;
+use holdfast_core::model::vessel::{Mat5 as M5, VesselParams};
 use nalgebra::{SMatrix, SVector, Schur};
 use serde::Deserialize;
-
-type M5 = SMatrix<f64, 5, 5>;
 
 const FIXTURE: &str = include_str!("fixtures/lqr_reference.json");
 /// Gains must match scipy to this, elementwise relative to the largest |entry| of the matrix.

@@ -16,9 +16,8 @@ use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 use crate::config::{non_negative, positive, ConfigError};
-use crate::model::vessel::{c6, State, Tau, VesselParams};
+use crate::model::vessel::{c6, Mat5 as M5, State, Tau, VesselParams};
 
-type M5 = SMatrix<f64, 5, 5>;
 type M52 = SMatrix<f64, 5, 2>;
 type M2 = SMatrix<f64, 2, 2>;
 
@@ -90,7 +89,7 @@ pub struct Gain {
     /// `K5 = R^-1 B5^T P5`, 2x5 over `x5`.
     pub k5: SMatrix<f64, 2, 5>,
     /// The Riccati solution `P5`.
-    pub p5: SMatrix<f64, 5, 5>,
+    pub p5: M5,
 }
 
 impl Gain {
@@ -279,27 +278,31 @@ fn sign_solve(a: &M5, g: &M5, q: &M5) -> Result<M5, LqrError> {
 }
 
 /// One Newton-Kleinman step from `p`: solve the Lyapunov equation
-/// `Ac^T X + X Ac = -(Q + P G P)`, `Ac = A - G P`, through its 25x25 Kronecker form.
-/// Keeps `p` if the step does not lower the residual.
+/// `Ac^T X + X Ac = -(Q + P G P)`, `Ac = A - G P`. Keeps `p` if the step does not lower the
+/// residual.
 fn newton_step(a: &M5, g: &M5, q: &M5, p: &M5) -> M5 {
-    let ac = a - g * p;
-    let rhs = -(q + p * g * p);
+    match lyapunov(&(a - g * p), &-(q + p * g * p)) {
+        Some(x) if residual_g(a, g, q, &x) < residual_g(a, g, q, p) => (x + x.transpose()) * 0.5,
+        _ => *p,
+    }
+}
+
+/// The `X` of the Lyapunov equation `A^T X + X A = C` through its 25x25 Kronecker form
+/// (column-major `vec`: `(I (x) A^T + A^T (x) I) vec(X) = vec(C)`), not symmetrised; `None`
+/// if `A` has eigenvalues with `l_i + l_j = 0`.
+pub fn lyapunov(a: &M5, c: &M5) -> Option<M5> {
     let mut l = SMatrix::<f64, 25, 25>::zeros();
     for i in 0..5 {
         for j in 0..5 {
             for k in 0..5 {
-                l[(i + 5 * j, k + 5 * j)] += ac[(k, i)];
-                l[(i + 5 * j, i + 5 * k)] += ac[(k, j)];
+                l[(i + 5 * j, k + 5 * j)] += a[(k, i)];
+                l[(i + 5 * j, i + 5 * k)] += a[(k, j)];
             }
         }
     }
-    let x = l
-        .lu()
-        .solve(&SVector::<f64, 25>::from_column_slice(rhs.as_slice()));
-    match x.map(|x| M5::from_column_slice(x.as_slice())) {
-        Some(x) if residual_g(a, g, q, &x) < residual_g(a, g, q, p) => (x + x.transpose()) * 0.5,
-        _ => *p,
-    }
+    l.lu()
+        .solve(&SVector::<f64, 25>::from_column_slice(c.as_slice()))
+        .map(|x| M5::from_column_slice(x.as_slice()))
 }
 
 /// Accept `p` only if finite, PSD, with relative residual below [`RESIDUAL_TOL`], and with

@@ -21,12 +21,11 @@
 use nalgebra::{SMatrix, SVector};
 use thiserror::Error;
 
-use crate::model::vessel::{ix, State};
+use crate::model::vessel::{ix, Mat5, State};
 
 use super::closed_loop::{ClosedLoop, Mat6};
 use super::config::PredictorParams;
 
-type Mat5 = SMatrix<f64, 5, 5>;
 type Row5 = SMatrix<f64, 1, 5>;
 const X5: [usize; 5] = [ix::U, ix::V, ix::R, ix::Z1, ix::PSI];
 /// A state this far from the goal (norm of x) is treated as diverged.

@@ -13,34 +13,21 @@
 //! `z1_dot = u + z2 r` (eq 4), which is why the region depends on `z2` (Figure 2). The Jacobian is
 //! the saturated one of [`ClosedLoop::f_cl_jac`] (a saturated axis gives no feedback).
 
-use nalgebra::{DMatrix, DVector, SMatrix, SymmetricEigen};
+use nalgebra::SymmetricEigen;
 
 use crate::control::closed_loop::ClosedLoop;
+use crate::control::lqr::lyapunov;
 use crate::control::Gain;
-use crate::model::vessel::{ix, State, VesselParams};
+use crate::model::vessel::{ix, Mat5, State, VesselParams};
 
 use super::roc::state;
 
-pub type Mat5 = SMatrix<f64, 5, 5>;
 const X5: [usize; 5] = [ix::U, ix::V, ix::R, ix::Z1, ix::PSI];
 
 /// The metric `M`: `A_cl^T M + M A_cl = -I` with `A_cl = A5 - B5 K5` (see the module
 /// documentation), or `None` if `A_cl` has eigenvalues `l_i + l_j = 0` (not Hurwitz).
 pub fn lyapunov_metric(vessel: &VesselParams, gain: &Gain) -> Option<Mat5> {
-    let a = vessel.a5() - vessel.b5() * gain.k5;
-    // Column-major vec: vec(A^T M + M A) = (I (x) A^T + A^T (x) I) vec(M).
-    let mut l = DMatrix::<f64>::zeros(25, 25);
-    for i in 0..5 {
-        for j in 0..5 {
-            for k in 0..5 {
-                l[(j * 5 + i, j * 5 + k)] += a[(k, i)];
-                l[(j * 5 + i, k * 5 + i)] += a[(k, j)];
-            }
-        }
-    }
-    let rhs = DVector::from_fn(25, |n, _| if n % 6 == 0 { -1.0 } else { 0.0 });
-    let m = l.lu().solve(&rhs)?;
-    let m = Mat5::from_fn(|i, j| m[j * 5 + i]);
+    let m = lyapunov(&(vessel.a5() - vessel.b5() * gain.k5), &-Mat5::identity())?;
     Some(0.5 * (m + m.transpose()))
 }
 

@@ -15,6 +15,8 @@ use crate::config::{finite, non_zero, positive, ConfigError};
 pub type State = SVector<f64, 6>;
 /// The regulated states of eq (10): `x5 = [u, v, r, z1, psi]`.
 pub type State5 = SVector<f64, 5>;
+/// A 5x5 matrix over `x5` (eq 11), e.g. `A5`, `Q5`, `P5`.
+pub type Mat5 = SMatrix<f64, 5, 5>;
 /// The command `tau = [tau_x, tau_y]` of eq (6).
 pub type Tau = Vector2<f64>;
 
@@ -165,8 +167,8 @@ impl VesselParams {
     }
 
     /// `A5` of eq (11): eq (9) linearised at the origin, without `z2`.
-    pub fn a5(&self) -> SMatrix<f64, 5, 5> {
-        let mut a = SMatrix::<f64, 5, 5>::zeros();
+    pub fn a5(&self) -> Mat5 {
+        let mut a = Mat5::zeros();
         a[(0, 0)] = self.a11;
         a[(1, 1)] = self.a22;
         a[(1, 2)] = self.a23;

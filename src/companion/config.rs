@@ -88,9 +88,9 @@ pub struct RcConfig {
     pub throttle_channel: u8,
     /// Channels of RC_CHANNELS watched for pilot stick input while holdfast controls.
     pub watch_channels: Vec<u8>,
-    /// A watched channel further than this (us) from both its trim and holdfast's own
-    /// override is pilot input (holdfast's own channels, which show the override in force,
-    /// are left to the other-source check, [`crate::companion::rival`]).
+    /// A watched channel further than this (us) from its trim is pilot input (holdfast's own
+    /// channels, which show the override in force, are left to the other-source check,
+    /// [`crate::companion::rival`]).
     pub deadband_pwm: u16,
     /// Seconds within which an override holdfast sent may still be what the autopilot's
     /// RC_CHANNELS reports (its lag: a round trip and a sample period); a steering or

@@ -1,23 +1,15 @@
 //! Pilot-stick detection: a watched RC channel is pilot input if it carries a real value
-//! further than the deadband from both its trim and every override holdfast sent recently
-//! (ArduPilot reports overridden channels in RC_CHANNELS with the override value).
-
-use std::collections::VecDeque;
+//! further than the deadband from its trim. holdfast's own steering and throttle channels are
+//! not watched here: ArduPilot reports an overridden channel in RC_CHANNELS with the override
+//! value, which the other-source check ([`crate::companion::rival`]) tells from holdfast's own.
 
 use holdfast_mav::dialect::RC_CHANNELS_DATA;
 
-/// Overrides remembered for telling the pilot from holdfast's own echo.
-const HISTORY: usize = 20;
-
 #[derive(Debug, Clone)]
 pub struct StickWatch {
-    /// Channels watched (1-18).
+    /// Channels watched (1-18), none of them holdfast's own.
     watch: Vec<u8>,
-    steering_channel: u8,
-    throttle_channel: u8,
     trim_pwm: f64,
-    /// (steering, throttle) overrides sent, newest last.
-    sent: VecDeque<(u16, u16)>,
 }
 
 /// The 18 channels of RC_CHANNELS.
@@ -45,27 +37,8 @@ pub fn rc_channels(rc: &RC_CHANNELS_DATA) -> [u16; 18] {
 }
 
 impl StickWatch {
-    pub fn new(watch: Vec<u8>, steering_channel: u8, throttle_channel: u8, trim_pwm: f64) -> Self {
-        StickWatch {
-            watch,
-            steering_channel,
-            throttle_channel,
-            trim_pwm,
-            sent: VecDeque::new(),
-        }
-    }
-
-    /// holdfast sent this (steering, throttle) override.
-    pub fn sent(&mut self, pwm: (u16, u16)) {
-        self.sent.push_back(pwm);
-        while self.sent.len() > HISTORY {
-            self.sent.pop_front();
-        }
-    }
-
-    /// holdfast let go: its old overrides no longer explain anything.
-    pub fn clear(&mut self) {
-        self.sent.clear();
+    pub fn new(watch: Vec<u8>, trim_pwm: f64) -> Self {
+        StickWatch { watch, trim_pwm }
     }
 
     /// Whether `rc` shows the pilot at the sticks, with deadband `deadband` (us).
@@ -79,24 +52,7 @@ impl StickWatch {
             if v == 0 || v == u16::MAX {
                 return false;
             }
-            let v = v as f64;
-            if (v - self.trim_pwm).abs() <= deadband {
-                return false;
-            }
-            let own = |&(s, t): &(u16, u16)| {
-                if ch == self.steering_channel {
-                    Some(s)
-                } else if ch == self.throttle_channel {
-                    Some(t)
-                } else {
-                    None
-                }
-            };
-            !self
-                .sent
-                .iter()
-                .filter_map(own)
-                .any(|o| (v - o as f64).abs() <= deadband)
+            (v as f64 - self.trim_pwm).abs() > deadband
         })
     }
 }
@@ -117,27 +73,18 @@ mod tests {
     }
 
     #[test]
-    fn own_overrides_echoed_in_rc_channels_are_not_the_pilot() {
-        let mut w = StickWatch::new(vec![1, 3, 4], 1, 3, 1500.0);
-        w.sent((1700, 1600));
-        w.sent((1750, 1650));
+    fn a_watched_channel_off_trim_is_the_pilot() {
+        let w = StickWatch::new(vec![1, 4], 1500.0);
         let db = 50.0;
-        assert!(
-            !w.pilot_moved(&rc(1700, 1600, 1500), db),
-            "our previous override"
-        );
-        assert!(
-            !w.pilot_moved(&rc(1740, 1660, 1500), db),
-            "within the deadband of ours"
-        );
         assert!(!w.pilot_moved(&rc(1520, 1480, 1530), db), "centred sticks");
         assert!(w.pilot_moved(&rc(1500, 1500, 1800), db), "yaw stick moved");
+        assert!(w.pilot_moved(&rc(1200, 1600, 1500), db), "steering moved");
         assert!(
-            w.pilot_moved(&rc(1200, 1600, 1500), db),
-            "steering far from ours"
+            !w.pilot_moved(&rc(1500, 1900, 1500), db),
+            "channel 3 not watched"
         );
         assert!(
-            !w.pilot_moved(&rc(0, u16::MAX, 1500), db),
+            !w.pilot_moved(&rc(0, 1500, u16::MAX), db),
             "no receiver values"
         );
         let few = RC_CHANNELS_DATA {
@@ -145,18 +92,5 @@ mod tests {
             ..rc(1500, 1500, 1900)
         };
         assert!(!w.pilot_moved(&few, db), "channel 4 not reported");
-        w.clear();
-        assert!(w.pilot_moved(&rc(1700, 1600, 1500), db), "history cleared");
-        for i in 0..30 {
-            w.sent((1100 + i, 1500));
-        }
-        assert!(
-            !w.pilot_moved(&rc(1129, 1500, 1500), 5.0),
-            "the newest is ours"
-        );
-        assert!(
-            w.pilot_moved(&rc(1100, 1500, 1500), 5.0),
-            "only the last 20 are kept"
-        );
     }
 }

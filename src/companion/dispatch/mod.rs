@@ -148,8 +148,6 @@ impl Companion {
                     .copied()
                     .filter(|c| *c != cfg.rc.steering_channel && *c != cfg.rc.throttle_channel)
                     .collect(),
-                cfg.rc.steering_channel,
-                cfg.rc.throttle_channel,
                 cfg.actuator.pwm_trim,
             ),
             rival: RivalWatch::new(cfg.rc.steering_channel, cfg.rc.throttle_channel),
@@ -379,7 +377,6 @@ impl Companion {
             );
         }
         // RC_CHANNELS echoes the override, not the servo output.
-        self.sticks.sent(rc_pwm);
         self.rival.sent(self.now, rc_pwm);
     }
 

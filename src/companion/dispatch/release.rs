@@ -15,7 +15,6 @@ impl Companion {
     pub(super) fn release(&mut self) {
         self.status.pwm = None;
         self.control.stop();
-        self.sticks.clear();
         self.rival.clear();
         self.report.flush();
         let Some(ap) = self.live.autopilot() else {

@@ -63,6 +63,8 @@ pub struct Companion {
     audit: Audit,
     /// The MANUAL chain as of the audit's stamp.
     chain: (u64, ManualChain),
+    /// The audit's stamp when its MOT_SLEWRATE was last given to the station.
+    slewrate_stamp: u64,
     /// The last operator ground-station HEARTBEAT.
     gcs_heard: Option<WallTime>,
     streams: Streams,
@@ -139,6 +141,7 @@ impl Companion {
             ),
             gcs_heard: None,
             chain: (u64::MAX, ManualChain::default()),
+            slewrate_stamp: u64::MAX,
             streams: Streams::default(),
             // holdfast's own channels are the other-source check's (`rival`).
             sticks: StickWatch::new(
@@ -329,8 +332,11 @@ impl Companion {
         let Some(target) = self.sm.controlling() else {
             return;
         };
-        if let Some(v) = self.audit.value("MOT_SLEWRATE") {
-            self.control.station_mut().set_slewrate(v);
+        if self.slewrate_stamp != self.audit.stamp() {
+            self.slewrate_stamp = self.audit.stamp();
+            if let Some(v) = self.audit.value("MOT_SLEWRATE") {
+                self.control.station_mut().set_slewrate(v);
+            }
         }
         if self.guided.running() {
             self.guided_step();

@@ -278,7 +278,7 @@ struct Runner {
     dataflash: Option<std::fs::File>,
     log_every: u64,
     steps: u64,
-    /// Frames held for the link latency: (simulated due time as f64 bits, order) -> frame.
+    /// Frames held for the link latency: (simulated due time in us, order) -> frame.
     delayed: BTreeMap<(u64, u64), Delayed>,
     delayed_seq: u64,
     /// MAVLink 2 signing, once a key is set: what we send is signed (link id = the peer id's
@@ -395,12 +395,13 @@ impl Runner {
         }
     }
 
-    fn latency_s(&self, kind: LinkKind) -> f64 {
+    /// The link's latency in whole microseconds of simulated time.
+    fn latency_us(&self, kind: LinkKind) -> u64 {
         let ms = match kind {
             LinkKind::Tcp => self.vehicle.faults.tcp_latency_ms,
             LinkKind::Udp => self.vehicle.faults.udp_latency_ms,
         };
-        ms.max(0.0) / 1000.0
+        (ms.max(0.0) * 1000.0).round() as u64
     }
 
     /// Queue `bytes` for peer `id`: at once without latency, else held until the simulation
@@ -412,12 +413,12 @@ impl Runner {
         if self.rng.chance(self.loss(kind)) {
             return;
         }
-        let latency = self.latency_s(kind);
-        if latency > 0.0 {
-            let due = self.vehicle.physics.time() + latency;
+        let latency = self.latency_us(kind);
+        if latency > 0 {
+            let due = self.vehicle.physics.time_us().saturating_add(latency);
             self.delayed_seq += 1;
             self.delayed
-                .insert((due.to_bits(), self.delayed_seq), (id, bytes.clone()));
+                .insert((due, self.delayed_seq), (id, bytes.clone()));
         } else {
             self.deliver(id, bytes.clone());
         }
@@ -435,10 +436,9 @@ impl Runner {
 
     /// Hand the delayed frames whose simulated delivery time has come to their links.
     fn release_due(&mut self) {
-        let now = self.vehicle.physics.time();
-        // Non-negative f64s order as their bit patterns.
+        let now = self.vehicle.physics.time_us();
         while let Some(e) = self.delayed.first_entry() {
-            if f64::from_bits(e.key().0) > now {
+            if e.key().0 > now {
                 break;
             }
             let (id, bytes) = e.remove();

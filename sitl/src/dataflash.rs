@@ -21,7 +21,7 @@ use holdfast_core::model::frames::LocalFrame;
 use mavlink::dialects::ardupilotmega::MavSeverity;
 use nalgebra::Vector3;
 
-use crate::params::{Faults, Settings, TABLE};
+use crate::params::{Settings, TABLE};
 use crate::telemetry::Snapshot;
 
 mod formats;
@@ -30,15 +30,7 @@ use formats::*;
 
 /// The parameters of the SITL's default configuration (PARM's Default).
 fn default_settings() -> Settings {
-    let c = crate::SitlConfig::default();
-    Settings {
-        autopilot: c.autopilot,
-        environment: c.environment,
-        sensors: c.sensors,
-        faults: Faults::from(&c.links),
-        tlm_stall_s: 0.0,
-        output: c.output,
-    }
+    Settings::from(&crate::SitlConfig::default())
 }
 
 /// GPS week of the log's start (any week: the log's clock is the autopilot's boot time).
@@ -52,8 +44,6 @@ pub struct Dataflash {
     next_tick_us: u64,
     last_fix_t: Option<f64>,
     last_mode: Option<u32>,
-    frame: LocalFrame,
-    failed: bool,
 }
 
 fn push_str<const N: usize>(b: &mut Vec<u8>, s: &str) {
@@ -68,17 +58,21 @@ fn cdeg_u16(rad: f64) -> u16 {
     ((rad.to_degrees().rem_euclid(360.0) * 100.0).round() as u32 % 36000) as u16
 }
 
+impl Default for Dataflash {
+    fn default() -> Self {
+        Dataflash::new()
+    }
+}
+
 impl Dataflash {
     /// A new log: the FMT record of every message, the UNIT and MULT tables and each
-    /// message's FMTU, then a MSG naming the firmware, as `AP_Logger_Backend` starts a file. `frame` converts the estimate to lat/lon.
-    pub fn new(frame: LocalFrame) -> Dataflash {
+    /// message's FMTU, then a MSG naming the firmware, as `AP_Logger_Backend` starts a file.
+    pub fn new() -> Dataflash {
         let mut d = Dataflash {
             buf: Vec::with_capacity(64 * 1024),
             next_tick_us: 0,
             last_fix_t: None,
             last_mode: None,
-            frame,
-            failed: false,
         };
         for def in DEFS {
             d.head(&FMT);
@@ -186,9 +180,9 @@ impl Dataflash {
         match s.gps {
             Some(g) if self.last_fix_t != Some(g.t) => {
                 self.last_fix_t = Some(g.t);
-                self.gps(s.time_us, Some(&g));
+                self.gps(s.time_us, s.frame, Some(&g));
             }
-            None if s.time_us >= self.next_tick_us => self.gps(s.time_us, None),
+            None if s.time_us >= self.next_tick_us => self.gps(s.time_us, s.frame, None),
             _ => {}
         }
         if s.time_us < self.next_tick_us {
@@ -214,7 +208,7 @@ impl Dataflash {
     }
 
     /// GPS (`AP_GPS::Write_GPS`): the receiver's own solution; status 1 (NO_FIX) without one.
-    fn gps(&mut self, time_us: u64, g: Option<&crate::sensors::GpsFix>) {
+    fn gps(&mut self, time_us: u64, frame: &LocalFrame, g: Option<&crate::sensors::GpsFix>) {
         self.time(&GPS, time_us);
         let (status, sats, hdop) = if g.is_some() {
             (3, 10, 121)
@@ -229,10 +223,7 @@ impl Dataflash {
         self.u16(hdop);
         let (lat, lon, spd, crs) = match g {
             Some(g) => {
-                let (lat, lon, _) = self
-                    .frame
-                    .from_ned(&Vector3::new(g.north, g.east, 0.0))
-                    .to_e7();
+                let (lat, lon, _) = frame.from_ned(&Vector3::new(g.north, g.east, 0.0)).to_e7();
                 let crs = g.v_east.atan2(g.v_north).to_degrees().rem_euclid(360.0);
                 (lat, lon, g.v_north.hypot(g.v_east), crs)
             }
@@ -240,7 +231,7 @@ impl Dataflash {
         };
         self.i32(lat);
         self.i32(lon);
-        self.i32((self.frame.home().alt_m * 100.0).round() as i32);
+        self.i32((frame.home().alt_m * 100.0).round() as i32);
         self.f32(spd);
         self.f32(crs);
         self.f32(0.0);
@@ -270,8 +261,8 @@ impl Dataflash {
         self.buf.extend_from_slice(&[0; 6]);
         self.i32(0);
 
-        let home = self.frame.home();
-        let (lat, lon, _) = self
+        let home = s.frame.home();
+        let (lat, lon, _) = s
             .frame
             .from_ned(&Vector3::new(n.north, n.east, 0.0))
             .to_e7();
@@ -304,24 +295,13 @@ impl Dataflash {
         std::mem::take(&mut self.buf)
     }
 
-    /// Write the buffered bytes to `w`. After the first error nothing more is written (and
-    /// nothing buffered): a full disk must not stop the simulation, as AP_Logger stops logging.
+    /// Write the buffered bytes to `w`; they are gone even if the write fails (the runner
+    /// then stops the log: a full disk must not stop the simulation, as AP_Logger stops
+    /// logging).
     pub fn drain_into(&mut self, w: &mut impl Write) -> std::io::Result<()> {
-        if self.failed {
-            self.buf.clear();
-            return Ok(());
-        }
         let r = w.write_all(&self.buf).and_then(|_| w.flush());
         self.buf.clear();
-        if r.is_err() {
-            self.failed = true;
-        }
         r
-    }
-
-    /// Whether a write failed (the log stopped there).
-    pub fn failed(&self) -> bool {
-        self.failed
     }
 }
 
@@ -377,9 +357,7 @@ mod tests {
 
     #[test]
     fn starts_with_the_fmt_of_fmt() {
-        let mut d = Dataflash::new(LocalFrame::new(holdfast_core::model::GeoPoint::new(
-            42.0, -71.0, 0.0,
-        )));
+        let mut d = Dataflash::new();
         let b = d.take();
         assert_eq!(&b[..5], &[0xA3, 0x95, 128, 128, 89]);
         assert_eq!(&b[5..8], b"FMT");
@@ -400,14 +378,10 @@ mod tests {
     }
 
     #[test]
-    fn a_write_error_stops_the_log_without_buffering_more() {
-        let mut d = Dataflash::new(LocalFrame::new(holdfast_core::model::GeoPoint::new(
-            42.0, -71.0, 0.0,
-        )));
+    fn a_write_error_is_reported_and_drops_what_was_buffered() {
+        let mut d = Dataflash::new();
+        assert!(d.pending() > 0);
         assert!(d.drain_into(&mut Full).is_err());
-        assert!(d.failed());
-        d.text(1, "more");
-        assert!(d.drain_into(&mut Full).is_ok());
         assert_eq!(d.pending(), 0);
     }
 }

@@ -28,7 +28,7 @@ use holdfast_mav::dialect::MavParamType::{
 use holdfast_mav::param::{ParamError, ParamTable};
 
 use crate::autopilot_params::{implemented_mode, AutopilotParams};
-use crate::config::{EnvironmentConfig, LinkConfig, SensorConfig};
+use crate::config::{EnvironmentConfig, LinkConfig, SensorConfig, SitlConfig};
 use crate::output::OutputParams;
 
 /// Link fault settings, runtime-settable through `SIM_` parameters.
@@ -63,6 +63,20 @@ pub struct Settings {
     pub tlm_stall_s: f64,
     /// The output chain (RCn_, PILOT_STEER_TYPE, MOT_, SERVOn_).
     pub output: OutputParams,
+}
+
+impl From<&SitlConfig> for Settings {
+    /// The settings a vehicle built from `c` starts with.
+    fn from(c: &SitlConfig) -> Self {
+        Settings {
+            autopilot: c.autopilot.clone(),
+            environment: c.environment.clone(),
+            sensors: c.sensors.clone(),
+            faults: Faults::from(&c.links),
+            tlm_stall_s: 0.0,
+            output: c.output.clone(),
+        }
+    }
 }
 
 /// Parameters a PARAM_SET may not change here.
@@ -177,18 +191,9 @@ pub fn set(s: &mut Settings, name: &str, value: f64) -> Result<usize, ParamError
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::config::SitlConfig;
 
     fn settings() -> Settings {
-        let c = SitlConfig::default();
-        Settings {
-            autopilot: c.autopilot.clone(),
-            environment: c.environment.clone(),
-            sensors: c.sensors.clone(),
-            faults: Faults::from(&c.links),
-            tlm_stall_s: 0.0,
-            output: c.output.clone(),
-        }
+        Settings::from(&SitlConfig::default())
     }
 
     #[test]

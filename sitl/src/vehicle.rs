@@ -80,7 +80,7 @@ impl Vehicle {
     /// Start a DataFlash log: the FMT records and every parameter (PARM), as AP_Logger does
     /// when a log opens; from then on each step adds its records.
     pub fn start_dataflash(&mut self) {
-        let mut df = Dataflash::new(self.frame);
+        let mut df = Dataflash::new();
         df.params(self.time_us(), &self.settings());
         self.dataflash = Some(df);
     }

@@ -126,18 +126,18 @@ impl Telemetry {
         self.jumped.take()
     }
 
-    /// The gate for a value `err` off its prediction over `dt`: `Ok(false)` passes,
-    /// `Ok(true)` re-anchors after a run of refusals, `Err` refuses.
+    /// The gate for a value `err` off its prediction over `dt`: `Ok` passes (after a run of
+    /// refusals it re-anchors and marks `jumped`), `Err` refuses.
     fn gate(
         count: &mut u32,
         jumped: &mut Option<&'static str>,
         what: &'static str,
         err: f64,
         limit: f64,
-    ) -> Result<bool, Reject> {
+    ) -> Result<(), Reject> {
         if err <= limit {
             *count = 0;
-            return Ok(false);
+            return Ok(());
         }
         *count += 1;
         if *count < JUMPS_TO_REANCHOR {
@@ -145,7 +145,7 @@ impl Telemetry {
         }
         *count = 0;
         *jumped = Some(what);
-        Ok(true)
+        Ok(())
     }
 
     fn check_time(prev: Option<f64>, t: f64) -> Result<bool, Reject> {

@@ -4,9 +4,13 @@
 //! SITL's LOITER on the same seeds. The acceptance bullets that are not met yet are the
 //! `#[ignore]`d tests at the end (`cargo test -- --ignored` shows by how much).
 
+mod companion_support;
+
+use companion_support::paper_scaled;
 use holdfast::lockstep::{Op, Scenario, WindCase, WindResult};
 use holdfast_core::control::HeadingMode;
 use holdfast_core::model::frames::wrap_pi;
+use holdfast_core::model::VesselParams;
 use holdfast_mav::RoverMode;
 
 const SEEDS: std::ops::RangeInclusive<u64> = 1..=3;
@@ -17,18 +21,31 @@ fn base(seed: u64, mode: HeadingMode) -> Scenario {
     s
 }
 
-fn hold(base: Scenario, force_n: f64, from_rel: f64) -> (WindResult, WindResult) {
-    let h = WindCase::new(base.clone(), force_n, from_rel, RoverMode::Hold);
-    let l = WindCase::new(base, force_n, from_rel, RoverMode::Loiter);
-    let (h, l) = (h.run().unwrap(), l.run().unwrap());
+/// holdfast's hold (pressed in HOLD).
+fn hold(base: Scenario, force_n: f64, from_rel: f64) -> WindResult {
+    let h = WindCase::new(base, force_n, from_rel, RoverMode::Hold)
+        .run()
+        .unwrap();
     eprintln!(
         "{force_n} N from {from_rel}: holdfast p95 {:.2} m RMS hdg {:.1} deg (off force {:.1}/{:.1}), \
-         MCC on {} x, LOITER p95 {:.2} m",
+         MCC on {} x",
         h.metrics.p95_position_m,
         h.metrics.rms_heading_deg,
         h.mean_off_force_deg,
         h.rms_off_force_deg,
         h.mcc_switch_ons,
+    );
+    h
+}
+
+/// holdfast's hold and the SITL's LOITER on the same scenario.
+fn hold_and_loiter(base: Scenario, force_n: f64, from_rel: f64) -> (WindResult, WindResult) {
+    let h = hold(base.clone(), force_n, from_rel);
+    let l = WindCase::new(base, force_n, from_rel, RoverMode::Loiter)
+        .run()
+        .unwrap();
+    eprintln!(
+        "{force_n} N from {from_rel}: LOITER p95 {:.2} m",
         l.metrics.p95_position_m
     );
     (h, l)
@@ -63,7 +80,7 @@ fn weathervaned_into_the_force(h: &WindResult) -> bool {
 fn five_newtons_from_every_side_in_auto() {
     for rel in [0.0, 45.0, 90.0, 135.0, 180.0] {
         for seed in SEEDS {
-            let (h, l) = hold(base(seed, HeadingMode::Auto), 5.0, rel);
+            let (h, l) = hold_and_loiter(base(seed, HeadingMode::Auto), 5.0, rel);
             better_than_loiter(&h, &l);
             let turned = weathervaned_into_the_force(&h);
             let across = rel != 0.0 && rel != 180.0;
@@ -83,7 +100,7 @@ fn five_newtons_from_every_side_in_auto() {
 fn fifteen_newtons_in_auto() {
     for rel in [0.0, 45.0, 90.0, 135.0, 180.0] {
         for seed in SEEDS {
-            let (h, l) = hold(base(seed, HeadingMode::Auto), 15.0, rel);
+            let (h, l) = hold_and_loiter(base(seed, HeadingMode::Auto), 15.0, rel);
             better_than_loiter(&h, &l);
             assert!(h.metrics.p95_position_m <= 1.5, "{rel} seed {seed}");
             assert_eq!(weathervaned_into_the_force(&h), rel != 0.0 && rel != 180.0);
@@ -95,7 +112,7 @@ fn fifteen_newtons_in_auto() {
 /// truth; the named values carry it.
 #[test]
 fn weathervaning_is_reported_with_the_force() {
-    let (h, _) = hold(base(1, HeadingMode::Auto), 5.0, 90.0);
+    let h = hold(base(1, HeadingMode::Auto), 5.0, 90.0);
     let text = h
         .outcome
         .texts
@@ -152,7 +169,7 @@ fn a_reposition_with_a_heading_holds_it_in_a_side_wind() {
     assert!(!out.saw_text("weathervaning"), "{:?}", out.texts);
     assert!(!out.status.weathervaning && out.status.force_en.is_some());
     // The same press without a commanded heading weathervanes.
-    let (h, _) = hold(base(1, HeadingMode::Auto), 5.0, 90.0);
+    let h = hold(base(1, HeadingMode::Auto), 5.0, 90.0);
     assert!(h.outcome.saw_text("weathervaning"));
 }
 
@@ -166,11 +183,11 @@ fn noisy_gps_and_compass() {
         let mut b = base(seed, HeadingMode::Auto);
         b.sitl.sensors.gps_noise_m = 0.7;
         b.sitl.sensors.compass_noise_deg = 3.0;
-        let (h, l) = hold(b, 0.0, 0.0);
+        let (h, l) = hold_and_loiter(b, 0.0, 0.0);
         better_than_loiter(&h, &l);
         assert!(h.metrics.p95_position_m <= 0.8, "{:?}", h.metrics);
         noisy_effort += h.throttle_activity;
-        let (q, _) = hold(base(seed, HeadingMode::Auto), 0.0, 0.0);
+        let q = hold(base(seed, HeadingMode::Auto), 0.0, 0.0);
         quiet_effort += q.throttle_activity;
     }
     let ratio = noisy_effort / quiet_effort;
@@ -182,34 +199,22 @@ fn noisy_gps_and_compass() {
 /// still water: within 0.5 m and 3 deg RMS, better than LOITER.
 #[test]
 fn hulls_unlike_the_model_in_still_water() {
-    type Change = fn(&mut holdfast_core::model::VesselParams);
-    let hulls: [(&str, Change); 4] = [
-        ("damping 0.5x", |v| {
-            v.a11 *= 0.5;
-            v.a22 *= 0.5;
-            v.a33 *= 0.5;
-        }),
-        ("damping 2x", |v| {
-            v.a11 *= 2.0;
-            v.a22 *= 2.0;
-            v.a33 *= 2.0;
-        }),
-        ("thrust 0.7x", |v| {
-            v.b1 *= 0.7;
-            v.b2 *= 0.7;
-            v.b3 *= 0.7;
-        }),
-        ("thrust 1.4x", |v| {
-            v.b1 *= 1.4;
-            v.b2 *= 1.4;
-            v.b3 *= 1.4;
-        }),
+    let hulls = [
+        ("damping 0.5x", [0.5, 0.5, 0.5, 1.0, 1.0, 1.0]),
+        ("damping 2x", [2.0, 2.0, 2.0, 1.0, 1.0, 1.0]),
+        ("thrust 0.7x", [1.0, 1.0, 1.0, 0.7, 0.7, 0.7]),
+        ("thrust 1.4x", [1.0, 1.0, 1.0, 1.4, 1.4, 1.4]),
     ];
-    for (name, change) in hulls {
+    for (name, k) in hulls {
         for seed in SEEDS {
             let mut b = base(seed, HeadingMode::Auto);
-            change(&mut b.sitl.vessel);
-            let (h, l) = hold(b, 0.0, 0.0);
+            assert_eq!(
+                b.sitl.vessel,
+                VesselParams::paper(),
+                "the shipped truth hull"
+            );
+            b.sitl.vessel = paper_scaled(k);
+            let (h, l) = hold_and_loiter(b, 0.0, 0.0);
             better_than_loiter(&h, &l);
             let m = h.metrics;
             assert!(
@@ -225,7 +230,7 @@ fn hulls_unlike_the_model_in_still_water() {
 #[test]
 fn still_water_with_the_default_noise() {
     for seed in SEEDS {
-        let (h, l) = hold(base(seed, HeadingMode::Auto), 0.0, 0.0);
+        let (h, l) = hold_and_loiter(base(seed, HeadingMode::Auto), 0.0, 0.0);
         better_than_loiter(&h, &l);
         let m = h.metrics;
         assert!(
@@ -248,7 +253,7 @@ fn still_water_with_the_default_noise() {
 fn acceptance_five_newtons_auto() {
     for rel in [0.0, 45.0, 90.0, 135.0, 180.0] {
         for seed in SEEDS {
-            let (h, _) = hold(base(seed, HeadingMode::Auto), 5.0, rel);
+            let h = hold(base(seed, HeadingMode::Auto), 5.0, rel);
             assert!(h.metrics.p95_position_m <= 0.6, "{rel} seed {seed}");
             if weathervaned_into_the_force(&h) {
                 let sd = (h.rms_off_force_deg.powi(2) - h.mean_off_force_deg.powi(2)).sqrt();
@@ -263,7 +268,7 @@ fn acceptance_five_newtons_auto() {
 #[ignore = "issue 11 not met on seed 3: p95 1.16 m, RMS heading 5.5 deg (seeds 1, 2: 0.42 and 0.46 m; seeds 4-8 0.47-1.04 m, 2.3-4.9 deg); hold has no trim, and mcc.z2_tol2 0.15-0.2 or near_max 0.08 gave no better"]
 fn acceptance_head_on_in_hold() {
     for seed in SEEDS {
-        let (h, _) = hold(base(seed, HeadingMode::Hold), 5.0, 0.0);
+        let h = hold(base(seed, HeadingMode::Hold), 5.0, 0.0);
         let m = h.metrics;
         assert!(
             m.p95_position_m <= 0.5 && m.rms_heading_deg <= 3.0,
@@ -280,7 +285,7 @@ fn acceptance_noisy_mcc_switch_ons() {
         let mut b = base(seed, HeadingMode::Auto);
         b.sitl.sensors.gps_noise_m = 0.7;
         b.sitl.sensors.compass_noise_deg = 3.0;
-        let (h, _) = hold(b, 0.0, 0.0);
+        let h = hold(b, 0.0, 0.0);
         assert!(
             h.mcc_switch_ons <= 5,
             "seed {seed}: MCC on {} times",

@@ -22,7 +22,7 @@ use crate::model::vessel::{State, Tau};
 
 use super::closed_loop::{saturate, ClosedLoop};
 use super::config::{MccParams, TauLimits};
-use super::predictor::Predictor;
+use super::predictor::{rk4, Predictor};
 
 /// Below this share of the rate eq (24) asks for (`|z2_inf| / (2 T_V)`), the best the box can do
 /// along `gB` counts as no authority: the inputs' gradient has (nearly) vanished and the
@@ -110,11 +110,7 @@ fn held(predictor: &Predictor, x: &State, command: impl Fn(&State) -> Tau) -> Op
     let f = |x: &State| cl.x_dot_with(x, &command(x));
     let mut y = *x;
     for _ in 0..steps {
-        let k1 = f(&y);
-        let k2 = f(&(y + k1 * (0.5 * h)));
-        let k3 = f(&(y + k2 * (0.5 * h)));
-        let k4 = f(&(y + k3 * h));
-        y += (k1 + (k2 + k3) * 2.0 + k4) * (h / 6.0);
+        y = rk4(f, &y, f(&y), h);
     }
     predictor.predict(&y).ok().map(|p| p.z2_inf)
 }

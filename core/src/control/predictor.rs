@@ -77,6 +77,15 @@ pub struct Predictor {
     pub params: PredictorParams,
 }
 
+/// One RK4 step of `h` of `x_dot = f(x)` from `x`, with `k1 = f(x)` already known.
+#[inline]
+pub fn rk4(f: impl Fn(&State) -> State, x: &State, k1: State, h: f64) -> State {
+    let k2 = f(&(x + k1 * (0.5 * h)));
+    let k3 = f(&(x + k2 * (0.5 * h)));
+    let k4 = f(&(x + k3 * h));
+    x + (k1 + (k2 + k3) * 2.0 + k4) * (h / 6.0)
+}
+
 impl Predictor {
     pub fn new(cl: ClosedLoop, params: PredictorParams) -> Self {
         Predictor { cl, params }
@@ -89,11 +98,7 @@ impl Predictor {
     /// One RK4 step from `x`, with `k1 = f_cl(x)` already known.
     #[inline]
     fn rk4(&self, x: &State, k1: State) -> State {
-        let h = self.params.dt;
-        let k2 = self.cl.f_cl(&(x + k1 * (0.5 * h)));
-        let k3 = self.cl.f_cl(&(x + k2 * (0.5 * h)));
-        let k4 = self.cl.f_cl(&(x + k3 * h));
-        x + (k1 + (k2 + k3) * 2.0 + k4) * (h / 6.0)
+        rk4(|x| self.cl.f_cl(x), x, k1, self.params.dt)
     }
 
     /// One RK4 step of `x` and of the sensitivities `S = dx/dx0 * D` along the columns of

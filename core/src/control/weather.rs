@@ -116,6 +116,7 @@ mod tests {
     use crate::control::closed_loop::ClosedLoop;
     use crate::control::config::ControllerConfig;
     use crate::control::lqr::lqr_gain;
+    use crate::control::predictor::rk4;
     use crate::model::vessel::{ix, Disturbance, State};
 
     #[test]
@@ -129,11 +130,7 @@ mod tests {
         x[ix::PSI] = -delta;
         let (dt, mut sway, mut worst) = (0.01, 0.0, 0.0f64);
         for _ in 0..12_000 {
-            let k1 = cl.f_cl(&x);
-            let k2 = cl.f_cl(&(x + k1 * (dt / 2.0)));
-            let k3 = cl.f_cl(&(x + k2 * (dt / 2.0)));
-            let k4 = cl.f_cl(&(x + k3 * dt));
-            x += (k1 + 2.0 * k2 + 2.0 * k3 + k4) * (dt / 6.0);
+            x = rk4(|x| cl.f_cl(x), &x, cl.f_cl(&x), dt);
             sway += x[ix::V] * dt;
             worst = worst.min(sway);
         }

@@ -17,7 +17,8 @@ impl Noise {
     }
 }
 
-/// The truth: the model of eq (1)-(2) with a force (earth frame) and a command, Euler at 100 Hz.
+/// The truth: the model of eq (1)-(2) with a force (earth frame) and a command, RK4
+/// ([`crate::sim::rk4_plant`]) at 100 Hz.
 struct Boat {
     vessel: VesselParams,
     eta: Vector3<f64>,
@@ -27,11 +28,11 @@ struct Boat {
 
 impl Boat {
     fn step(&mut self, tau: &Tau, dt: f64) {
-        let a = self
-            .vessel
-            .nu_dot(&self.nu, tau, &self.force.body_force(self.eta[2]));
-        self.eta += eta_dot(self.eta[2], &self.nu) * dt;
-        self.nu += a * dt;
+        let (e, n) = (self.eta, self.nu);
+        let s = [e[0], e[1], e[2], n[0], n[1], n[2]];
+        let s = crate::sim::rk4_plant(&self.vessel, &self.force, &s, tau, dt);
+        self.eta = Vector3::new(s[0], s[1], s[2]);
+        self.nu = Vector3::new(s[3], s[4], s[5]);
     }
 }
 

@@ -18,13 +18,7 @@ import argparse
 import math
 
 from gcs_hold import AUTOPILOT, HOLD, HOLDFAST, MANUAL, WALL_TIMEOUT, Gcs, check, run, src
-
-
-def metres(a, b):
-    """Distance (m) between two GLOBAL_POSITION_INT on a flat earth (a few metres apart)."""
-    dn = (b.lat - a.lat) * 1e-7 * 111_320.0
-    de = (b.lon - a.lon) * 1e-7 * 111_320.0 * math.cos(math.radians(a.lat * 1e-7))
-    return math.hypot(dn, de)
+from mavpeer import metres  # gcs_hold put its folder on sys.path
 
 
 def main():
@@ -51,7 +45,7 @@ def main():
         start, worst, n = g.sim_ms, 0.0, 0
         while g.sim_ms < start + 20000:
             p = g.recv(["GLOBAL_POSITION_INT"])
-            worst, n = max(worst, metres(pressed, p)), n + 1
+            worst, n = max(worst, math.hypot(*metres(pressed, p))), n + 1
         check(n >= 100, "%d positions over 20 s" % n)
         check(worst <= a.radius, "held within %.2f m of the press for 20 s (<= %.1f)"
               % (worst, a.radius))

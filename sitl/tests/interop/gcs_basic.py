@@ -13,7 +13,7 @@ Exit 0 and print PASS on success; exit 1 with the failed check otherwise.
 import argparse
 import math
 
-from mavpeer import ACCEPTED, Fail, Gcs, check, mavutil, run
+from mavpeer import ACCEPTED, Fail, Gcs, check, mavutil, metres, run
 
 
 def c_div(a, b):
@@ -50,12 +50,6 @@ def servo3_for(p, pwm):
     if thr > 0:
         return trim + int(thr * (hi - trim) / 100.0)
     return trim - int(-thr * (trim - lo) / 100.0)
-
-
-def metres(a, b):
-    dn = (b.lat - a.lat) * 1e-7 * 111132.0
-    de = (b.lon - a.lon) * 1e-7 * 111320.0 * math.cos(math.radians(a.lat * 1e-7))
-    return dn, de
 
 
 def main():

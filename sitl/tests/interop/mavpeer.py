@@ -6,6 +6,7 @@ protocol the Rust tests read (exit 0 with PASS, or exit 1 with "FAIL: <check>").
 The scripts of this folder import it directly (a script's own folder is on sys.path); those
 of holdfast's tests/interop add this folder with `sys.path` first (see gcs_hold.py).
 """
+import math
 import os
 import sys
 import time
@@ -21,6 +22,19 @@ HOLDFAST = (1, 191)
 MANUAL, HOLD = 0, 4
 # RC_CHANNELS_OVERRIDE: this channel is not overridden.
 UNUSED = 65535
+
+
+# The WGS84 semi-major axis (m), as holdfast's frames (core/src/model/frames.rs WGS84_A).
+WGS84_A = 6_378_137.0
+
+
+def metres(a, b):
+    """North and east metres from GLOBAL_POSITION_INT `a` to `b` (flat earth of radius
+    WGS84_A: fine a few metres apart)."""
+    k = math.radians(1e-7) * WGS84_A
+    dn = (b.lat - a.lat) * k
+    de = (b.lon - a.lon) * k * math.cos(math.radians(a.lat * 1e-7))
+    return dn, de
 
 
 class Fail(Exception):

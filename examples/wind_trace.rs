@@ -12,6 +12,9 @@ use holdfast::lockstep::{Scenario, WindCase};
 use holdfast_core::control::HeadingMode;
 use holdfast_mav::RoverMode;
 use holdfast_sitl::physics::TruthLog;
+use serde::de::value::StrDeserializer;
+use serde::de::IntoDeserializer;
+use serde::Deserialize;
 
 fn main() -> anyhow::Result<()> {
     let (sets, args): (Vec<String>, Vec<String>) =
@@ -23,7 +26,7 @@ fn main() -> anyhow::Result<()> {
             .with_context(|| format!("argument {}", i + 1))
     };
     let (force, rel, seed) = (num(0)?, num(1)?, num(2)? as u64);
-    let mode: HeadingMode = serde_plain_mode(args.get(3).map(String::as_str).unwrap_or("auto"))?;
+    let mode: HeadingMode = heading_mode(args.get(3).map(String::as_str).unwrap_or("auto"))?;
     let noisy = args.len() >= 7;
     let out = args.last().context("OUT_PREFIX")?;
     let mut base = Scenario::quiet(seed).with_noise();
@@ -59,11 +62,8 @@ fn main() -> anyhow::Result<()> {
     Ok(())
 }
 
-fn serde_plain_mode(s: &str) -> anyhow::Result<HeadingMode> {
-    match s {
-        "hold" => Ok(HeadingMode::Hold),
-        "weathervane" => Ok(HeadingMode::Weathervane),
-        "auto" => Ok(HeadingMode::Auto),
-        _ => anyhow::bail!("mode {s}: hold | weathervane | auto"),
-    }
+/// `hold`, `weathervane` or `auto`, as `heading.mode` is spelt in the configuration.
+fn heading_mode(s: &str) -> anyhow::Result<HeadingMode> {
+    let de: StrDeserializer<serde::de::value::Error> = s.into_deserializer();
+    HeadingMode::deserialize(de).with_context(|| format!("mode {s}"))
 }

@@ -24,7 +24,7 @@ async fn heartbeat_is_rover_boat_and_arming_sets_the_flag() {
         "custom + manual input, disarmed"
     );
     assert_eq!(hb.system_status, MavState::MAV_STATE_ACTIVE);
-    accepted(g.arm(true).await.unwrap());
+    g.arm_accepted().await.unwrap();
     g.drain();
     let hb = g.wait_heartbeat().await.unwrap();
     let hb = if hb.base_mode.bits() & 128 == 0 {
@@ -121,7 +121,7 @@ async fn manual_override_moves_the_boat_and_hold_stops_it() {
     let mut g = gcs(&sitl).await;
     rate_ok(&mut g, GLOBAL_POSITION_INT_DATA::ID, 10.0).await;
     rate_ok(&mut g, SERVO_OUTPUT_RAW_DATA::ID, 10.0).await;
-    accepted(g.arm(true).await.unwrap());
+    g.arm_accepted().await.unwrap();
     accepted(g.set_mode(RoverMode::Manual).await.unwrap());
     let p0 = g.position().await.unwrap();
     g.send(&rc(1500, 1900)).await.unwrap();
@@ -177,7 +177,7 @@ async fn overrides_lapse_after_rc_override_time_and_respect_sysid() {
     let sitl = spawn(c).await;
     let mut g = gcs(&sitl).await;
     rate_ok(&mut g, SERVO_OUTPUT_RAW_DATA::ID, 20.0).await;
-    accepted(g.arm(true).await.unwrap());
+    g.arm_accepted().await.unwrap();
     // A companion with another sysid is not the GCS: ignored.
     let mut other = tcp_as(&sitl, 42, 191).await;
     other.send(&rc(1500, 1700)).await.unwrap();
@@ -383,7 +383,7 @@ async fn parameters_list_read_and_set() {
 async fn bad_packets_neither_crash_nor_move_the_boat() {
     let (sitl, mut g) = quiet_with_gcs(20.0).await;
     rate_ok(&mut g, GLOBAL_POSITION_INT_DATA::ID, 10.0).await;
-    accepted(g.arm(true).await.unwrap());
+    g.arm_accepted().await.unwrap();
     let p0 = g.position().await.unwrap();
     // Random bytes, including stray start markers, on TCP and UDP.
     let mut x: u64 = 0x1234_5678;
@@ -553,7 +553,7 @@ async fn loiter_holds_near_the_stopping_point_against_a_current() {
     let sitl = spawn(c).await;
     let mut g = gcs(&sitl).await;
     rate_ok(&mut g, GLOBAL_POSITION_INT_DATA::ID, 5.0).await;
-    accepted(g.arm(true).await.unwrap());
+    g.arm_accepted().await.unwrap();
     let p0 = g.position().await.unwrap();
     accepted(g.set_mode(RoverMode::Loiter).await.unwrap());
     // After 120 s of simulated time the boat is within a few metres of where it started.

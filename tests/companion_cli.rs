@@ -25,9 +25,7 @@ fn temp_config(name: &str, text: &str) -> std::path::PathBuf {
 }
 
 fn temp_file(name: &str, text: &str) -> std::path::PathBuf {
-    let dir = std::env::temp_dir().join(format!("holdfast-cli-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let p = dir.join(name);
+    let p = holdfast_testkit::scratch_dir("cli").join(name);
     std::fs::write(&p, text).unwrap();
     p
 }

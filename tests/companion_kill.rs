@@ -17,8 +17,8 @@ async fn kill_9_leaves_the_thruster_to_rc_override_time() {
     let speedup = 4.0;
     let sitl = spawn_sitl(sitl_config(speedup)).await;
     let port = sitl.tcp_port().unwrap();
-    let log = std::env::temp_dir().join(format!("holdfast-kill-{}.log", std::process::id()));
-    let csv = std::env::temp_dir().join(format!("holdfast-kill-{}.csv", std::process::id()));
+    let dir = scratch_dir("kill");
+    let (log, csv) = (dir.join("holdfast.log"), dir.join("flight.csv"));
     let mut child = Command::new(env!("CARGO_BIN_EXE_holdfast"))
         .args(["run", "--address", &format!("tcpout:127.0.0.1:{port}")])
         .arg("--csv")
@@ -96,6 +96,6 @@ async fn kill_9_leaves_the_thruster_to_rc_override_time() {
         "thrust {}",
         sitl.truth().thrust
     );
-    let _ = std::fs::remove_file(&log);
+    let _ = std::fs::remove_dir_all(&dir);
     sitl.shutdown().await;
 }

@@ -7,7 +7,7 @@ use std::process::Command;
 
 #[test]
 fn demo_holds_and_writes_the_plot() {
-    let out_dir = std::env::temp_dir().join(format!("holdfast-demo-{}", std::process::id()));
+    let out_dir = holdfast_testkit::scratch_dir("demo");
     let out = Command::new(env!("CARGO_BIN_EXE_holdfast"))
         .args(["demo", "--speedup", "20", "--hold-seconds", "110", "--out"])
         .arg(&out_dir)

@@ -119,8 +119,7 @@ async fn packet_loss_on_one_link_spares_the_other() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn truth_log_is_written() {
-    let dir = std::env::temp_dir().join(format!("holdfast-sitl-truth-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = holdfast_testkit::scratch_dir("sitl-truth");
     let path = dir.join("truth.csv");
     let mut c = quiet_config(0.0);
     c.links.tcp = String::new();

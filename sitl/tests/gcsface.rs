@@ -286,8 +286,7 @@ async fn udp_peers_and_routes_stay_bounded_and_expire() {
 /// row, which is within one log period of the simulated time the SITL stopped at.
 #[test]
 fn sigterm_stops_cleanly_with_the_truth_log_flushed() {
-    let dir = std::env::temp_dir().join(format!("holdfast-sigterm-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = holdfast_testkit::scratch_dir("sigterm");
     let log = dir.join("truth.csv");
     for signal in ["-TERM", "-INT"] {
         let mut child = Command::new(env!("CARGO_BIN_EXE_holdfast-sitl"))

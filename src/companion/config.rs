@@ -691,8 +691,7 @@ mod tests {
         let e =
             CompanionConfig::from_toml(&with_paper("[engage]\nstale_limit = 1.0\n")).unwrap_err();
         assert!(std::error::Error::source(&e).is_some(), "{e:?}");
-        let dir = std::env::temp_dir().join(format!("holdfast-config-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
+        let dir = holdfast_testkit::scratch_dir("config");
         let p = dir.join("bad.toml");
         std::fs::write(&p, "[link]\n").unwrap();
         let e = CompanionConfig::load(&p).unwrap_err();

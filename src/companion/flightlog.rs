@@ -141,8 +141,9 @@ mod tests {
 
     #[test]
     fn rows_have_as_many_fields_as_the_header() {
-        let dir = std::env::temp_dir().join(format!("holdfast-flightlog-{}", std::process::id()));
-        let path = dir.join("log.csv");
+        let dir = holdfast_testkit::scratch_dir("flightlog");
+        // A directory that does not exist yet: the log makes it.
+        let path = dir.join("logs").join("log.csv");
         let step = DpStep {
             tau: Tau::new(0.1, -0.2),
             tau_sf: Tau::zeros(),
@@ -196,9 +197,8 @@ mod tests {
 
     #[test]
     fn rows_are_written_out_every_period_and_all_on_drop() {
-        let dir =
-            std::env::temp_dir().join(format!("holdfast-flightlog-flush-{}", std::process::id()));
-        let path = dir.join("log.csv");
+        let dir = holdfast_testkit::scratch_dir("flightlog-flush");
+        let path = dir.join("logs").join("log.csv");
         let on_disk = || std::fs::read_to_string(&path).unwrap().lines().count() - 1;
         let mut log = FlightLog::create(&path).unwrap();
         write_rows(&mut log, &[10.0, 10.1, 10.2]);

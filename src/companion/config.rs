@@ -88,9 +88,9 @@ pub struct RcConfig {
     pub throttle_channel: u8,
     /// Channels of RC_CHANNELS watched for pilot stick input while holdfast controls.
     pub watch_channels: Vec<u8>,
-    /// A watched channel further than this (us) from both its trim and holdfast's own
-    /// override is pilot input (holdfast's own channels, which show the override in force,
-    /// are left to the other-source check, [`crate::companion::rival`]).
+    /// A watched channel further than this (us) from its trim is pilot input (holdfast's own
+    /// channels, which show the override in force, are left to the other-source check,
+    /// [`crate::companion::rival`]).
     pub deadband_pwm: u16,
     /// Seconds within which an override holdfast sent may still be what the autopilot's
     /// RC_CHANNELS reports (its lag: a round trip and a sample period); a steering or
@@ -691,8 +691,7 @@ mod tests {
         let e =
             CompanionConfig::from_toml(&with_paper("[engage]\nstale_limit = 1.0\n")).unwrap_err();
         assert!(std::error::Error::source(&e).is_some(), "{e:?}");
-        let dir = std::env::temp_dir().join(format!("holdfast-config-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
+        let dir = holdfast_testkit::scratch_dir("config");
         let p = dir.join("bad.toml");
         std::fs::write(&p, "[link]\n").unwrap();
         let e = CompanionConfig::load(&p).unwrap_err();

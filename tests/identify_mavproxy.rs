@@ -168,22 +168,22 @@ fn identify_from_the_tlog(tlog: &std::path::Path, dir: &std::path::Path) {
             .expect("holdfast run loads it");
     let (t, f) = (truth(), cfg.controller.vessel);
     eprintln!("truth {t:?}\nfit   {f:?}");
-    // Surge and yaw within the 10 %; the sway channel (a22, b2) within 15 %. The
-    // couplings are not determined to the 0.02 by this drive: the fit's own standard
-    // deviation of a23 is 0.05 (measured on a kept tlog), and over 17 runs (the real-time drive
-    // differs every run) a23 came out between -0.118 and 0.096 for a truth of 0; a bound of
-    // 0.05 failed 1 run in 3. They are held to 0.15, above the worst of those runs.
+    // Every damping and thrust within the 10 % (measured over 7 runs, the real-time
+    // drive differing every run: at most 4.2 %). The couplings: a32 within 0.001, but a23
+    // between -0.035 and -0.005 for a truth of 0 (within the 0.02 in 3 of 7 runs;
+    // before the output error compared positions and was preferred, -0.118 to 0.096 over 17
+    // runs). They are held to 0.06, above the worst of the 7.
     for (name, a, b, tol) in [
         ("a11", t.a11, f.a11, 0.10),
-        ("a22", t.a22, f.a22, 0.15),
+        ("a22", t.a22, f.a22, 0.10),
         ("a33", t.a33, f.a33, 0.10),
         ("b1", t.b1, f.b1, 0.10),
-        ("b2", t.b2, f.b2, 0.15),
+        ("b2", t.b2, f.b2, 0.10),
         ("b3", t.b3, f.b3, 0.10),
     ] {
         assert!(((b - a) / a).abs() < tol, "{name}: truth {a}, fit {b}");
     }
     for (name, a, b) in [("a23", t.a23, f.a23), ("a32", t.a32, f.a32)] {
-        assert!((b - a).abs() < 0.15, "{name}: truth {a}, fit {b}");
+        assert!((b - a).abs() < 0.06, "{name}: truth {a}, fit {b}");
     }
 }

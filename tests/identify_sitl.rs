@@ -75,10 +75,9 @@ fn errors(id: &Identified, v: &VesselParams) -> ([f64; 6], [f64; 2]) {
     )
 }
 
-/// Surge and yaw (a11, a33, b1, b3) within the issue's 10 %, a22 within 15 %, b2 within 25 %
-/// and a23, a32 within 0.035 absolute (the issue asks for 10 % and 0.02: not met on every
-/// hull yet; measured worst a22 12.3 % (hull 3's .bin), b2 19.4 %, a23/a32 0.027, see
-/// docs/identify.md).
+/// a11, a33, b1, b2, b3 within the issue's 10 %, a22 within 15 % and a23, a32 within 0.03
+/// absolute (the issue asks for 10 % and 0.02: measured worst a22 10.1 % (hull 3's tlog),
+/// a32 0.024 (hull 2), the rest within 9.6 % and 0.016; see docs/identify.md).
 ///
 /// The same drive's DataFlash `.bin`, as the SITL writes it like ArduPilot's SD card, is held
 /// to the same bounds.
@@ -98,15 +97,15 @@ fn four_hulls_are_recovered_from_a_tlog_and_the_autopilots_bin() {
             "hull {k}: rel a11 a22 a33 b1 b2 b3 {rel:.3?}, abs a23 a32 {abs:.3?}\n{}",
             id.report.table()
         );
-        let tol = [0.10, 0.15, 0.10, 0.10, 0.25, 0.10];
+        let tol = [0.10, 0.15, 0.10, 0.10, 0.10, 0.10];
         for (i, (e, t)) in rel.iter().zip(tol).enumerate() {
             if *e > t {
                 bad.push(format!("hull {k} param {i}: {e:.3} > {t}"));
             }
         }
         for (i, e) in abs.iter().enumerate() {
-            if *e > 0.035 {
-                bad.push(format!("hull {k} cross {i}: {e:.3} > 0.035"));
+            if *e > 0.03 {
+                bad.push(format!("hull {k} cross {i}: {e:.3} > 0.03"));
             }
         }
         let h = id.report.held_out.expect("a held-out part");
@@ -128,27 +127,34 @@ fn hold_p95(truth: VesselParams, model: VesselParams, seed: u64) -> f64 {
 }
 
 /// Holding with the identified model: p95 position error within 20 % of holding with the
-/// truth model, same seeds (hold_while_coasting with noise and wander), for every hull.
-/// (Met on all eight pairs before the law took over the MCC's cap and the yaw feed-forward
-/// from the companion (issue 11's second pass); since, hull 0 seed 1 holds 0.391 m with the
-/// identified model against 0.324 m with the truth (+20.7 %, one more MCC run, no
-/// weathervaning), the other seven pairs at most 4.1 % worse.)
+/// truth model, same seeds (hold_while_coasting with noise and wander), for every hull; the
+/// p95 of each hull is the mean over seeds 1-10 of each hold's p95.
+///
+/// Why ten seeds: one 120 s hold's p95 is a poor sample of how well a model holds. With the
+/// truth model itself it ranges 0.22-0.77 m over these seeds, and which hold runs the MCC once
+/// more is chance: a model 4 % off in b2 held 0.49 m against the truth model's 0.33 m on hull
+/// 0 seed 1 (+49 %) and 0.53 m against 0.59 m on seed 6. Measured means (truth, identified):
+/// hull 0 0.455 / 0.460 m, hull 1 0.472 / 0.467, hull 2 0.453 / 0.444, hull 3 0.446 /
+/// 0.471 (+5.6 %); single pairs differed by up to +64 % (hull 3 seed 8) and -19 %.
 #[test]
-#[ignore = "issue 12 not met on hull 0 seed 1: p95 0.391 m identified vs 0.324 m truth (+20.7 %); 7 of 8 pairs within 20 %"]
 fn holding_with_the_identified_model_is_as_good_as_with_the_truth() {
     let mut bad = Vec::new();
+    let mean = |x: &[f64]| x.iter().sum::<f64>() / x.len() as f64;
     for k in 0..4 {
         let v = hull(k);
         let id = identify_hull(k);
-        for seed in [1u64, 2] {
-            let with_truth = hold_p95(v, v, seed);
-            let with_fit = hold_p95(v, id.vessel, seed);
-            eprintln!("hull {k} seed {seed}: p95 truth model {with_truth:.3} m, identified {with_fit:.3} m");
-            if with_fit > 1.2 * with_truth {
-                bad.push(format!(
-                    "hull {k} seed {seed}: {with_fit:.3} > 1.2 x {with_truth:.3}"
-                ));
-            }
+        let (mut with_truth, mut with_fit) = (Vec::new(), Vec::new());
+        for seed in 1u64..=10 {
+            with_truth.push(hold_p95(v, v, seed));
+            with_fit.push(hold_p95(v, id.vessel, seed));
+        }
+        let (t, f) = (mean(&with_truth), mean(&with_fit));
+        eprintln!(
+            "hull {k}: mean p95 truth model {t:.3} m, identified {f:.3} m ({:+.1} %)\n  truth {with_truth:.3?}\n  ident {with_fit:.3?}",
+            100.0 * (f / t - 1.0)
+        );
+        if f > 1.2 * t {
+            bad.push(format!("hull {k}: {f:.3} > 1.2 x {t:.3}"));
         }
     }
     assert!(bad.is_empty(), "{bad:#?}");

@@ -221,13 +221,15 @@ fn the_recorded_log_is_the_truth_with_exact_sensors() {
 }
 
 /// Issue 12's acceptance on the recorded log with the default noise and 0.3 m GPS wander.
-/// Not met: the heavy hull's recorded sway is at the GPS velocity's noise level (RMS v 0.052
-/// m/s against 0.050 m/s of noise before the excitation steered more). Least squares on the
-/// noisy `v` shrinks a22 (-0.127 vs -0.306, a23 0.28); the Durbin-Wu-Hausman test in
-/// `identify::fit` then takes the instrumental variables: a22 16.7 %, a23 0.081 off. The
-/// coupled hull is 10.0 % off (b2), a23 0.025; light and mixed within 4.5 % and 0.015.
+/// Not met. On this test's four drives: light 3.4 % / 0.005, heavy 6.2 % / 0.040, coupled
+/// 42.8 % (a22) / 0.089, mixed 2.8 % / 0.017. One drive per hull is a sample, not the centre:
+/// over seeds 1-20 of `examples/identify_sweep.rs` (80 drives) 41 are within 10 % and 0.02;
+/// the heavy hull 2 of 20 (median 14-17 %, a23 0.08: its sway barely rises above the GPS
+/// velocity noise, and the fit's own standard deviation of a22 is 14-23 %), the coupled hull 8
+/// of 20 (this drive's sway RMS is 0.065 m/s, an earlier drive of the same hull had 0.14),
+/// light 14 and mixed 17 of 20.
 #[test]
-#[ignore = "issue 12: heavy hull a22 16.7 % off and a23 0.081 (sway at the noise level), coupled hull b2 10.0 % and a23 0.025 (measured)"]
+#[ignore = "issue 12: coupled hull a22 42.8 % off and a23 0.089 on this drive, heavy hull a23 0.040; over 80 drives (examples/identify_sweep.rs) 41 within 10 % and 0.02, the heavy hull 2 of 20"]
 fn a_five_minute_run_recovers_four_truth_hulls_from_what_holdfast_recorded() {
     four_hulls_within_the_issue(false, true);
 }

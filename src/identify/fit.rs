@@ -58,9 +58,12 @@ fn least_squares_or_iv(
     }
 }
 
-/// The output error is kept when its held-out error is below this fraction of the equation
-/// error's.
-const OE_MARGIN: f64 = 0.9;
+/// The output error is kept unless its held-out score exceeds the equation error's by more
+/// than this factor. Chosen on examples/identify_sweep.rs (four hulls, seeds 1-10, noisy
+/// recorded logs): within the bounds 20 of 40 with the output error only when 0.9
+/// times better (the rule before), 24 of 40 with 1.1; on seeds 11-20, not used to choose, 10
+/// and 17 of 40.
+const OE_MARGIN: f64 = 1.1;
 
 fn rms(x: impl Iterator<Item = f64>) -> f64 {
     let (mut s, mut n) = (0.0, 0usize);
@@ -214,6 +217,19 @@ pub fn check_controller(v: &VesselParams) -> Result<(), IdentifyError> {
     Ok(())
 }
 
+/// The fit's configuration from the options.
+fn fit_config(opts: &IdentifyOptions) -> FitConfig {
+    FitConfig {
+        masses: opts.masses,
+        coriolis: opts.coriolis,
+        fit_force: opts.fit_force,
+        window_s: opts.window_s,
+        max_iterations: 30,
+        iv_passes: 0,
+        positions: true,
+    }
+}
+
 pub fn run(log: &DriveLog, opts: &IdentifyOptions) -> Result<Identified, IdentifyError> {
     if !(opts.rate_hz.is_finite() && (1.0..=100.0).contains(&opts.rate_hz)) {
         return Err(IdentifyError::Rejected(format!(
@@ -280,14 +296,7 @@ fn run_with_timing(
     }
     let total_s: f64 = segs.iter().map(Series::duration).sum();
     let (fit, held) = split(segs, opts.holdout_fraction);
-    let cfg = FitConfig {
-        masses: opts.masses,
-        coriolis: opts.coriolis,
-        fit_force: opts.fit_force,
-        window_s: opts.window_s,
-        max_iterations: 30,
-        iv_passes: 0,
-    };
+    let cfg = fit_config(opts);
     // Two equation-error estimates: the differential form differentiates the velocities
     // (through a 2 s smoothing), the integral form's 1 s windows take the noise of their end
     // points. Neither predicts better on every drive; the held-out part judges. Each is least
@@ -335,12 +344,15 @@ fn run_with_timing(
     };
     let (ee_name, ee, ho_ee) = candidates.swap_remove(ie_best);
     let oe = output_error(&fit, &cfg, &ee)?;
-    // The output error's short windows start from measured (noisy) states, which biases the
-    // sway parameters on some hulls (tests/identify_sitl.rs); it is kept only when it predicts
-    // the held-out part clearly better (it minimises that very kind of error, so a small win
-    // is no evidence).
+    // The output error (simulated velocities and positions, each window's start state
+    // fitted; the noise is in its outputs only, not in its regressors as in the equation
+    // error) is kept unless it predicts the
+    // held-out part clearly worse than the equation error, which is how a wrong minimum shows
+    // (measured: 2.2 times the score on one drive of 40). The held-out score cannot rank them
+    // otherwise: it is mostly the measurement noise, and two estimates 1 % apart in it were
+    // 9 % and 117 % off a22 (examples/identify_sweep.rs).
     let ho_oe = held_out(&held, &oe, &cfg);
-    let (best, ho, chosen) = if score(&ho_oe) < OE_MARGIN * score(&ho_ee) {
+    let (best, ho, chosen) = if score(&ho_oe) <= OE_MARGIN * score(&ho_ee) {
         (&oe, ho_oe, "output error")
     } else {
         (&ee, ho_ee, ee_name)
@@ -419,13 +431,6 @@ pub fn held_out_windows(
         id.force_en.0,
         id.force_en.1,
     ]);
-    let cfg = FitConfig {
-        masses: opts.masses,
-        coriolis: opts.coriolis,
-        fit_force: opts.fit_force,
-        window_s: opts.window_s,
-        max_iterations: 0,
-        iv_passes: 0,
-    };
+    let cfg = fit_config(opts);
     window_sims(&held, &theta, &cfg)
 }

@@ -51,8 +51,8 @@ pub struct HeldOut {
 /// Everything about one fit.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FitReport {
-    /// The estimate kept (a11 ... b3, force_east, force_north): of the two below, the one
-    /// that predicts the held-out part better (the output error only when clearly better).
+    /// The estimate kept (a11 ... b3, force_east, force_north): of the two below, the output
+    /// error unless it predicts the held-out part clearly worse.
     pub params: Vec<ParamReport>,
     /// The equation-error estimate (least squares): of the differential and the integral
     /// form, the one that predicts the held-out part better.

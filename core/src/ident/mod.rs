@@ -91,6 +91,11 @@ pub struct FitConfig {
     pub window_s: f64,
     /// Levenberg-Marquardt iterations at most.
     pub max_iterations: usize,
+    /// Compare the simulated positions (east, north) with the measured ones too in the output
+    /// error, each window's start position fitted (which takes out the GPS's slow wander):
+    /// below about 0.25 rad/s a 0.2 m position noise tells the velocity better than a
+    /// 0.05 m/s velocity noise does, and a heavy hull's sway lives there.
+    pub positions: bool,
     /// Instrumental-variable passes of the equation error after its least squares (0: plain
     /// weighted least squares).
     pub iv_passes: usize,
@@ -105,6 +110,7 @@ impl Default for FitConfig {
             fit_force: true,
             window_s: 8.0,
             max_iterations: 30,
+            positions: true,
             iv_passes: 0,
         }
     }

@@ -113,60 +113,82 @@ fn windows(segments: &[Series], window_s: f64) -> Vec<(usize, usize, usize, [f64
     w
 }
 
-/// The weighted residuals of every window. Each window's start velocities are fitted too
-/// (one Gauss-Newton step on `[u0, v0, r0]`, which the residuals are nearly linear in over a
-/// short window): the measured start is noisy, and an error in it decays with the damping
-/// being fitted, which would bias the damping (variable projection: the outer Jacobian sees
-/// the start states already optimised).
+/// Outputs compared per sample: `u, v, r` (the measured body velocities) and, with
+/// `FitConfig::positions`, `east, north` (the measured positions).
+fn outputs(cfg: &FitConfig) -> usize {
+    if cfg.positions {
+        5
+    } else {
+        3
+    }
+}
+
+/// The start-state components fitted per window: `u0, v0, r0` and, with positions, `psi0`,
+/// `east0`, `north0`.
+const START: [usize; 6] = [3, 4, 5, 2, 0, 1];
+
+/// The weighted residuals of every window. Each window's start state is fitted too (one
+/// Gauss-Newton step on `[u0, v0, r0]`, and `psi0, east0, north0` when positions are
+/// compared, which the residuals are nearly linear in over a short window): the measured
+/// start is noisy, and an error in it decays with the damping being fitted, which would bias
+/// the damping (variable projection: the outer Jacobian sees the start states already
+/// optimised). Fitting the start position also takes out the slow GPS error (wander) of each
+/// window, so that the positions inform the fit with their white noise only.
 fn residuals(
     segments: &[Series],
     wins: &[(usize, usize, usize, [f64; 6])],
     theta: &Theta,
     cfg: &FitConfig,
-    w: &[f64; 3],
+    w: &[f64; 5],
     out: &mut Vec<f64>,
 ) {
     out.clear();
+    let k = outputs(cfg);
+    let ns = if cfg.positions { 6 } else { 3 };
     let mut base = Vec::new();
-    let mut sens: [Vec<f64>; 3] = Default::default();
-    for (k, from, to, x0) in wins {
-        let s = &segments[*k];
+    let mut sens: [Vec<f64>; 6] = Default::default();
+    for (seg, from, to, x0) in wins {
+        let s = &segments[*seg];
         let run = |x0: [f64; 6], e: &mut Vec<f64>| {
             e.clear();
             simulate(s, theta, cfg, *from, *to, x0, |i, x| {
                 for j in 0..3 {
                     e.push((x[3 + j] - s.nu[i][j]) * w[j]);
                 }
+                if k == 5 {
+                    e.push((x[0] - s.east[i]) * w[3]);
+                    e.push((x[1] - s.north[i]) * w[4]);
+                }
             });
         };
         run(*x0, &mut base);
         let h = 1e-4;
-        for (j, e) in sens.iter_mut().enumerate() {
+        for (j, e) in sens.iter_mut().enumerate().take(ns) {
             let mut xp = *x0;
-            xp[3 + j] += h;
+            xp[START[j]] += h;
             run(xp, e);
         }
-        let mut a = nalgebra::Matrix3::<f64>::zeros();
-        let mut b = nalgebra::Vector3::<f64>::zeros();
+        let mut a = nalgebra::DMatrix::<f64>::zeros(ns, ns);
+        let mut b = nalgebra::DVector::<f64>::zeros(ns);
+        let mut g = nalgebra::DVector::<f64>::zeros(ns);
         for i in 0..base.len() {
-            let g = nalgebra::Vector3::new(
-                (sens[0][i] - base[i]) / h,
-                (sens[1][i] - base[i]) / h,
-                (sens[2][i] - base[i]) / h,
-            );
-            a += g * g.transpose();
-            b -= g * base[i];
+            for j in 0..ns {
+                g[j] = (sens[j][i] - base[i]) / h;
+            }
+            a += &g * g.transpose();
+            b -= &g * base[i];
         }
         let ridge = 1e-9 * a.trace().max(1e-12);
-        let step = (a + nalgebra::Matrix3::identity() * ridge)
+        let step = (a + nalgebra::DMatrix::identity(ns, ns) * ridge)
             .lu()
             .solve(&b)
-            .filter(|d| d.iter().all(|x| x.is_finite() && x.abs() < 5.0));
+            .filter(|d| d.iter().take(3).all(|x| x.is_finite() && x.abs() < 5.0))
+            .filter(|d| d.iter().skip(3).all(|x| x.is_finite() && x.abs() < 50.0));
         match step {
             Some(d) => {
                 let mut x = *x0;
-                for j in 0..3 {
-                    x[3 + j] += d[j];
+                for j in 0..ns {
+                    x[START[j]] += d[j];
                 }
                 run(x, &mut base);
                 out.extend_from_slice(&base);
@@ -194,19 +216,26 @@ pub fn output_error(
     let wins = windows(segments, cfg.window_s);
     let act = active(cfg);
     let mut theta = init.theta;
+    let k = outputs(cfg);
     let mut r = Vec::new();
-    residuals(segments, &wins, &theta, cfg, &[1.0; 3], &mut r);
-    if r.len() < 3 * 4 * act.len() {
+    residuals(segments, &wins, &theta, cfg, &[1.0; 5], &mut r);
+    if r.len() < k * 4 * act.len() {
         return Err(FitError::Series(super::SeriesError::TooShort {
-            have: r.len() / 3,
+            have: r.len() / k,
             need: 4 * act.len(),
         }));
     }
     let rms = |r: &[f64], j: usize| {
-        let n = r.len() / 3;
-        (r.iter().skip(j).step_by(3).map(|x| x * x).sum::<f64>() / n.max(1) as f64).sqrt()
+        let n = r.len() / k;
+        (r.iter().skip(j).step_by(k).map(|x| x * x).sum::<f64>() / n.max(1) as f64).sqrt()
     };
-    let w = [0, 1, 2].map(|j| 1.0 / rms(&r, j).max(1e-6));
+    let w = [0, 1, 2, 3, 4].map(|j| {
+        if j < k {
+            1.0 / rms(&r, j).max(1e-6)
+        } else {
+            0.0
+        }
+    });
     residuals(segments, &wins, &theta, cfg, &w, &mut r);
     let mut c = cost(&r);
     let mut lambda = 1e-3;
@@ -274,15 +303,15 @@ pub fn output_error(
     let lags = segments
         .first()
         .map_or(50, |s| ((cfg.window_s / s.dt) as usize).max(2));
-    let inflate = (0..3)
+    let inflate = (0..k)
         .map(|j| {
             inflation(
-                &r.iter().skip(j).step_by(3).copied().collect::<Vec<_>>(),
+                &r.iter().skip(j).step_by(k).copied().collect::<Vec<_>>(),
                 lags,
             )
         })
         .sum::<f64>()
-        / 3.0;
+        / k as f64;
     let unweighted = |j: usize| rms(&r, j) / w[j];
     Ok(Estimate {
         theta,

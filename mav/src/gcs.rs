@@ -444,10 +444,3 @@ impl Forward<Frame> for Parsed {
         }
     }
 }
-
-/// North/east metres between two GLOBAL_POSITION_INT fixes (flat earth, fine at test scale).
-pub fn ne_between(a: &GLOBAL_POSITION_INT_DATA, b: &GLOBAL_POSITION_INT_DATA) -> (f64, f64) {
-    let dn = (b.lat - a.lat) as f64 * 1e-7 * 111_132.0;
-    let de = (b.lon - a.lon) as f64 * 1e-7 * 111_320.0 * (a.lat as f64 * 1e-7).to_radians().cos();
-    (dn, de)
-}

@@ -62,10 +62,7 @@ pub fn run(a: LogArgs, cfg: &CompanionConfig) -> anyhow::Result<()> {
     let toml = id.vessel_toml();
     match &a.out {
         Some(p) => {
-            if let Some(d) = p.parent().filter(|d| !d.as_os_str().is_empty()) {
-                std::fs::create_dir_all(d)?;
-            }
-            std::fs::write(p, &toml).with_context(|| format!("write {}", p.display()))?;
+            write_vessel(p, &toml)?;
             println!("wrote {}", p.display());
         }
         None => print!("{toml}"),
@@ -74,6 +71,14 @@ pub fn run(a: LogArgs, cfg: &CompanionConfig) -> anyhow::Result<()> {
         plots(&log, &opts, &id, dir)?;
     }
     Ok(())
+}
+
+/// Write the `[vessel]` text to `path`, making its directory.
+pub fn write_vessel(path: &std::path::Path, toml: &str) -> anyhow::Result<()> {
+    if let Some(d) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(d).with_context(|| format!("create {}", d.display()))?;
+    }
+    std::fs::write(path, toml).with_context(|| format!("write {}", path.display()))
 }
 
 #[cfg(feature = "sim")]

@@ -2,8 +2,8 @@
 
 use holdfast_core::control::{ControllerConfig, DpController};
 use holdfast_core::ident::{
-    equation_error, integral_equation_error, output_error, simulate_window, Estimate, FitConfig,
-    FitError, Param, Series, WindowSim,
+    active, equation_error, integral_equation_error, output_error, simulate_window, theta_of,
+    Estimate, FitConfig, FitError, Param, Series, WindowSim,
 };
 use holdfast_core::model::frames::{relative_state, wrap_pi, Pose};
 use holdfast_core::model::vessel::VesselParams;
@@ -185,10 +185,12 @@ fn held_out(held: &[Series], est: &Estimate, cfg: &FitConfig) -> Option<HeldOut>
 }
 
 fn reports(est: &Estimate, cfg: &FitConfig) -> Vec<ParamReport> {
-    let n = if cfg.fit_force { 10 } else { 8 };
-    Param::ALL[..n]
-        .iter()
-        .map(|&p| ParamReport::new(p, est.get(p), est.std(p)))
+    active(cfg)
+        .into_iter()
+        .map(|i| {
+            let p = Param::ALL[i];
+            ParamReport::new(p, est.get(p), est.std(p))
+        })
         .collect()
 }
 
@@ -418,19 +420,7 @@ pub fn held_out_windows(
         id.report.command_lead,
     );
     let (_, held) = split(segs, opts.holdout_fraction);
-    let v = &id.vessel;
-    let theta = holdfast_core::ident::Theta::from([
-        v.a11,
-        v.a22,
-        v.a23,
-        v.a32,
-        v.a33,
-        v.b1,
-        v.b2,
-        v.b3,
-        id.force_en.0,
-        id.force_en.1,
-    ]);
+    let theta = theta_of(&id.vessel, id.force_en);
     let cfg = fit_config(opts);
     window_sims(&held, &theta, &cfg)
 }

@@ -87,10 +87,7 @@ pub fn fit_and_write(r: &RunResult, cfg: &CompanionConfig, out: &Path) -> anyhow
     }
     let id = identify(&r.log, &options(cfg)).context("identify from the guided run")?;
     let toml = id.vessel_toml();
-    if let Some(d) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(d).with_context(|| format!("create {}", d.display()))?;
-    }
-    std::fs::write(out, &toml).with_context(|| format!("write {}", out.display()))?;
+    super::cli::write_vessel(out, &toml)?;
     Ok(format!(
         "{}{toml}wrote {}\n",
         id.report.table(),

@@ -151,6 +151,14 @@ impl Estimate {
     }
 }
 
+/// The parameter vector of a vessel and a constant force (east, north; N): the inverse of
+/// [`Estimate::vessel`] and [`Estimate::force`].
+pub fn theta_of(v: &VesselParams, force_en: (f64, f64)) -> Theta {
+    Theta::from([
+        v.a11, v.a22, v.a23, v.a32, v.a33, v.b1, v.b2, v.b3, force_en.0, force_en.1,
+    ])
+}
+
 fn vessel_of(theta: &Theta, cfg: &FitConfig) -> VesselParams {
     VesselParams {
         a11: theta[0],
@@ -168,8 +176,8 @@ fn vessel_of(theta: &Theta, cfg: &FitConfig) -> VesselParams {
     }
 }
 
-/// The indices of the parameters being fitted.
-fn active(cfg: &FitConfig) -> Vec<usize> {
+/// The indices of the parameters being fitted, in the order of [`Param::ALL`].
+pub fn active(cfg: &FitConfig) -> Vec<usize> {
     let n = if cfg.fit_force { N_PARAMS } else { 8 };
     (0..n).collect()
 }

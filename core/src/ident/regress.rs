@@ -16,7 +16,10 @@ use std::ops::Range;
 use nalgebra::{SMatrix, SVector, Vector3};
 
 use super::equation::inflation;
-use super::{active, solve_normal, Estimate, FitConfig, FitError, Series, Theta, N_PARAMS};
+use super::{
+    active, solve_normal, vessel_of, Estimate, FitConfig, FitError, Series, Theta, N_PARAMS,
+};
+use crate::model::vessel::Disturbance;
 
 type Phi = SVector<f64, N_PARAMS>;
 
@@ -121,10 +124,12 @@ pub(crate) fn eq7_rows(
 /// (Instrumenting `u` and `r` too, with their rows simulated alike, made the tlog fit of
 /// tests/identify_sitl.rs's hull 2 worse: a33 12.7 % off against 7.7 %.)
 pub(crate) fn instruments(s: &Series, theta: &Theta, cfg: &FitConfig) -> Vec<Vector3<f64>> {
-    let (m11, m22, _) = cfg.masses;
-    let c = if cfg.coriolis { 1.0 } else { 0.0 };
-    let t = theta;
-    let a = t[1].min(-0.01);
+    let vessel = vessel_of(theta, cfg);
+    let dist = Disturbance {
+        force_east: theta[8],
+        force_north: theta[9],
+    };
+    let a = vessel.a22.min(-0.01);
     let phi = (a * s.dt).exp();
     let gain = (phi - 1.0) / a;
     let mut v = s.nu.first().map_or(0.0, |n| n[1]);
@@ -132,10 +137,9 @@ pub(crate) fn instruments(s: &Series, theta: &Theta, cfg: &FitConfig) -> Vec<Vec
     for i in 0..s.len() {
         let n = s.nu[i];
         out.push(Vector3::new(n[0], v, n[2]));
-        let (u, r) = (n[0], n[2]);
-        let (cp, sp) = (s.psi[i].cos(), s.psi[i].sin());
-        let g =
-            t[2] * r - c * m11 / m22 * u * r + t[6] * s.tau[i][1] + (-sp * t[8] + cp * t[9]) / m22;
+        // Row 2 of eq (7) without its a22 v term (integrated exactly through phi).
+        let free = Vector3::new(n[0], 0.0, n[2]);
+        let g = vessel.nu_dot(&free, &s.tau[i], &dist.body_force(s.psi[i]))[1];
         v = phi * v + gain * g;
         if !v.is_finite() {
             v = n[1];

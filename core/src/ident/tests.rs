@@ -207,3 +207,16 @@ fn instrumental_variables_are_not_biased_by_a_noisy_sway() {
     eprintln!("a22 error: least squares {e_ls:.3}, instrumental variables {e_iv:.3}");
     assert!(e_iv < 0.5 * e_ls, "{e_iv} vs {e_ls}");
 }
+
+#[test]
+fn theta_of_is_the_inverse_of_the_estimates_vessel_and_force() {
+    let theta = Theta::from([-0.1, -0.2, 0.03, -0.04, -0.5, 0.2, 0.11, -0.18, 1.5, -2.5]);
+    let cfg = FitConfig::default();
+    let est = Estimate {
+        theta,
+        covariance: super::Covariance::zeros(),
+        rms: (0.0, 0.0, 0.0),
+        iterations: 0,
+    };
+    assert_eq!(super::theta_of(&est.vessel(&cfg), est.force()), theta);
+}

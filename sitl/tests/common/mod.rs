@@ -3,12 +3,23 @@
 
 use std::time::Duration;
 
-pub use holdfast_mav::gcs::{ne_between, Gcs};
+pub use holdfast_mav::gcs::Gcs;
 pub use holdfast_mav::msg::{self, RcOverride};
 pub use holdfast_mav::{frames, Address, RoverMode};
 use holdfast_sitl::{Sitl, SitlConfig, SitlHandle};
 use mavlink::dialects::ardupilotmega::{MavMessage, MavResult, SERVO_OUTPUT_RAW_DATA};
 pub use mavlink::MessageData;
+
+/// North/east metres from fix `a` to fix `b` (holdfast-core's WGS84 local frame at `a`).
+pub fn ne_between(
+    a: &mavlink::dialects::ardupilotmega::GLOBAL_POSITION_INT_DATA,
+    b: &mavlink::dialects::ardupilotmega::GLOBAL_POSITION_INT_DATA,
+) -> (f64, f64) {
+    use holdfast_core::model::frames::{GeoPoint, LocalFrame};
+    let frame = LocalFrame::new(GeoPoint::from_e7(a.lat, a.lon, a.alt));
+    let ned = frame.to_ned(&GeoPoint::from_e7(b.lat, b.lon, a.alt));
+    (ned[0], ned[1])
+}
 
 /// Wall-clock bound of a wait outside the [`Gcs`]: generous for a loaded 2-core CI machine.
 pub const WALL_TIMEOUT: Duration = Duration::from_secs(60);

@@ -10,38 +10,11 @@
 //! second: a single run per hull (the tests) is a sample of this spread, not its centre.
 use holdfast::companion::guided::IDENTIFY_COMMAND;
 use holdfast::identify::{identify, IdentifyOptions};
+use holdfast::lockstep::drive::truth_log;
+use holdfast::lockstep::hulls::identify_hulls;
 use holdfast::lockstep::{Op, Scenario};
 use holdfast_core::model::vessel::VesselParams;
 use holdfast_mav::{msg, Address, RoverMode};
-
-fn scaled(k: [f64; 6]) -> VesselParams {
-    let p = VesselParams::paper();
-    VesselParams {
-        a11: k[0] * p.a11,
-        a22: k[1] * p.a22,
-        a33: k[2] * p.a33,
-        b1: k[3] * p.b1,
-        b2: k[4] * p.b2,
-        b3: k[5] * p.b3,
-        ..p
-    }
-}
-
-fn hulls() -> [(&'static str, VesselParams); 4] {
-    [
-        ("light", scaled([0.5, 0.6, 0.7, 1.5, 1.4, 1.3])),
-        ("heavy", scaled([2.0, 1.8, 1.5, 0.6, 0.5, 0.7])),
-        (
-            "coupled",
-            VesselParams {
-                a23: 0.05,
-                a32: -0.04,
-                ..scaled([1.0, 1.3, 1.0, 1.0, 1.0, 1.5])
-            },
-        ),
-        ("mixed", scaled([1.4, 0.5, 2.0, 0.8, 2.0, 0.5])),
-    ]
-}
 
 fn errors(t: &VesselParams, f: &VesselParams) -> (f64, &'static str, f64) {
     let rel = [
@@ -75,7 +48,7 @@ fn main() -> anyhow::Result<()> {
     let mut worst = (0.0f64, 0.0f64);
     let mut pass = 0;
     let mut n = 0;
-    for (name, truth) in hulls() {
+    for (name, truth) in identify_hulls() {
         for seed in a..=b {
             let mut s = Scenario::quiet(seed).with_noise();
             s.sitl.sensors.gps_wander_m = 0.3;
@@ -113,28 +86,7 @@ fn main() -> anyhow::Result<()> {
             let out = sess.outcome();
             let t0 = r.origin.0;
             let t1 = t0 + r.log.samples.last().map_or(0.0, |x| x.t);
-            let truth_log = holdfast::identify::log::DriveLog {
-                kind: holdfast::identify::log::LogKind::Live,
-                samples: out
-                    .truth
-                    .iter()
-                    .filter(|t| t.t >= t0 && t.t <= t1)
-                    .map(|t| {
-                        let (c, s) = (t.eta[2].cos(), t.eta[2].sin());
-                        let (u, v) = (t.nu[0], t.nu[1]);
-                        holdfast::identify::log::DriveSample {
-                            t: t.t - t0,
-                            east: t.east(),
-                            north: t.north(),
-                            psi: t.eta[2],
-                            yaw_rate: Some(t.nu[2]),
-                            vel_en: Some((u * c - v * s, u * s + v * c)),
-                            pwm: Some((t.steering_pwm, t.throttle_pwm)),
-                        }
-                    })
-                    .collect(),
-                params: Default::default(),
-            };
+            let truth_log = truth_log(&out.truth, t0, t1);
             let log = if truth_side { &truth_log } else { &r.log };
             match identify(log, &opts) {
                 Ok(fit) => {
@@ -170,7 +122,8 @@ fn main() -> anyhow::Result<()> {
                         println!("{}", fit.report.table());
                     }
                     println!(
-                        "{name:<8} s{seed}: worst {:5.1} % ({which:<3})  coupling {abs:.4}  kept {}",
+                        "{:<8} s{seed}: worst {:5.1} % ({which:<3})  coupling {abs:.4}  kept {}",
+                        name.split(' ').next().unwrap_or(name),
                         100.0 * rel,
                         fit.report.chosen
                     );

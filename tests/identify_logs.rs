@@ -6,6 +6,7 @@ use std::sync::OnceLock;
 use holdfast::identify::log::{LogError, LogKind};
 use holdfast::identify::{identify, parse_log, IdentifyOptions};
 use holdfast::lockstep::drive::record;
+use holdfast_core::model::frames::{body_velocity_from_ned, psi_to_yaw_ned};
 use proptest::prelude::*;
 
 /// A 60 s drive with steps of both sticks on the shipped SITL, recorded once.
@@ -40,8 +41,8 @@ fn csv() -> String {
         let (st, th) = x.pwm.unwrap_or((1500.0, 1500.0));
         let mut f = vec![String::new(); ncol];
         let (ve, vn) = x.vel_en.unwrap_or((0.0, 0.0));
-        let (c, sn) = (x.psi.cos(), x.psi.sin());
-        let (u, v) = (c * ve + sn * vn, -sn * ve + c * vn);
+        let nu = body_velocity_from_ned(vn, ve, psi_to_yaw_ned(x.psi), 0.0);
+        let (u, v) = (nu[0], nu[1]);
         for (i, val) in [
             (0, x.t),
             (6, x.east),

@@ -13,7 +13,7 @@ use std::process::Command;
 use std::time::{Duration, Instant};
 
 use companion_support::{
-    paper_scaled, run_peer, scratch_dir, start_mavproxy, stdout_lines, venv_python, AnySitl,
+    run_peer, scratch_dir, start_mavproxy, stdout_lines, venv_python, AnySitl,
 };
 use holdfast::companion::excitation::{Drive, Excitation, IdentifyConfig};
 use holdfast_core::actuator::ActuatorParams;
@@ -54,7 +54,7 @@ fn schedule() -> String {
 }
 
 fn truth() -> VesselParams {
-    paper_scaled([1.5, 0.8, 1.4, 0.8, 1.3, 0.7])
+    holdfast_core::model::vessel::VesselParams::paper_scaled([1.5, 0.8, 1.4, 0.8, 1.3, 0.7])
 }
 
 #[test]

@@ -8,7 +8,7 @@ mod companion_support;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use companion_support::{holdfast_run, paper_scaled, scratch_dir, sitl_config, spawn_sitl, Kill};
+use companion_support::{holdfast_run, scratch_dir, sitl_config, spawn_sitl, Kill};
 use holdfast::companion::CompanionConfig;
 use holdfast_core::model::vessel::VesselParams;
 use holdfast_mav::gcs::Gcs;
@@ -29,7 +29,8 @@ fn identify_run_drives_records_fits_and_writes_the_vessel() {
         .build()
         .unwrap();
     let p = VesselParams::paper();
-    let truth = paper_scaled([1.5, 1.0, 0.7, 1.3, 1.0, 1.4]);
+    let truth =
+        holdfast_core::model::vessel::VesselParams::paper_scaled([1.5, 1.0, 0.7, 1.3, 1.0, 1.4]);
     let mut c = sitl_config(SPEEDUP);
     c.vessel = truth;
     let sitl = rt.block_on(spawn_sitl(c));

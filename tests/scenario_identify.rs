@@ -5,12 +5,12 @@
 
 mod companion_support;
 
-use companion_support::paper_scaled;
 use holdfast::companion::guided::{RunEnd, RunResult, IDENTIFY_COMMAND};
 use holdfast::companion::PhaseKind;
-use holdfast::identify::log::{DriveLog, DriveSample, LogKind};
+use holdfast::identify::log::DriveLog;
 use holdfast::identify::{identify, IdentifyOptions};
-use holdfast::lockstep::{Op, Outcome, Scenario, Session};
+use holdfast::lockstep::drive::truth_log;
+use holdfast::lockstep::{Op, Scenario, Session};
 use holdfast_core::model::vessel::VesselParams;
 use holdfast_mav::dialect::{MavCmd, MavMessage, MavResult};
 use holdfast_mav::{msg, Address, RoverMode};
@@ -48,28 +48,6 @@ fn run_to_result(s: &mut Session, t_max: f64) -> Option<RunResult> {
     s.h.companion.take_identify_result()
 }
 
-fn hulls() -> [(&'static str, VesselParams); 4] {
-    [
-        (
-            "light damping, strong thrust",
-            paper_scaled([0.5, 0.6, 0.7, 1.5, 1.4, 1.3]),
-        ),
-        (
-            "heavy damping, weak thrust",
-            paper_scaled([2.0, 1.8, 1.5, 0.6, 0.5, 0.7]),
-        ),
-        (
-            "coupled sway and yaw",
-            VesselParams {
-                a23: 0.05,
-                a32: -0.04,
-                ..paper_scaled([1.0, 1.3, 1.0, 1.0, 1.0, 1.5])
-            },
-        ),
-        ("mixed", paper_scaled([1.4, 0.5, 2.0, 0.8, 2.0, 0.5])),
-    ]
-}
-
 /// (name, truth, fitted) and the worst relative / absolute errors.
 fn errors(truth: &VesselParams, fit: &VesselParams) -> (f64, f64) {
     let rel = [
@@ -87,37 +65,10 @@ fn errors(truth: &VesselParams, fit: &VesselParams) -> (f64, f64) {
     (rel, abs)
 }
 
-/// The run's log as the truth saw it: the hull's own velocities and the PWM at the servos.
-fn truth_log(out: &Outcome, from: f64, to: f64) -> DriveLog {
-    let samples = out
-        .truth
-        .iter()
-        .filter(|t| t.t >= from && t.t <= to)
-        .map(|t| {
-            let (c, s) = (t.eta[2].cos(), t.eta[2].sin());
-            let (u, v) = (t.nu[0], t.nu[1]);
-            DriveSample {
-                t: t.t - from,
-                east: t.east(),
-                north: t.north(),
-                psi: t.eta[2],
-                yaw_rate: Some(t.nu[2]),
-                vel_en: Some((u * c - v * s, u * s + v * c)),
-                pwm: Some((t.steering_pwm, t.throttle_pwm)),
-            }
-        })
-        .collect();
-    DriveLog {
-        kind: LogKind::Live,
-        samples,
-        params: Default::default(),
-    }
-}
-
 /// The four hulls through a 300 s run: each completes, says its progress, ends in HOLD
 /// without overrides, and gives (name, truth, the truth-side log, the recorded log).
 fn four_runs(exact_sensors: bool) -> Vec<(&'static str, VesselParams, DriveLog, DriveLog)> {
-    hulls()
+    holdfast::lockstep::hulls::identify_hulls()
         .into_iter()
         .enumerate()
         .map(|(i, (name, truth))| {
@@ -158,7 +109,7 @@ fn four_runs(exact_sensors: bool) -> Vec<(&'static str, VesselParams, DriveLog, 
             let slew = r.log.params.get("MOT_SLEWRATE");
             assert_eq!(slew, Some(&100.0), "the chain's parameters go with the log");
             let t0 = r.origin.0;
-            let truth_side = truth_log(&out, t0, t0 + r.log.samples.last().unwrap().t);
+            let truth_side = truth_log(&out.truth, t0, t0 + r.log.samples.last().unwrap().t);
             (name, truth, truth_side, r.log)
         })
         .collect()

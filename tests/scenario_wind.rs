@@ -6,7 +6,6 @@
 
 mod companion_support;
 
-use companion_support::paper_scaled;
 use holdfast::lockstep::{Op, Scenario, WindCase, WindResult};
 use holdfast_core::control::HeadingMode;
 use holdfast_core::model::frames::wrap_pi;
@@ -213,7 +212,7 @@ fn hulls_unlike_the_model_in_still_water() {
                 VesselParams::paper(),
                 "the shipped truth hull"
             );
-            b.sitl.vessel = paper_scaled(k);
+            b.sitl.vessel = holdfast_core::model::vessel::VesselParams::paper_scaled(k);
             let (h, l) = hold_and_loiter(b, 0.0, 0.0);
             better_than_loiter(&h, &l);
             let m = h.metrics;

@@ -12,6 +12,7 @@ use mavlink::MessageData;
 
 use super::harness::Harness;
 use crate::companion::CompanionConfig;
+use crate::identify::log::{DriveLog, DriveSample, LogKind};
 use crate::identify::tlog;
 
 /// Sticks `(steering, throttle)` RC PWM from a time on.
@@ -138,4 +139,31 @@ pub fn record(
     }
     let bin = h.vehicle.dataflash().map(|d| d.take()).unwrap_or_default();
     Ok(Recording { tlog: out, bin })
+}
+
+/// The drive as the truth saw it between autopilot times `from` and `to`: the hull's own
+/// position, heading, velocities and the PWM at its servos (what a fit would get with perfect
+/// sensors), times from `from`.
+pub fn truth_log(truth: &[holdfast_sitl::physics::Truth], from: f64, to: f64) -> DriveLog {
+    let samples = truth
+        .iter()
+        .filter(|t| t.t >= from && t.t <= to)
+        .map(|t| {
+            let (v_north, v_east, _) = t.ned_velocity();
+            DriveSample {
+                t: t.t - from,
+                east: t.east(),
+                north: t.north(),
+                psi: t.eta[2],
+                yaw_rate: Some(t.nu[2]),
+                vel_en: Some((v_east, v_north)),
+                pwm: Some((t.steering_pwm, t.throttle_pwm)),
+            }
+        })
+        .collect();
+    DriveLog {
+        kind: LogKind::Live,
+        samples,
+        params: Default::default(),
+    }
 }

@@ -5,6 +5,7 @@
 
 pub mod drive;
 pub mod harness;
+pub mod hulls;
 pub mod metrics;
 pub mod scenario;
 pub mod wind;

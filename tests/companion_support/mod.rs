@@ -57,21 +57,6 @@ pub fn holdfast_config(sitl: &SitlHandle) -> CompanionConfig {
     c
 }
 
-/// The paper's hull with its damping a11 a22 a33 and thrust gains b1 b2 b3 (eq 7-8) scaled by
-/// `k`, in that order: a truth hull for the identification tests.
-pub fn paper_scaled(k: [f64; 6]) -> VesselParams {
-    let p = VesselParams::paper();
-    VesselParams {
-        a11: k[0] * p.a11,
-        a22: k[1] * p.a22,
-        a33: k[2] * p.a33,
-        b1: k[3] * p.b1,
-        b2: k[4] * p.b2,
-        b3: k[5] * p.b3,
-        ..p
-    }
-}
-
 /// The SITL's truth position in its local NED frame, and NED yaw.
 pub fn truth_ne(sitl: &SitlHandle) -> (f64, f64, f64, f64) {
     let t = sitl.truth();

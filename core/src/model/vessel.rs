@@ -80,6 +80,21 @@ impl VesselParams {
         }
     }
 
+    /// The paper's kayak with its damping `a11, a22, a33` and thrust gains `b1, b2, b3` (eq
+    /// 7-8) scaled by `k`, in that order: a hull unlike the model, for tests and sweeps.
+    pub fn paper_scaled(k: [f64; 6]) -> Self {
+        let p = VesselParams::paper();
+        VesselParams {
+            a11: k[0] * p.a11,
+            a22: k[1] * p.a22,
+            a33: k[2] * p.a33,
+            b1: k[3] * p.b1,
+            b2: k[4] * p.b2,
+            b3: k[5] * p.b3,
+            ..p
+        }
+    }
+
     /// Check every value; `section` prefixes the key in the error (e.g. `vessel`).
     pub fn validate(&self, section: &str) -> Result<(), ConfigError> {
         let k = |name: &str| format!("{section}.{name}");

@@ -18,8 +18,11 @@ use holdfast_mav::RoverMode;
 const SPEEDUP: f64 = 10.0;
 /// The stale limit in simulated s: 1 s is 100 ms of wall time at 10x, which a machine running
 /// other test suites at once sometimes stalls for (the run then aborts, correctly, "telemetry
-/// stale"); the abort paths are tested in lock-step (tests/scenario_identify.rs).
-const STALE: [&str; 2] = ["--stale-limit", "3"];
+/// stale"). With 3 s, one run of `user_2_...` beside a clean-clone build (15 Dec) waited out
+/// its 120 s for the completion text; holdfast's stderr was not kept, so that a 300 ms stall
+/// aborted it is likely, not shown. The abort paths are tested in lock-step
+/// (tests/scenario_identify.rs).
+const STALE: [&str; 2] = ["--stale-limit", "6"];
 
 #[test]
 fn identify_run_drives_records_fits_and_writes_the_vessel() {

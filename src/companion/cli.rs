@@ -39,7 +39,7 @@ pub struct RunArgs {
 }
 
 /// A TOML string literal.
-fn quote(s: &str) -> String {
+pub(crate) fn quote(s: &str) -> String {
     toml::Value::String(s.to_string()).to_string()
 }
 

@@ -59,8 +59,10 @@ impl IdentifyArgs {
             link.sets.push(format!("identify.radius_m={r:?}"));
         }
         if let Some(o) = &self.out {
-            let path = toml::Value::String(o.display().to_string());
-            link.sets.push(format!("identify.out={path}"));
+            link.sets.push(format!(
+                "identify.out={}",
+                crate::companion::cli::quote(&o.display().to_string())
+            ));
         }
         link.config()
     }

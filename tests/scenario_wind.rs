@@ -248,7 +248,7 @@ fn still_water_with_the_default_noise() {
 
 /// 5 N from any side in `auto`: p95 <= 0.6 m; weathervaning, RMS about the force <= 5 deg.
 #[test]
-#[ignore = "issue 11 not met: p95 0.34-1.49 m, 10 of 15 holds over 0.6 m (seeds 4-8: 0.35-1.65 m, 19 of 25); weathervaned heading sd 3.3-13.8 deg; the lean loop's right-half-plane zero (weather::lean_zero, 0.058 1/s at 5 N) bounds the trim: stiffer gains measured worse"]
+#[ignore = "issue 11 not met: p95 0.35-1.49 m, 9 of 15 holds over 0.6 m (seeds 4-8: 0.35-1.61 m, 19 of 25); weathervaned heading sd 3.2-13.3 deg; the lean loop's right-half-plane zero (weather::lean_zero, 0.058 1/s at 5 N) bounds the trim: stiffer gains measured worse"]
 fn acceptance_five_newtons_auto() {
     for rel in [0.0, 45.0, 90.0, 135.0, 180.0] {
         for seed in SEEDS {

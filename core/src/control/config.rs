@@ -28,9 +28,10 @@ use super::lqr::LqrWeights;
 /// it, no cap: the paper's law.
 ///
 /// `on_steps` debounces Figure 4's switch-on: the MCC starts only after that many consecutive
-/// control steps with `|z2_inf| > z2_tol2` (see [`super::mcc::Hysteresis`]). With a 0.7 m GPS
-/// and a 3 deg compass, 5 steps (0.5 s at 10 Hz) took the MCC's switch-ons in 180 s from
-/// 6, 5, 6 to 2, 3, 4 (seeds 1-3, `tests/scenario_wind.rs`). Without it, 1: the paper's law.
+/// control steps with `|z2_inf| > z2_tol2`, or at once beyond `2 z2_tol2` (see
+/// [`super::mcc::Hysteresis`]). With a 0.7 m GPS and a 3 deg compass, 5 steps (0.5 s at
+/// 10 Hz) took the MCC's switch-ons in 180 s from 6, 5, 6 to 2, 3, 4 (seeds 1-3,
+/// `tests/scenario_wind.rs`). Without it, 1: the paper's law.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct MccParams {

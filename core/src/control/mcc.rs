@@ -241,7 +241,8 @@ pub fn saturate_keeping_rate(limits: &TauLimits, gb: &Tau, tau: &Tau) -> Tau {
 /// `|z2_inf| > z2_tol2`; in between it keeps its state. With `on_steps` n > 1 it switches on
 /// only after n consecutive predictions beyond `z2_tol2`: a single noisy prediction (a GPS
 /// jump moves `z2_inf` with the estimated position) does not start a run, a real offset
-/// starts it n - 1 steps later.
+/// starts it n - 1 steps later. Beyond `2 z2_tol2` (the MCC's "far" runs) it switches on at
+/// once: an offset that large is not the noise the count is for.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct Hysteresis {
     pub on: bool,
@@ -254,7 +255,7 @@ impl Hysteresis {
         let a = z2_inf.abs();
         if a > tol2 {
             self.above = self.above.saturating_add(1);
-            if self.above >= on_steps {
+            if self.above >= on_steps || a > 2.0 * tol2 {
                 self.on = true;
             }
         } else {
@@ -337,5 +338,6 @@ mod tests {
         assert!(h.update(0.3, 0.1, 0.2, 3), "third in a row, either side");
         assert!(h.update(0.15, 0.1, 0.2, 3), "then Figure 4 as before");
         assert!(!h.update(0.05, 0.1, 0.2, 3));
+        assert!(h.update(0.45, 0.1, 0.2, 3), "beyond 2 z2_tol2 at once");
     }
 }

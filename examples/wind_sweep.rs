@@ -73,17 +73,9 @@ fn main() -> anyhow::Result<()> {
             row(&format!("noisy s{seed}"), &run(b, 0.0, 0.0)?);
         }
         if want("hulls") {
-            let scale = [
-                ("damp0.5", 0.5, 1.0),
-                ("damp2", 2.0, 1.0),
-                ("b0.7", 1.0, 0.7),
-                ("b1.4", 1.0, 1.4),
-            ];
-            for (name, d, b) in scale {
+            for (name, k) in holdfast::lockstep::hulls::MODEL_ERRORS {
                 let mut s = base(seed, HeadingMode::Auto);
-                let v = &mut s.sitl.vessel;
-                (v.a11, v.a22, v.a33) = (v.a11 * d, v.a22 * d, v.a33 * d);
-                (v.b1, v.b2, v.b3) = (v.b1 * b, v.b2 * b, v.b3 * b);
+                s.sitl.vessel = holdfast_core::model::vessel::VesselParams::paper_scaled(k);
                 row(&format!("hulls {name} s{seed}"), &run(s, 0.0, 0.0)?);
             }
         }

@@ -5,8 +5,6 @@
 
 mod companion_support;
 
-use std::process::{Command, Stdio};
-
 use companion_support::*;
 use holdfast::companion::flightlog::FLUSH_PERIOD_S;
 use holdfast_mav::RoverMode;
@@ -19,12 +17,10 @@ async fn kill_9_leaves_the_thruster_to_rc_override_time() {
     let port = sitl.tcp_port().unwrap();
     let dir = scratch_dir("kill");
     let (log, csv) = (dir.join("holdfast.log"), dir.join("flight.csv"));
-    let mut child = Command::new(env!("CARGO_BIN_EXE_holdfast"))
-        .args(["run", "--address", &format!("tcpout:127.0.0.1:{port}")])
+    let mut child = holdfast_run(&format!("127.0.0.1:{port}"))
         .arg("--csv")
         .arg(&csv)
         .env("RUST_LOG", "info")
-        .stdout(Stdio::null())
         .stderr(std::fs::File::create(&log).unwrap())
         .spawn()
         .expect("holdfast starts");

@@ -75,7 +75,7 @@ fn mavproxy_records_a_tlog_of_a_pymavlink_driven_manoeuvre() {
     .iter()
     .map(|(k, x)| format!("vessel.{k}={x:?}"))
     .chain([format!("sim.speedup={SPEEDUP:?}")])
-    // The SITL's default sensor noise and GPS wander (the helper turns them off).
+    // The SITL's default sensor noise (the helper turns it off) and GPS wander.
     .chain(NOISE.iter().map(|(k, x)| format!("sensors.{k}={x:?}")))
     .collect();
     let sitl = AnySitl::start(&sets);

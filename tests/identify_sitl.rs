@@ -134,8 +134,8 @@ fn hold_p95(truth: VesselParams, model: VesselParams, seed: u64) -> f64 {
 /// truth model itself it ranges 0.22-0.77 m over these seeds, and which hold runs the MCC once
 /// more is chance: a model 4 % off in b2 held 0.49 m against the truth model's 0.33 m on hull
 /// 0 seed 1 (+49 %) and 0.53 m against 0.59 m on seed 6. Measured means (truth, identified):
-/// hull 0 0.455 / 0.460 m, hull 1 0.472 / 0.467, hull 2 0.453 / 0.444, hull 3 0.446 /
-/// 0.471 (+5.6 %); single pairs differed by up to +64 % (hull 3 seed 8) and -19 %.
+/// hull 0 0.455 / 0.460 m, hull 1 0.472 / 0.467, hull 2 0.452 / 0.444, hull 3 0.442 /
+/// 0.470 (+6.3 %); single pairs differed by up to +49 % (hull 0 seed 1) and -19 %.
 #[test]
 fn holding_with_the_identified_model_is_as_good_as_with_the_truth() {
     let mut bad = Vec::new();

@@ -3,8 +3,6 @@
 //! with the SITL's sensor noise and GPS wander; the fit judged against the truth; and the
 //! abort paths (mode change, sticks, stale telemetry) with the release rules of `holdfast run`.
 
-mod companion_support;
-
 use holdfast::companion::guided::{RunEnd, RunResult, IDENTIFY_COMMAND};
 use holdfast::companion::PhaseKind;
 use holdfast::identify::log::DriveLog;

@@ -4,8 +4,6 @@
 //! SITL's LOITER on the same seeds. The acceptance bullets that are not met yet are the
 //! `#[ignore]`d tests at the end (`cargo test -- --ignored` shows by how much).
 
-mod companion_support;
-
 use holdfast::lockstep::{Op, Scenario, WindCase, WindResult};
 use holdfast_core::control::HeadingMode;
 use holdfast_core::model::frames::wrap_pi;
@@ -198,21 +196,10 @@ fn noisy_gps_and_compass() {
 /// still water: within 0.5 m and 3 deg RMS, better than LOITER.
 #[test]
 fn hulls_unlike_the_model_in_still_water() {
-    let hulls = [
-        ("damping 0.5x", [0.5, 0.5, 0.5, 1.0, 1.0, 1.0]),
-        ("damping 2x", [2.0, 2.0, 2.0, 1.0, 1.0, 1.0]),
-        ("thrust 0.7x", [1.0, 1.0, 1.0, 0.7, 0.7, 0.7]),
-        ("thrust 1.4x", [1.0, 1.0, 1.0, 1.4, 1.4, 1.4]),
-    ];
-    for (name, k) in hulls {
+    for (name, k) in holdfast::lockstep::hulls::MODEL_ERRORS {
         for seed in SEEDS {
             let mut b = base(seed, HeadingMode::Auto);
-            assert_eq!(
-                b.sitl.vessel,
-                VesselParams::paper(),
-                "the shipped truth hull"
-            );
-            b.sitl.vessel = holdfast_core::model::vessel::VesselParams::paper_scaled(k);
+            b.sitl.vessel = VesselParams::paper_scaled(k);
             let (h, l) = hold_and_loiter(b, 0.0, 0.0);
             better_than_loiter(&h, &l);
             let m = h.metrics;

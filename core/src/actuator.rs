@@ -335,12 +335,8 @@ impl ThrusterResponse {
                 thrust
             };
             let azimuth = a.steering_pwm_to_azimuth(steering_pwm);
-            let max = a.azimuth_rate_deg_s.to_radians() * dt;
-            self.azimuth = if max > 0.0 {
-                self.azimuth + (azimuth - self.azimuth).clamp(-max, max)
-            } else {
-                azimuth
-            };
+            self.azimuth =
+                slew_toward(self.azimuth, azimuth, a.azimuth_rate_deg_s.to_radians(), dt);
         }
         self.tau(a)
     }

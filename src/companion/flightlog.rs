@@ -57,12 +57,13 @@ impl FlightLog {
     }
 
     /// Add a row; written out when [`FLUSH_PERIOD_S`] has passed since the last one written
-    /// out (or the time went back).
+    /// out (or the time went back, or either time is not a number: the next row then writes
+    /// out again rather than never).
     pub fn write(&mut self, r: &Row) -> std::io::Result<()> {
         self.format(r)?;
         let due = self
             .flushed_t
-            .is_none_or(|f| r.t - f >= FLUSH_PERIOD_S || r.t < f || r.t.is_nan());
+            .is_none_or(|f| !(0.0..FLUSH_PERIOD_S).contains(&(r.t - f)));
         if due {
             self.out.flush()?;
             self.flushed_t = Some(r.t);

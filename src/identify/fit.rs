@@ -226,9 +226,7 @@ fn fit_config(opts: &IdentifyOptions) -> FitConfig {
         coriolis: opts.coriolis,
         fit_force: opts.fit_force,
         window_s: opts.window_s,
-        max_iterations: 30,
-        iv_passes: 0,
-        positions: true,
+        ..FitConfig::default()
     }
 }
 

@@ -1,10 +1,11 @@
-//! The truth hulls of issue 12's guided-run tests (`tests/scenario_identify.rs`) and of
-//! `examples/identify_sweep.rs`: damping and thrust gains between 0.5x and 2x the paper's,
-//! one with the couplings `a23`, `a32`.
+//! Truth hulls unlike the model: issue 11's still-water hulls (`tests/scenario_wind.rs`,
+//! `examples/wind_sweep.rs`) and issue 12's guided-run hulls (`tests/scenario_identify.rs`,
+//! `examples/identify_sweep.rs`).
 
 use holdfast_core::model::vessel::VesselParams;
 
-/// (name, truth hull).
+/// Issue 12's guided-run hulls (name, truth hull): damping and thrust gains between 0.5x and
+/// 2x the paper's, one with the couplings `a23`, `a32`.
 pub fn identify_hulls() -> [(&'static str, VesselParams); 4] {
     let scaled = VesselParams::paper_scaled;
     [
@@ -27,3 +28,12 @@ pub fn identify_hulls() -> [(&'static str, VesselParams); 4] {
         ("mixed", scaled([1.4, 0.5, 2.0, 0.8, 2.0, 0.5])),
     ]
 }
+
+/// (name, `VesselParams::paper_scaled` factors): half or twice the model's damping, 0.7 or
+/// 1.4 times its thrust gains.
+pub const MODEL_ERRORS: [(&str, [f64; 6]); 4] = [
+    ("damping 0.5x", [0.5, 0.5, 0.5, 1.0, 1.0, 1.0]),
+    ("damping 2x", [2.0, 2.0, 2.0, 1.0, 1.0, 1.0]),
+    ("thrust 0.7x", [1.0, 1.0, 1.0, 0.7, 0.7, 0.7]),
+    ("thrust 1.4x", [1.0, 1.0, 1.0, 1.4, 1.4, 1.4]),
+];

@@ -5,9 +5,9 @@
 //! the workspace (each crate's own `tests/` keeps its in-process helpers).
 
 use std::ffi::OsStr;
-use std::io::{BufRead, BufReader};
+use std::io::{BufRead, BufReader, Read};
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Output, Stdio};
+use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 /// A child process killed (and reaped) when dropped, so a failing test leaves none behind.
@@ -145,25 +145,46 @@ pub fn run_peer<S: AsRef<OsStr>>(
         .stderr(Stdio::piped())
         .spawn()
         .unwrap_or_else(|e| panic!("start {script}: {e}"));
+    // Both pipes are drained while the peer runs: one that writes more than a pipe holds
+    // would otherwise block until `limit`. A process the peer started may keep a pipe open
+    // after it exits, so the text is waited for a bounded time.
+    let drain = |pipe: Option<Box<dyn std::io::Read + Send>>| {
+        let (tx, rx) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            let mut bytes = Vec::new();
+            if let Some(mut p) = pipe {
+                let _ = p.read_to_end(&mut bytes);
+            }
+            let _ = tx.send(String::from_utf8_lossy(&bytes).into_owned());
+        });
+        rx
+    };
+    let out_rx = drain(child.stdout.take().map(|p| Box::new(p) as _));
+    let err_rx = drain(child.stderr.take().map(|p| Box::new(p) as _));
     let start = Instant::now();
     let mut timed_out = false;
-    while child.try_wait().expect("wait for the peer").is_none() {
+    let status = loop {
+        if let Some(st) = child.try_wait().expect("wait for the peer") {
+            break st;
+        }
         if start.elapsed() > limit {
             let _ = child.kill();
             timed_out = true;
-            break;
+            break child.wait().expect("wait for the killed peer");
         }
         std::thread::sleep(Duration::from_millis(50));
-    }
-    let out: Output = child.wait_with_output().expect("the peer's output");
-    let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
-    let stderr = String::from_utf8_lossy(&out.stderr);
+    };
+    let text = |rx: std::sync::mpsc::Receiver<String>| {
+        rx.recv_timeout(Duration::from_secs(10))
+            .unwrap_or_else(|_| "(the pipe stayed open after the peer ended)".into())
+    };
+    let (stdout, stderr) = (text(out_rx), text(err_rx));
     assert!(
         !timed_out,
         "{script} did not finish in {limit:?}:\n{stdout}\n{stderr}"
     );
     assert!(
-        out.status.success() && stdout.contains("PASS"),
+        status.success() && stdout.contains("PASS"),
         "{script} failed:\n{stdout}\n{stderr}"
     );
     stdout

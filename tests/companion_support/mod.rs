@@ -9,7 +9,6 @@ use std::time::Duration;
 
 use holdfast::companion::CompanionConfig;
 use holdfast_core::model::frames::{wrap_pi, GeoPoint, LocalFrame};
-use holdfast_core::model::vessel::VesselParams;
 use holdfast_sitl::{Sitl, SitlConfig, SitlHandle};
 use holdfast_testkit::SitlProcess;
 use mavlink::dialects::ardupilotmega::*;
@@ -192,11 +191,6 @@ pub use holdfast_testkit::{
     key_file, mavproxy, root, run_peer, scratch_dir, start_mavproxy, stdout_lines, venv_python,
     Kill, QUIET_SETS,
 };
-
-/// Start the SITL binary if it is there; returns it and its TCP address.
-pub fn sitl_binary() -> Option<(Kill, String)> {
-    sitl_binary_with(&[])
-}
 
 /// The `holdfast-sitl` binary when it has been built next to `holdfast` (a workspace build),
 /// at 5x with exact sensors, then `sets` (`sim.speedup=10` replaces the 5x); it and its TCP

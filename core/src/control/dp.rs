@@ -88,7 +88,8 @@ impl DpStep {
     }
 }
 
-/// The DP controller. Stateless apart from the MCC hysteresis.
+/// The DP controller. Its state: the MCC hysteresis and whether the run is far, and what
+/// the companion sets (goal heading, environment feed-forward, the MCC band scale).
 #[derive(Debug, Clone)]
 pub struct DpController {
     cfg: ControllerConfig,

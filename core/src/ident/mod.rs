@@ -19,7 +19,7 @@ pub use series::{hann_smooth, savitzky_golay, Series, SeriesError};
 
 use nalgebra::{SMatrix, SVector};
 
-use crate::model::vessel::VesselParams;
+use crate::model::vessel::{Disturbance, VesselParams};
 
 /// Number of fitted parameters: [`Param::ALL`].
 pub const N_PARAMS: usize = 10;
@@ -157,6 +157,14 @@ pub fn theta_of(v: &VesselParams, force_en: (f64, f64)) -> Theta {
     Theta::from([
         v.a11, v.a22, v.a23, v.a32, v.a33, v.b1, v.b2, v.b3, force_en.0, force_en.1,
     ])
+}
+
+/// The constant force of `theta` (its last two entries).
+fn disturbance_of(theta: &Theta) -> Disturbance {
+    Disturbance {
+        force_east: theta[8],
+        force_north: theta[9],
+    }
 }
 
 fn vessel_of(theta: &Theta, cfg: &FitConfig) -> VesselParams {

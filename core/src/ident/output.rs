@@ -5,9 +5,9 @@
 use super::equation::inflation;
 use super::series::savitzky_golay;
 use super::{
-    active, solve_normal, vessel_of, Covariance, Estimate, FitConfig, FitError, Series, Theta,
+    active, disturbance_of, solve_normal, vessel_of, Covariance, Estimate, FitConfig, FitError,
+    Series, Theta,
 };
-use crate::model::vessel::Disturbance;
 use crate::sim::rk4_plant;
 
 /// A window's simulation: `[east, north, psi, u, v, r]` at each of its samples, the first
@@ -49,10 +49,7 @@ fn simulate(
     mut each: impl FnMut(usize, &[f64; 6]),
 ) {
     let v = vessel_of(theta, cfg);
-    let dist = Disturbance {
-        force_east: theta[8],
-        force_north: theta[9],
-    };
+    let dist = disturbance_of(theta);
     let mut x = x0;
     for i in from..to.saturating_sub(1) {
         x = rk4_plant(&v, &dist, &x, &s.tau[i], s.dt);
@@ -168,18 +165,23 @@ fn residuals(
             xp[START[j]] += h;
             run(xp, e);
         }
-        let mut a = nalgebra::DMatrix::<f64>::zeros(ns, ns);
-        let mut b = nalgebra::DVector::<f64>::zeros(ns);
-        let mut g = nalgebra::DVector::<f64>::zeros(ns);
+        // On the stack: this runs for every window at every residual evaluation. Components
+        // not fitted (ns = 3) keep a unit diagonal and a zero right-hand side.
+        let mut a = nalgebra::Matrix6::<f64>::zeros();
+        let mut b = nalgebra::Vector6::<f64>::zeros();
+        let mut g = nalgebra::Vector6::<f64>::zeros();
         for i in 0..base.len() {
             for j in 0..ns {
                 g[j] = (sens[j][i] - base[i]) / h;
             }
-            a += &g * g.transpose();
-            b -= &g * base[i];
+            a += g * g.transpose();
+            b -= g * base[i];
         }
         let ridge = 1e-9 * a.trace().max(1e-12);
-        let step = (a + nalgebra::DMatrix::identity(ns, ns) * ridge)
+        for j in 0..6 {
+            a[(j, j)] += if j < ns { ridge } else { 1.0 };
+        }
+        let step = a
             .lu()
             .solve(&b)
             .filter(|d| d.iter().take(3).all(|x| x.is_finite() && x.abs() < 5.0))

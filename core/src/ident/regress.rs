@@ -17,9 +17,9 @@ use nalgebra::{SMatrix, SVector, Vector3};
 
 use super::equation::inflation;
 use super::{
-    active, solve_normal, vessel_of, Estimate, FitConfig, FitError, Series, Theta, N_PARAMS,
+    active, disturbance_of, solve_normal, vessel_of, Estimate, FitConfig, FitError, Series, Theta,
+    N_PARAMS,
 };
-use crate::model::vessel::Disturbance;
 
 type Phi = SVector<f64, N_PARAMS>;
 
@@ -125,10 +125,7 @@ pub(crate) fn eq7_rows(
 /// tests/identify_sitl.rs's hull 2 worse: a33 12.7 % off against 7.7 %.)
 pub(crate) fn instruments(s: &Series, theta: &Theta, cfg: &FitConfig) -> Vec<Vector3<f64>> {
     let vessel = vessel_of(theta, cfg);
-    let dist = Disturbance {
-        force_east: theta[8],
-        force_north: theta[9],
-    };
+    let dist = disturbance_of(theta);
     let a = vessel.a22.min(-0.01);
     let phi = (a * s.dt).exp();
     let gain = (phi - 1.0) / a;

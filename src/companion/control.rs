@@ -109,7 +109,7 @@ impl ControlLoop {
             self.period
         };
         self.last_step_t = t;
-        let mut env = self.station.advance(dt, &pose, &nu, target);
+        let mut env = self.station.advance(dt, &pose, target);
         let goal = Pose {
             psi: env.goal_psi,
             ..*target

@@ -5,13 +5,15 @@
 //! out.
 
 use holdfast_core::actuator::{slew_toward, ActuatorParams, ThrusterResponse};
+use holdfast_core::control::heading::LEAN_MIN_FORCE_N;
+use holdfast_core::control::lean::{lean_gain, LeanGain, LeanWeights};
 use holdfast_core::control::{
     feed_forward, CompensationParams, DpController, HeadingChange, HeadingParams, HeadingPolicy,
     Integral,
 };
 use holdfast_core::estimator::{Estimator, EstimatorParams, HeadingFix, PositionFix};
 use holdfast_core::model::frames::{yaw_ned_to_psi, Pose};
-use holdfast_core::model::vessel::{eta_dot, ix, State, Tau, VesselParams};
+use holdfast_core::model::vessel::{ix, State, Tau, VesselParams};
 use holdfast_core::model::Disturbance;
 use nalgebra::{Vector2, Vector3};
 
@@ -96,7 +98,14 @@ pub struct Station {
     heading: HeadingPolicy,
     comp: CompensationParams,
     integral: Integral,
+    /// The last lean law's gain, kept while the force along the goal stays within
+    /// [`LEAN_RESOLVE`] of the one it was solved for.
+    lean: Option<(LeanGain, LeanWeights)>,
 }
+
+/// The lean law's gain is solved again when the force along the goal (or the step) has
+/// changed by more than this fraction.
+const LEAN_RESOLVE: f64 = 0.1;
 
 impl Station {
     pub fn new(
@@ -114,6 +123,7 @@ impl Station {
             heading: HeadingPolicy::new(heading),
             comp,
             integral: Integral::default(),
+            lean: None,
         }
     }
 
@@ -195,19 +205,11 @@ impl Station {
         self.thruster.pwm = (trim, trim);
     }
 
-    /// The goal heading after `dt` s with the boat at `pose` (velocities `nu`) about `target`,
-    /// and the force while it may be used.
-    pub fn advance(
-        &mut self,
-        dt: f64,
-        pose: &Pose,
-        nu: &Vector3<f64>,
-        target: &Pose,
-    ) -> Environment {
+    /// The goal heading after `dt` s with the boat at `pose` about `target`, and the force
+    /// while it may be used.
+    pub fn advance(&mut self, dt: f64, pose: &Pose, target: &Pose) -> Environment {
         let offset = Vector2::new(pose.x - target.x, pose.y - target.y);
-        let v = eta_dot(pose.psi, nu);
-        let velocity = Vector2::new(v[0], v[1]);
-        self.heading.set_lateral(&offset, &velocity, dt);
+        self.heading.set_offset(&offset);
         let converged = self.est.converged();
         let force = self.est.force();
         let f = Vector2::new(force.force_east, force.force_north);
@@ -239,13 +241,8 @@ impl Station {
         dt: f64,
         last: &Tau,
     ) {
-        let band = if env.converged && self.heading.trimming() {
-            self.heading.params.trim_mcc_band
-        } else {
-            1.0
-        };
-        ctl.set_mcc_band_scale(band);
         if !env.converged {
+            ctl.set_lean(None, 0.0);
             // Until then the configured known force (`[disturbance]`, HF_DIST_E/N) is the
             // predictor's; the estimate, once converged, measures it with the rest.
             let known = ctl.config().disturbance.rotated(env.goal_psi);
@@ -262,6 +259,12 @@ impl Station {
         let limits = ctl.config().limits;
         env.tau_i = self.integral.update(&self.comp, k_p1, x, dt, last, &limits);
         let along = env.force.rotated(env.goal_psi);
+        let lean = if self.heading.leaning() {
+            self.lean_gain(ctl, along.force_east, dt)
+        } else {
+            None
+        };
+        ctl.set_lean(lean, 0.0);
         let known = Disturbance {
             force_east: along.force_east,
             force_north: 0.0,
@@ -271,6 +274,39 @@ impl Station {
             Tau::new(env.tau_ff[0] + env.tau_i, 0.0),
             Tau::new(0.0, env.tau_ff[1]),
         );
+    }
+}
+
+impl Station {
+    /// The lean law's gain for a force `f_a` along the goal (N; negative from ahead, positive
+    /// from astern) at step `dt`, reused while both are within [`LEAN_RESOLVE`] of the last
+    /// one's (and the heading weight is the same). None for a force weaker than
+    /// [`LEAN_MIN_FORCE_N`] along the goal: across it the lean cannot hold.
+    fn lean_gain(&mut self, ctl: &DpController, f_a: f64, dt: f64) -> Option<LeanGain> {
+        if f_a.is_nan() || f_a.abs() < LEAN_MIN_FORCE_N {
+            return None;
+        }
+        let cfg = ctl.config();
+        let w = LeanWeights {
+            lqr: cfg.lqr,
+            q_z2: self.heading.params.lean_q_z2,
+            q_psi: self.heading.lean_q_psi(),
+        };
+        let near = |a: f64, b: f64| (a - b).abs() <= LEAN_RESOLVE * b.abs();
+        let kept = self
+            .lean
+            .filter(|(g, gw)| *gw == w && near(f_a, g.f_a) && near(dt, g.dt));
+        if let Some((g, _)) = kept {
+            return Some(g);
+        }
+        self.lean = match lean_gain(&cfg.vessel, &w, f_a, 0.0, dt) {
+            Ok(g) => Some((g, w)),
+            Err(e) => {
+                tracing::debug!("no lean law for {f_a:.2} N along the goal: {e}");
+                None
+            }
+        };
+        self.lean.map(|(g, _)| g)
     }
 }
 
@@ -372,7 +408,7 @@ mod tests {
         assert!((pose.x - 1.0).abs() < 1e-6 && (pose.y - 2.0).abs() < 1e-6);
         assert!((pose.psi - FRAC_PI_2).abs() < 1e-6, "{pose:?}");
         let target = Pose::new(1.0, 2.0, FRAC_PI_2);
-        let mut env = s.advance(0.1, &pose, &Vector3::zeros(), &target);
+        let mut env = s.advance(0.1, &pose, &target);
         assert!(!env.converged);
         s.apply(&mut env, &mut ctl, &State::zeros(), 0.1, &Tau::zeros());
         assert_eq!(ctl.predictor().cl.bias, Tau::zeros());
@@ -395,11 +431,56 @@ mod tests {
         for k in 1..=600 {
             at_rest(&mut s, k as f64 * 0.1);
         }
-        let mut env = s.advance(0.1, &pose, &Vector3::zeros(), &target);
+        let mut env = s.advance(0.1, &pose, &target);
         assert!(env.converged && env.force_std < 1.5, "{env:?}");
         assert!(env.force.body_force(0.0).norm() < 0.5, "{env:?}");
         s.apply(&mut env, &mut ctl, &State::zeros(), 0.1, &Tau::zeros());
         assert!((env.goal_psi - FRAC_PI_2).abs() < 1e-9 && !env.weathervaning);
+    }
+
+    #[test]
+    fn a_settled_force_along_the_goal_puts_the_lean_law_in_and_keeps_its_gain() {
+        let mut s = station(HeadingParams::default());
+        s.start(FRAC_PI_2, true);
+        // 5 N from ahead of a boat facing north (pushing south), settled.
+        for _ in 0..600 {
+            s.heading.update(0.1, Some(Vector2::new(0.0, -5.0)));
+        }
+        s.heading.set_offset(&Vector2::new(0.3, 0.0));
+        assert!(s.heading.leaning());
+        let mut ctl = DpController::new(&ControllerConfig::paper()).unwrap();
+        let mut env = Environment {
+            force: Disturbance {
+                force_east: 0.0,
+                force_north: -5.0,
+            },
+            converged: true,
+            goal_psi: FRAC_PI_2,
+            ..Environment::default()
+        };
+        let apply = |s: &mut Station, env: &mut Environment, ctl: &mut DpController| {
+            s.apply(env, ctl, &State::zeros(), 0.1, &Tau::zeros());
+            ctl.lean().copied()
+        };
+        let g = apply(&mut s, &mut env, &mut ctl).expect("leaning");
+        assert!((g.f_a + 5.0).abs() < 1e-9, "{g:?}");
+        let hold = HeadingParams::default().lean_q_psi_hold;
+        assert_eq!(s.lean.unwrap().1.q_psi, hold, "hold's heading weight");
+        // 4 % more force: the same gain; 30 % more: solved again.
+        env.force.force_north = -5.2;
+        assert_eq!(apply(&mut s, &mut env, &mut ctl), Some(g));
+        env.force.force_north = -6.5;
+        let again = apply(&mut s, &mut env, &mut ctl).unwrap();
+        assert!((again.f_a + 6.5).abs() < 1e-9 && again.k != g.k);
+        // Across the goal (east-west) the lean cannot hold it; unconverged, nothing is used.
+        env.force = Disturbance {
+            force_east: -5.0,
+            force_north: 0.0,
+        };
+        assert_eq!(apply(&mut s, &mut env, &mut ctl), None);
+        env.force.force_north = -5.0;
+        env.converged = false;
+        assert_eq!(apply(&mut s, &mut env, &mut ctl), None);
     }
 
     #[test]

@@ -3,11 +3,12 @@
 
 use thiserror::Error;
 
-use crate::model::vessel::{Disturbance, State, Tau};
+use crate::model::vessel::{ix, Disturbance, State, Tau};
 
 use super::closed_loop::{saturate, ClosedLoop};
 use super::compensation::cap;
 use super::config::{ControllerConfig, MccParams};
+use super::lean::LeanGain;
 use super::lqr::{lqr_gain, Gain, LqrError};
 use super::mcc::{mcc_directions, mcc_move, saturate_keeping_rate, Hysteresis, MccMove};
 use super::predictor::{PredictError, Predictor};
@@ -89,7 +90,7 @@ impl DpStep {
 }
 
 /// The DP controller. Its state: the MCC hysteresis and whether the run is far, and what
-/// the companion sets (goal heading, environment feed-forward, the MCC band scale).
+/// the companion sets (goal heading, environment feed-forward, the lean law).
 #[derive(Debug, Clone)]
 pub struct DpController {
     cfg: ControllerConfig,
@@ -102,9 +103,10 @@ pub struct DpController {
     mcc_far: bool,
     /// Added to the law's command after the MCC, unseen by the predictor.
     feed_forward: Tau,
-    /// The hysteresis band of Figure 4 scaled by this (>= 1; see
-    /// [`DpController::set_mcc_band_scale`]).
-    band_scale: f64,
+    /// The lean law in place of the LQR and the MCC, and the heading error it leans about
+    /// ([`DpController::set_lean`]).
+    lean: Option<LeanGain>,
+    lean_psi: f64,
 }
 
 impl DpController {
@@ -125,7 +127,8 @@ impl DpController {
             hysteresis: Hysteresis::default(),
             mcc_far: false,
             feed_forward: Tau::zeros(),
-            band_scale: 1.0,
+            lean: None,
+            lean_psi: 0.0,
         };
         dp.set_goal_heading(0.0);
         Ok(dp)
@@ -169,15 +172,19 @@ impl DpController {
         self.feed_forward = finite(feed_forward);
     }
 
-    /// Widen the MCC's hysteresis band (`z2_tol1`, `z2_tol2` of Figure 4) by `scale` (at least
-    /// 1, 1 = the configured band): while something else holds the position across the goal
-    /// heading (the lateral trim of [`super::weather`]), the MCC is left the offsets it cannot.
-    pub fn set_mcc_band_scale(&mut self, scale: f64) {
-        self.band_scale = if scale.is_finite() {
-            scale.max(1.0)
-        } else {
-            1.0
-        };
+    /// With a gain, the steps use the lean law of [`super::lean`] (`-K6 x` plus the bias and
+    /// feed-forward of [`DpController::set_environment`]) instead of eq (18): a force along the
+    /// goal makes `z2` controllable by the state feedback and the MCC is not run. `None`: the
+    /// paper's law. `psi_eq` is the heading error (rad) at which the force is balanced, the
+    /// law's equilibrium: the estimated force is not exactly along the goal.
+    pub fn set_lean(&mut self, gain: Option<LeanGain>, psi_eq: f64) {
+        let finite = gain.is_some_and(|g| g.k.iter().all(|v| v.is_finite()));
+        self.lean = gain.filter(|_| finite && psi_eq.is_finite());
+        self.lean_psi = if self.lean.is_some() { psi_eq } else { 0.0 };
+    }
+
+    pub fn lean(&self) -> Option<&LeanGain> {
+        self.lean.as_ref()
     }
 
     /// Replace the configuration (e.g. a parameter change in flight); re-solves the LQR. On
@@ -186,7 +193,8 @@ impl DpController {
         let mut next = DpController::new(cfg)?;
         next.hysteresis = self.hysteresis;
         next.mcc_far = self.mcc_far;
-        next.band_scale = self.band_scale;
+        next.lean = self.lean;
+        next.lean_psi = self.lean_psi;
         next.set_goal_heading(self.goal_heading);
         *self = next;
         Ok(())
@@ -203,6 +211,23 @@ impl DpController {
         if !x.iter().all(|v| v.is_finite()) {
             return DpStep::idle(Some(Fallback::NonFiniteState));
         }
+        if let Some(g) = self.lean {
+            self.hysteresis.on = false;
+            self.mcc_far = false;
+            let mut from_eq = *x;
+            from_eq[ix::PSI] -= self.lean_psi;
+            let tau_sf = g.tau(&from_eq) + self.predictor.cl.bias;
+            let tau = saturate(&self.cfg.limits, &(tau_sf + self.feed_forward)).0;
+            return DpStep {
+                tau: if tau.iter().all(|v| v.is_finite()) {
+                    tau
+                } else {
+                    Tau::zeros()
+                },
+                tau_sf,
+                ..DpStep::idle(None)
+            };
+        }
         let cl = &self.predictor.cl;
         let tau_sf = cl.tau_sf(x);
         let dirs = mcc_directions(cl, x);
@@ -210,11 +235,10 @@ impl DpController {
         let (z2_inf, mv, fallback, gb) = match self.predictor.predict_with_directional(x, &dirs) {
             Ok((p, g_dirs)) => {
                 let m = &self.cfg.mcc;
-                let k = self.band_scale;
                 let mv = if self.hysteresis.update(
                     p.z2_inf,
-                    k * m.z2_tol1,
-                    k * m.z2_tol2,
+                    m.z2_tol1,
+                    m.z2_tol2,
                     m.on_steps.unwrap_or(1),
                 ) {
                     // T_V shortened for large offsets (Section 4 allows a varying T_V).
@@ -238,7 +262,7 @@ impl DpController {
                 (None, MccMove::Yield, Some(Fallback::NotConverging(e)), none)
             }
         };
-        let near = 2.0 * self.band_scale * self.cfg.mcc.z2_tol2;
+        let near = 2.0 * self.cfg.mcc.z2_tol2;
         let far = z2_inf.is_some_and(|z| z.abs() > near);
         self.mcc_far = self.hysteresis.on && (self.mcc_far || far);
         let tau_mc = match mv {
@@ -281,7 +305,6 @@ impl DpController {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::model::vessel::ix;
 
     #[test]
     fn the_feed_forward_reaches_the_command_unseen_by_the_predictor() {
@@ -304,6 +327,44 @@ mod tests {
             Tau::new(f64::NAN, 0.0),
         );
         assert_eq!(dp.step(&x).tau, plain.tau);
+    }
+
+    #[test]
+    fn the_lean_law_replaces_the_mcc_and_keeps_the_bias_and_feed_forward() {
+        use crate::control::lean::{lean_gain, LeanWeights};
+        let cfg = ControllerConfig::paper();
+        let mut dp = DpController::new(&cfg).unwrap();
+        let mut x = State::zeros();
+        x[ix::Z2] = 1.0;
+        assert!(dp.step(&x).mcc_on, "the paper's law runs the MCC");
+        let w = LeanWeights {
+            lqr: cfg.lqr,
+            q_z2: 10.0,
+            q_psi: 100.0,
+        };
+        let g = lean_gain(&cfg.vessel, &w, -5.0, 0.0, 0.1).unwrap();
+        let (bias, ff) = (Tau::new(0.1, 0.0), Tau::new(0.0, 0.02));
+        dp.set_environment(Disturbance::default(), bias, ff);
+        dp.set_lean(Some(g), 0.0);
+        let s = dp.step(&x);
+        assert!(
+            !s.mcc_on && s.z2_inf.is_none() && s.tau_mc == Tau::zeros(),
+            "{s:?}"
+        );
+        assert!((s.tau - dp.saturate(&(g.tau(&x) + bias + ff))).norm() < 1e-12);
+        assert!(s.tau[1].abs() > 1e-3, "it leans on z2");
+        // About an equilibrium heading error: the heading that balances the force is no error.
+        dp.set_lean(Some(g), 0.1);
+        let mut at_eq = State::zeros();
+        at_eq[ix::PSI] = 0.1;
+        assert!((dp.step(&at_eq).tau - dp.saturate(&(bias + ff))).norm() < 1e-12);
+        // A gain or equilibrium that is not finite is refused: the paper's law again.
+        let mut bad = g;
+        bad.k[(0, 0)] = f64::NAN;
+        dp.set_lean(Some(bad), 0.0);
+        assert!(dp.lean().is_none() && dp.step(&x).mcc_on);
+        dp.set_lean(Some(g), f64::NAN);
+        assert!(dp.lean().is_none());
     }
 
     #[test]
@@ -342,11 +403,5 @@ mod tests {
             again.mcc_on && again.tau_mc.norm() > max + 1e-6,
             "{again:?}"
         );
-        // A wider band (the lateral trim) leaves the near offset to the state feedback.
-        let mut dp = DpController::new(&cfg).unwrap();
-        dp.set_mcc_band_scale(3.0);
-        assert!(!dp.step(&x_near).mcc_on);
-        dp.set_mcc_band_scale(f64::NAN);
-        assert!(dp.step(&x_near).mcc_on, "NaN: the configured band");
     }
 }

@@ -8,11 +8,13 @@
 //! - `hold`: the captured (or commanded) heading, always;
 //! - `weathervane`: bow into the mean of the converged force estimate, the aim moved only when
 //!   it is off by more than `deadband_deg` (gusts do not swing it), the goal heading turned
-//!   towards the aim at most `rate_deg_s`, and once there trimmed to hold the position across
-//!   the force ([`super::weather`], weather-optimal positioning);
+//!   towards the aim at most `rate_deg_s`; once there the lean law ([`super::lean`]) holds the
+//!   position across the force by small turns off the goal (weather-optimal positioning);
 //! - `auto`: `hold` while the mean force across the held heading is below `auto_side_force_n`,
-//!   weathervane once it is above, back to the held heading below half of it; the trim works
-//!   about the held heading too (a force along the boat).
+//!   weathervane once it is above, back to the held heading below half of it.
+//!
+//! In every mode a force along the goal heading makes the lean law hold the position across
+//! it ([`HeadingPolicy::leaning`]), with a stiffer heading weight in `hold`.
 //!
 //! Nothing moves before the estimate has converged (the caller passes `None` until then).
 
@@ -21,8 +23,6 @@ use serde::{Deserialize, Serialize};
 
 use crate::config::{non_negative, positive, ConfigError};
 use crate::model::frames::wrap_pi;
-
-use super::weather::{LateralTrim, TrimParams};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "lowercase")]
@@ -77,29 +77,26 @@ pub struct HeadingParams {
     /// the drift of waiting grows with the force (15 N across moves the boat 0.4 m/s).
     pub settle_s: f64,
     pub settle_force_n: f64,
-    /// The lateral trim of weather-optimal positioning ([`super::weather`]), outside `hold`
-    /// with a mean force of at least `min_force_n`: N asked across the force per metre of
-    /// offset and per m/s of velocity across it, and the largest trim (deg). 0 = no trim.
-    pub trim_kp_n_m: f64,
-    pub trim_kd_n_s_m: f64,
-    pub trim_ki_n_ms: f64,
-    pub trim_max_deg: f64,
-    /// While the trim holds the position across the force, the MCC's hysteresis band is
-    /// this many times wider ([`super::DpController::set_mcc_band_scale`]).
-    pub trim_mcc_band: f64,
+    /// The lean law's weights of `z2` and of the heading error in its cost ([`super::lean`];
+    /// `Q5`, `R` of `[lqr]` for the rest), the heading's in `hold`. `lean_q_z2 = 0`: no lean
+    /// law, the paper's (the MCC closes the offsets across the goal).
+    pub lean_q_z2: f64,
+    pub lean_q_psi: f64,
+    pub lean_q_psi_hold: f64,
     /// Steady: a short mean of the force (time constant [`FAST_MEAN_S`]) within this of the
     /// long one (N). Further apart, the long mean starts again from the short one and so does
     /// `settle_s`.
     pub steady_n: f64,
 }
 
-/// The lateral trim starts once the goal heading is this close to the aim (deg).
-pub const TRIM_TURNED_DEG: f64 = 10.0;
+/// The lean law starts once the goal heading is this close to the aim (deg): during a
+/// weathervane turn the boat is still across the force, and the law is linear about the goal.
+pub const LEAN_TURNED_DEG: f64 = 10.0;
 /// Nor below this mean force (N): in still water the estimate holds the model's errors
-/// (an output chain's dead zone, a hull unlike the model) and a trim on them swings the heading.
-pub const TRIM_MIN_FORCE_N: f64 = 2.0;
-/// The lateral trim works within this distance of the target (m).
-pub const TRIM_RANGE_M: f64 = 2.0;
+/// (an output chain's dead zone, a hull unlike the model), not a force to lean on.
+pub const LEAN_MIN_FORCE_N: f64 = 2.0;
+/// The lean law works within this distance of the target (m); further, the MCC's runs.
+pub const LEAN_RANGE_M: f64 = 2.0;
 
 /// Time constant of the short mean of [`HeadingParams::steady_n`] (s).
 pub const FAST_MEAN_S: f64 = 3.0;
@@ -115,11 +112,9 @@ impl Default for HeadingParams {
             mean_time_s: 30.0,
             settle_s: 7.0,
             settle_force_n: 5.0,
-            trim_kp_n_m: 0.5,
-            trim_kd_n_s_m: 10.0,
-            trim_ki_n_ms: 0.0,
-            trim_max_deg: 15.0,
-            trim_mcc_band: 3.0,
+            lean_q_z2: 10.0,
+            lean_q_psi: 100.0,
+            lean_q_psi_hold: 1000.0,
             steady_n: 1.5,
         }
     }
@@ -136,24 +131,13 @@ impl HeadingParams {
             ("settle_s", self.settle_s),
             ("settle_force_n", self.settle_force_n),
             ("steady_n", self.steady_n),
-            ("trim_max_deg", self.trim_max_deg),
-            ("trim_mcc_band", self.trim_mcc_band),
         ] {
             positive(&format!("{section}.{k}"), v)?;
         }
-        non_negative(&format!("{section}.trim_kp_n_m"), self.trim_kp_n_m)?;
-        non_negative(&format!("{section}.trim_kd_n_s_m"), self.trim_kd_n_s_m)?;
-        non_negative(&format!("{section}.trim_ki_n_ms"), self.trim_ki_n_ms)?;
+        non_negative(&format!("{section}.lean_q_z2"), self.lean_q_z2)?;
+        non_negative(&format!("{section}.lean_q_psi"), self.lean_q_psi)?;
+        non_negative(&format!("{section}.lean_q_psi_hold"), self.lean_q_psi_hold)?;
         Ok(())
-    }
-
-    pub fn trim(&self) -> TrimParams {
-        TrimParams {
-            kp_n_m: self.trim_kp_n_m,
-            kd_n_s_m: self.trim_kd_n_s_m,
-            ki_n_ms: self.trim_ki_n_ms,
-            max_deg: self.trim_max_deg,
-        }
     }
 }
 
@@ -183,10 +167,7 @@ pub struct HeadingPolicy {
     /// How long the estimate has been converged and steady (s).
     converged_for: f64,
     weathervaning: bool,
-    /// The lateral trim added to the aim (rad), its state and the boat's distance from the
-    /// target at the last [`HeadingPolicy::set_lateral`] (m).
-    trim: f64,
-    lateral: LateralTrim,
+    /// The boat's distance from the target at the last [`HeadingPolicy::set_offset`] (m).
     offset_m: f64,
 }
 
@@ -202,8 +183,6 @@ impl HeadingPolicy {
             fast: None,
             converged_for: 0.0,
             weathervaning: false,
-            trim: 0.0,
-            lateral: LateralTrim::default(),
             offset_m: 0.0,
         }
     }
@@ -243,46 +222,36 @@ impl HeadingPolicy {
         self.weathervaning
     }
 
-    /// Trim the heading to hold the position across the mean force ([`LateralTrim`]): the
-    /// boat's `offset` from the target and its `velocity` (earth frame, m and m/s), `dt` s
-    /// after the last call. Nothing in
-    /// `hold` or before the mean force is known; the goal reaches it at `rate_deg_s` from the
-    /// next [`HeadingPolicy::update`].
-    pub fn set_lateral(&mut self, offset: &Vector2<f64>, velocity: &Vector2<f64>, dt: f64) {
-        let p = self.params;
+    /// The boat's `offset` from the target (earth frame, m), for [`HeadingPolicy::leaning`].
+    pub fn set_offset(&mut self, offset: &Vector2<f64>) {
         self.offset_m = if offset.norm().is_finite() {
             offset.norm()
         } else {
             f64::INFINITY
         };
-        self.trim = match self.mean {
-            Some(m) if self.trimming() => {
-                self.lateral
-                    .update(&p.trim(), &m, offset, velocity, p.min_force_n, dt)
-            }
-            _ => {
-                self.lateral = LateralTrim::default();
-                0.0
-            }
-        };
     }
 
-    /// The lateral trim is in use: not `hold`, gains set, a mean force of `min_force_n` (and
-    /// [`TRIM_MIN_FORCE_N`]) and
-    /// the goal within [`TRIM_TURNED_DEG`] of the trimmed aim (a weathervane turn is over:
-    /// during it the boat is still across the force) and the boat within [`TRIM_RANGE_M`] of
-    /// the target. Beyond either, the position is the MCC's: the trim turns the thrust off the
-    /// goal heading, a side force the predictor does not see (only the force along the goal
-    /// is known to it), which a far MCC run with a strong force would plan against.
-    pub fn trimming(&self) -> bool {
+    /// The lean law holds the position across the goal: `lean_q_z2` set, a mean force of
+    /// `min_force_n` (and [`LEAN_MIN_FORCE_N`]) settled as for a weathervane turn, the goal within [`LEAN_TURNED_DEG`] of the aim
+    /// (a weathervane turn is over) and the boat within [`LEAN_RANGE_M`] of the target. Beyond
+    /// any of them the MCC closes the offset (eq 18).
+    pub fn leaning(&self) -> bool {
         let p = &self.params;
-        self.mode != HeadingMode::Hold
-            && (p.trim_kp_n_m > 0.0 || p.trim_kd_n_s_m > 0.0 || p.trim_ki_n_ms > 0.0)
-            && self
-                .mean
-                .is_some_and(|m| m.norm() >= p.min_force_n.max(TRIM_MIN_FORCE_N))
-            && wrap_pi(self.aim + self.trim - self.goal).abs() <= TRIM_TURNED_DEG.to_radians()
-            && self.offset_m <= TRIM_RANGE_M
+        p.lean_q_z2 > 0.0
+            && self.mean.is_some_and(|m| {
+                m.norm() >= p.min_force_n.max(LEAN_MIN_FORCE_N) && self.settled(&m)
+            })
+            && wrap_pi(self.aim - self.goal).abs() <= LEAN_TURNED_DEG.to_radians()
+            && self.offset_m <= LEAN_RANGE_M
+    }
+
+    /// The lean law's heading weight in this engagement's mode.
+    pub fn lean_q_psi(&self) -> f64 {
+        if self.mode == HeadingMode::Hold {
+            self.params.lean_q_psi_hold
+        } else {
+            self.params.lean_q_psi
+        }
     }
 
     /// Advance by `dt` with the converged force estimate (earth frame `(east, north)`, N), or
@@ -331,17 +300,20 @@ impl HeadingPolicy {
             }
         }
         let step = self.params.rate_deg_s.to_radians() * dt;
-        let off = wrap_pi(self.aim + self.trim - self.goal);
+        let off = wrap_pi(self.aim - self.goal);
         self.goal = wrap_pi(self.goal + off.clamp(-step, step));
         (self.goal, change)
     }
 
+    /// The estimate has been converged and steady for `settle_s` (shorter for a strong
+    /// force `m`).
+    fn settled(&self, m: &Vector2<f64>) -> bool {
+        let p = &self.params;
+        self.converged_for >= p.settle_s * (p.settle_force_n / m.norm()).min(1.0)
+    }
+
     fn wants_weathervane(&self) -> bool {
-        let settled = |m: &Vector2<f64>| {
-            let p = &self.params;
-            self.converged_for >= p.settle_s * (p.settle_force_n / m.norm()).min(1.0)
-        };
-        let Some(m) = self.mean.filter(settled) else {
+        let Some(m) = self.mean.filter(|m| self.settled(m)) else {
             return self.weathervaning;
         };
         match self.mode {
@@ -444,40 +416,43 @@ mod tests {
     }
 
     #[test]
-    fn the_trim_leans_into_an_offset_after_the_turn_and_never_in_hold() {
-        let p = HeadingParams::default();
-        let mut h = HeadingPolicy::new(p);
+    fn the_lean_law_waits_for_the_turn_a_force_and_the_target_near() {
+        let mut h = HeadingPolicy::new(HeadingParams::default());
         h.start(0.0, false);
-        // 5 N from the north: weathervane to face north.
-        settle(&mut h, Vector2::new(0.0, -5.0), 60.0);
-        assert!((h.goal() - FRAC_PI_2).abs() < 1e-9 && h.trimming());
-        // 0.5 m east of the target: lean west (counter-clockwise), towards the target.
-        let east = Vector2::new(0.5, 0.0);
-        for _ in 0..50 {
-            h.set_lateral(&east, &Vector2::zeros(), 0.1);
+        h.set_offset(&Vector2::new(0.5, 0.0));
+        assert!(!h.leaning(), "no force yet");
+        // 5 N from the north: weathervane to face north; not during the turn.
+        let mut turning = false;
+        for _ in 0..600 {
             h.update(0.1, Some(Vector2::new(0.0, -5.0)));
+            turning |= h.weathervaning() && (h.goal() - FRAC_PI_2).abs() > 0.2 && h.leaning();
         }
-        let lean = h.goal() - FRAC_PI_2;
-        let want = (p.trim_kp_n_m * 0.5 / 5.0).asin();
-        assert!((lean - want).abs() < 1e-6, "{lean} {want}");
-        // Far from the target the position is the MCC's: no trim, back to the aim.
-        for _ in 0..50 {
-            h.set_lateral(&Vector2::new(5.0, 0.0), &Vector2::zeros(), 0.1);
-            h.update(0.1, Some(Vector2::new(0.0, -5.0)));
-        }
-        assert!(!h.trimming() && (h.goal() - FRAC_PI_2).abs() < 1e-9);
-        // In hold: nothing, whatever the offset.
+        assert!(!turning, "leaned during the turn");
+        assert!((h.goal() - FRAC_PI_2).abs() < 1e-9 && h.leaning());
+        assert_eq!(h.lean_q_psi(), HeadingParams::default().lean_q_psi);
+        h.set_offset(&Vector2::new(5.0, 0.0));
+        assert!(!h.leaning(), "far: the MCC's");
+        h.set_offset(&Vector2::new(f64::NAN, 0.0));
+        assert!(!h.leaning());
+        // In hold, along a head-on force, with the heading weighted harder; none in still water
+        // or with the law switched off.
         let mut hold = HeadingPolicy::new(HeadingParams {
             mode: HeadingMode::Hold,
-            ..p
+            ..HeadingParams::default()
         });
         hold.start(0.0, false);
-        for _ in 0..600 {
-            hold.set_lateral(&east, &Vector2::zeros(), 0.1);
-            hold.update(0.1, Some(Vector2::new(-5.0, 0.0)));
-        }
-        assert!(!hold.trimming());
-        assert_eq!(hold.goal(), 0.0);
+        settle(&mut hold, Vector2::new(-5.0, 0.0), 60.0);
+        assert!(hold.leaning() && hold.goal() == 0.0);
+        assert_eq!(hold.lean_q_psi(), HeadingParams::default().lean_q_psi_hold);
+        settle(&mut hold, Vector2::new(-1.0, 0.0), 120.0);
+        assert!(!hold.leaning(), "1 N");
+        let mut off = HeadingPolicy::new(HeadingParams {
+            lean_q_z2: 0.0,
+            ..HeadingParams::default()
+        });
+        off.start(0.0, false);
+        settle(&mut off, Vector2::new(-5.0, 0.0), 60.0);
+        assert!(!off.leaning());
     }
 
     #[test]

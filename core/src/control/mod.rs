@@ -7,10 +7,10 @@ pub mod compensation;
 pub mod config;
 pub mod dp;
 pub mod heading;
+pub mod lean;
 pub mod lqr;
 pub mod mcc;
 pub mod predictor;
-pub mod weather;
 
 pub use compensation::{cap, feed_forward, CompensationParams, Integral};
 pub use config::{

@@ -1,21 +1,6 @@
 use super::*;
 use crate::model::vessel::VesselParams;
-
-/// A small deterministic normal generator (xorshift + Box-Muller) for the tests.
-struct Noise(u64);
-
-impl Noise {
-    fn uniform(&mut self) -> f64 {
-        self.0 ^= self.0 << 13;
-        self.0 ^= self.0 >> 7;
-        self.0 ^= self.0 << 17;
-        (self.0 >> 11) as f64 / (1u64 << 53) as f64
-    }
-    fn normal(&mut self) -> f64 {
-        let (a, b) = (self.uniform().max(1e-12), self.uniform());
-        (-2.0 * a.ln()).sqrt() * (std::f64::consts::TAU * b).cos()
-    }
-}
+use crate::sim::Noise;
 
 /// The truth: the model of eq (1)-(2) with a force (earth frame) and a command, RK4
 /// ([`crate::sim::rk4_plant`]) at 100 Hz.

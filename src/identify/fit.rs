@@ -3,7 +3,7 @@
 use holdfast_core::control::{ControllerConfig, DpController};
 use holdfast_core::ident::{
     active, equation_error, integral_equation_error, output_error, simulate_window, theta_of,
-    Estimate, FitConfig, FitError, Param, Series, WindowSim,
+    EquationFit, Estimate, FitConfig, FitError, Param, Series, WindowSim,
 };
 use holdfast_core::model::frames::{relative_state, wrap_pi, Pose};
 use holdfast_core::model::vessel::VesselParams;
@@ -41,20 +41,21 @@ const HAUSMAN_THRESHOLD: f64 = 3.0;
 /// from it by more than its own uncertainty explains (a Durbin-Wu-Hausman test with the
 /// instrumental-variable covariance alone, which makes it conservative): then least squares
 /// is biased by the noise in `v`, and the instrumental variables are kept.
-fn least_squares_or_iv(
-    ls: Result<Estimate, FitError>,
-    iv: Result<Estimate, FitError>,
-) -> Result<Estimate, FitError> {
-    let (Ok(l), Ok(i)) = (&ls, &iv) else {
-        return ls;
+fn least_squares_or_iv(fit: Result<EquationFit, FitError>) -> Result<Estimate, FitError> {
+    let EquationFit {
+        least_squares: l,
+        instrumental,
+    } = fit?;
+    let Some(Ok(i)) = instrumental else {
+        return Ok(l);
     };
     let d = nalgebra::Vector3::from_fn(|k, _| i.theta[SWAY[k]] - l.theta[SWAY[k]]);
     let v = nalgebra::Matrix3::from_fn(|a, b| i.covariance[(SWAY[a], SWAY[b])]);
     let h = v.try_inverse().map(|vi| (d.transpose() * vi * d)[0]);
     tracing::debug!(?h, "Durbin-Wu-Hausman statistic of the sway parameters");
     match h {
-        Some(h) if h.is_finite() && h > HAUSMAN_THRESHOLD => iv,
-        _ => ls,
+        Some(h) if h.is_finite() && h > HAUSMAN_THRESHOLD => Ok(i),
+        _ => Ok(l),
     }
 }
 
@@ -309,21 +310,18 @@ fn run_with_timing(
     };
     let mut candidates = Vec::new();
     let mut first_err = None;
-    let iv = FitConfig {
+    let cfg_iv = FitConfig {
         iv_passes: IV_PASSES,
         ..cfg
     };
     for (name, est) in [
         (
             "equation error (differential)",
-            least_squares_or_iv(equation_error(&fit, &cfg), equation_error(&fit, &iv)),
+            least_squares_or_iv(equation_error(&fit, &cfg_iv)),
         ),
         (
             "equation error (integral)",
-            least_squares_or_iv(
-                integral_equation_error(&fit, &cfg),
-                integral_equation_error(&fit, &iv),
-            ),
+            least_squares_or_iv(integral_equation_error(&fit, &cfg_iv)),
         ),
     ] {
         match est {

@@ -7,7 +7,7 @@
 
 use super::regress::{eq7_rows, fit_rows, Ops, Row};
 use super::series::hann_smooth;
-use super::{Estimate, FitConfig, FitError, Series};
+use super::{EquationFit, FitConfig, FitError, Series};
 
 /// Half-width of the smoothing window (s).
 const SMOOTH_HALF_S: f64 = 1.0;
@@ -53,9 +53,9 @@ pub(crate) fn inflation(e: &[f64], max_lag: usize) -> f64 {
 }
 
 /// Least squares of eq (7) rows 1-3 on accelerations from smoothed differentiation over
-/// all segments, with instrumental-variable passes if `cfg.iv_passes` (the auxiliary model's sway), weighted per equation by
-/// the inverse residual variance of the pass before.
-pub fn equation_error(segments: &[Series], cfg: &FitConfig) -> Result<Estimate, FitError> {
+/// all segments, weighted per equation by the inverse residual variance of the pass before,
+/// and from it `cfg.iv_passes` instrumental-variable passes (the auxiliary model's sway).
+pub fn equation_error(segments: &[Series], cfg: &FitConfig) -> Result<EquationFit, FitError> {
     let m = ((SMOOTH_HALF_S / segments.first().map_or(0.1, |s| s.dt)).round() as usize).max(1);
     fit_rows(segments, cfg, 4 * m, &|s, inst| rows(s, cfg, inst))
 }

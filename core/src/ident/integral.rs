@@ -5,7 +5,7 @@
 //! smear the fast yaw dynamics of a heavy hull (the differential form's bias on `a33`).
 
 use super::regress::{eq7_rows, fit_rows, Ops, Row};
-use super::{Estimate, FitConfig, FitError, Series};
+use super::{EquationFit, FitConfig, FitError, Series};
 
 /// Window length (s); consecutive windows overlap by half.
 const WINDOW_S: f64 = 1.0;
@@ -34,9 +34,12 @@ fn rows(s: &Series, cfg: &FitConfig, inst: Option<&[nalgebra::Vector3<f64>]>) ->
 }
 
 /// Least squares of eq (7) rows 1-3 integrated over overlapping 1 s windows of all
-/// segments, with instrumental-variable passes if `cfg.iv_passes` (the auxiliary model's sway), weighted per equation by the
-/// inverse residual variance of the pass before.
-pub fn integral_equation_error(segments: &[Series], cfg: &FitConfig) -> Result<Estimate, FitError> {
+/// segments, weighted per equation by the inverse residual variance of the pass before, and
+/// from it `cfg.iv_passes` instrumental-variable passes (the auxiliary model's sway).
+pub fn integral_equation_error(
+    segments: &[Series],
+    cfg: &FitConfig,
+) -> Result<EquationFit, FitError> {
     // Half-overlapping windows: a row's residual shares its noise with its neighbours'.
     fit_rows(segments, cfg, 4, &|s, inst| rows(s, cfg, inst))
 }

@@ -151,6 +151,22 @@ impl Estimate {
     }
 }
 
+/// An equation-error fit: its weighted least squares and, with `cfg.iv_passes`, the
+/// instrumental-variable estimate refined from it on the same rows.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EquationFit {
+    pub least_squares: Estimate,
+    /// `None` without instrumental-variable passes; an error if one of them failed.
+    pub instrumental: Option<Result<Estimate, FitError>>,
+}
+
+impl EquationFit {
+    /// The last pass's estimate: the instrumental variables' if there were any.
+    pub fn last(self) -> Result<Estimate, FitError> {
+        self.instrumental.unwrap_or(Ok(self.least_squares))
+    }
+}
+
 /// The parameter vector of a vessel and a constant force (east, north; N): the inverse of
 /// [`Estimate::vessel`] and [`Estimate::force`].
 pub fn theta_of(v: &VesselParams, force_en: (f64, f64)) -> Theta {

@@ -17,8 +17,8 @@ use nalgebra::{SMatrix, SVector, Vector3};
 
 use super::equation::inflation;
 use super::{
-    active, disturbance_of, solve_normal, vessel_of, Estimate, FitConfig, FitError, Series, Theta,
-    N_PARAMS,
+    active, disturbance_of, solve_normal, vessel_of, EquationFit, Estimate, FitConfig, FitError,
+    Series, Theta, N_PARAMS,
 };
 
 type Phi = SVector<f64, N_PARAMS>;
@@ -158,7 +158,7 @@ pub(crate) fn fit_rows(
     cfg: &FitConfig,
     max_lag: usize,
     build: Build,
-) -> Result<Estimate, FitError> {
+) -> Result<EquationFit, FitError> {
     let act = active(cfg);
     let mut all: Vec<Row> = Vec::new();
     for s in segments {
@@ -171,21 +171,29 @@ pub(crate) fn fit_rows(
             need: 4 * act.len(),
         }));
     }
-    let mut w = [1.0; 3];
-    let mut est: Option<Estimate> = None;
-    for pass in 0..2 + cfg.iv_passes {
-        if pass >= 2 {
-            let theta = est.as_ref().map_or(Theta::zeros(), |e| e.theta);
+    // Two passes: the second weighted by the first's residual variances.
+    let first = solve_rows(&all, &act, &[1.0; 3], max_lag)?;
+    let least_squares = solve_rows(&all, &act, &weights(&first), max_lag)?;
+    let instrumental = (cfg.iv_passes > 0).then(|| {
+        let mut est = least_squares.clone();
+        for _ in 0..cfg.iv_passes {
             all.clear();
             for s in segments {
-                all.extend(build(s, Some(&instruments(s, &theta, cfg))));
+                all.extend(build(s, Some(&instruments(s, &est.theta, cfg))));
             }
+            est = solve_rows(&all, &act, &weights(&est), max_lag)?;
         }
-        let e = solve_rows(&all, &act, &w, max_lag)?;
-        w = [e.rms.0, e.rms.1, e.rms.2].map(|x| 1.0 / x.max(1e-9).powi(2));
-        est = Some(e);
-    }
-    est.ok_or_else(|| FitError::Singular("no pass".into()))
+        Ok(est)
+    });
+    Ok(EquationFit {
+        least_squares,
+        instrumental,
+    })
+}
+
+/// Per-equation weights: the inverse residual variances of `e`.
+fn weights(e: &Estimate) -> [f64; 3] {
+    [e.rms.0, e.rms.1, e.rms.2].map(|x| 1.0 / x.max(1e-9).powi(2))
 }
 
 /// One weighted (instrumental-variable) solve of `rows` on the `act` parameters.

@@ -93,7 +93,9 @@ fn assert_close(e: &Estimate, v: &VesselParams, force: (f64, f64), rel: f64, abs
 fn equation_error_recovers_a_noise_free_model() {
     let v = truth();
     let s = generate(&v, (0.0, 0.0), 300.0, 0.0);
-    let e = equation_error(&[s], &FitConfig::default()).unwrap();
+    let e = equation_error(&[s], &FitConfig::default())
+        .unwrap()
+        .least_squares;
     assert_close(&e, &v, (0.0, 0.0), 0.01, 0.002);
 }
 
@@ -103,7 +105,9 @@ fn output_error_recovers_a_noisy_model_with_a_force() {
     let force = (6.0, -4.0);
     let s = generate(&v, force, 300.0, 0.03);
     let cfg = FitConfig::default();
-    let ee = equation_error(std::slice::from_ref(&s), &cfg).unwrap();
+    let ee = equation_error(std::slice::from_ref(&s), &cfg)
+        .unwrap()
+        .least_squares;
     let oe = output_error(&[s], &cfg, &ee).unwrap();
     // Each 5 s window starts from a measured (noisy) state: the sway channel comes out off
     // (a22 by 7 %, b2 by 13 %, a23 by 0.046 here); surge and yaw within 3 %. `identify` keeps whichever of
@@ -120,7 +124,9 @@ fn output_error_from_a_poor_start_converges() {
     let v = truth();
     let s = generate(&v, (0.0, 0.0), 300.0, 0.01);
     let cfg = FitConfig::default();
-    let mut start = equation_error(std::slice::from_ref(&s), &cfg).unwrap();
+    let mut start = equation_error(std::slice::from_ref(&s), &cfg)
+        .unwrap()
+        .least_squares;
     start.theta = Theta::from([-0.1, -0.17, 0.0, 0.0, -0.5, 0.2, 0.11, -0.18, 0.0, 0.0]);
     let oe = output_error(&[s], &cfg, &start).unwrap();
     assert_close(&oe, &v, (0.0, 0.0), 0.03, 0.01);
@@ -144,7 +150,9 @@ fn a_drive_without_steering_is_singular() {
 fn integral_equation_error_recovers_a_noise_free_model() {
     let v = truth();
     let s = generate(&v, (0.0, 0.0), 300.0, 0.0);
-    let e = integral_equation_error(&[s], &FitConfig::default()).unwrap();
+    let e = integral_equation_error(&[s], &FitConfig::default())
+        .unwrap()
+        .least_squares;
     assert_close(&e, &v, (0.0, 0.0), 0.01, 0.002);
 }
 
@@ -153,7 +161,9 @@ fn integral_equation_error_recovers_a_noisy_model_with_a_force() {
     let v = truth();
     let force = (6.0, -4.0);
     let s = generate(&v, force, 300.0, 0.03);
-    let e = integral_equation_error(&[s], &FitConfig::default()).unwrap();
+    let e = integral_equation_error(&[s], &FitConfig::default())
+        .unwrap()
+        .least_squares;
     // White noise on every sample enters the 1 s windows' end points and regressors alike:
     // the sway channel comes out biased (b2 by 23 %, a23 by 0.042 here) along the steady-turn
     // relation; surge and yaw within 2 %. identify keeps whichever candidate predicts the
@@ -197,13 +207,16 @@ fn a_drive_without_steering_is_singular_in_integral_form_too() {
 fn instrumental_variables_are_not_biased_by_a_noisy_sway() {
     let v = truth();
     let s = generate(&v, (0.0, 0.0), 300.0, 0.08);
-    let ls = FitConfig::default();
-    let iv = FitConfig { iv_passes: 3, ..ls };
-    let a22 = |cfg: &FitConfig| {
-        let e = equation_error(std::slice::from_ref(&s), cfg).unwrap();
-        ((e.get(Param::A22) - v.a22) / v.a22).abs()
+    let cfg = FitConfig {
+        iv_passes: 3,
+        ..FitConfig::default()
     };
-    let (e_ls, e_iv) = (a22(&ls), a22(&iv));
+    let fit = equation_error(std::slice::from_ref(&s), &cfg).unwrap();
+    let a22 = |e: &Estimate| ((e.get(Param::A22) - v.a22) / v.a22).abs();
+    let (e_ls, e_iv) = (
+        a22(&fit.least_squares),
+        a22(&fit.instrumental.expect("passes asked for").unwrap()),
+    );
     eprintln!("a22 error: least squares {e_ls:.3}, instrumental variables {e_iv:.3}");
     assert!(e_iv < 0.5 * e_ls, "{e_iv} vs {e_ls}");
 }

@@ -8,29 +8,9 @@
 //! error of a11 a22 a33 b1 b2 b3, worst absolute error of a23 a32, the estimate kept, and the
 //! same for the equation-error and output-error candidates. One run takes a fraction of a
 //! second: a single run per hull (the tests) is a sample of this spread, not its centre.
-use holdfast::companion::guided::IDENTIFY_COMMAND;
-use holdfast::identify::{identify, IdentifyOptions};
-use holdfast::lockstep::drive::truth_log;
+use holdfast::identify::identify;
 use holdfast::lockstep::hulls::identify_hulls;
-use holdfast::lockstep::{Op, Scenario};
-use holdfast_core::model::vessel::VesselParams;
-use holdfast_mav::{msg, Address, RoverMode};
-
-fn errors(t: &VesselParams, f: &VesselParams) -> (f64, &'static str, f64) {
-    let rel = [
-        ("a11", t.a11, f.a11),
-        ("a22", t.a22, f.a22),
-        ("a33", t.a33, f.a33),
-        ("b1", t.b1, f.b1),
-        ("b2", t.b2, f.b2),
-        ("b3", t.b3, f.b3),
-    ]
-    .iter()
-    .map(|(n, t, f)| (((f - t) / t).abs(), *n))
-    .fold((0.0, ""), |a, b| if b.0 > a.0 { b } else { a });
-    let abs = (f.a23 - t.a23).abs().max((f.a32 - t.a32).abs());
-    (rel.0, rel.1, abs)
-}
+use holdfast::lockstep::identify::{fit_options, guided, run_guided, ParamErrors};
 
 fn main() -> anyhow::Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -43,88 +23,50 @@ fn main() -> anyhow::Result<()> {
         .unwrap_or_else(|| "1-10".into());
     let (a, b) = seeds.split_once('-').unwrap_or((&seeds, &seeds));
     let (a, b): (u64, u64) = (a.parse()?, b.parse()?);
-    let companion = Address::new(1, 191);
-    let p = VesselParams::paper();
+    let opts = fit_options();
     let mut worst = (0.0f64, 0.0f64);
     let mut pass = 0;
     let mut n = 0;
     for (name, truth) in identify_hulls() {
         for seed in a..=b {
-            let mut s = Scenario::quiet(seed).with_noise();
-            s.sitl.sensors.gps_wander_m = 0.3;
-            s.sitl.vessel = truth;
-            s.companion.identify.duration_s = 300.0;
+            let mut s = guided(seed, truth, 300.0);
             s.companion.identify.seed = seed;
-            s.script = vec![
-                (1.0, Op::Arm),
-                (1.2, Op::Mode(RoverMode::Hold)),
-                (
-                    3.0,
-                    Op::send(msg::command_long(
-                        companion,
-                        IDENTIFY_COMMAND,
-                        [1.0, 0., 0., 0., 0., 0., 0.],
-                    )),
-                ),
-            ];
-            s.duration = 320.0;
-            let mut sess = s.start()?;
-            sess.run_until_cond(340.0, |s| s.h.companion.identifying());
-            sess.run_until_cond(340.0, |s| !s.h.companion.identifying());
-            let Some(r) = sess.h.companion.take_identify_result() else {
+            let Some(run) = run_guided(&s, 340.0)? else {
                 println!("{name} s{seed}: no result");
                 continue;
             };
-            let opts = IdentifyOptions {
-                actuator: Scenario::quiet(1).sitl.actuator,
-                masses: (p.m11, p.m22, p.m33),
-                coriolis: true,
-                ..IdentifyOptions::default()
+            let truth_log = run.truth_log();
+            let log = if truth_side {
+                &truth_log
+            } else {
+                &run.result.log
             };
-            let t_end = sess.t();
-            sess.run_until(t_end + 3.0);
-            let out = sess.outcome();
-            let t0 = r.origin.0;
-            let t1 = t0 + r.log.samples.last().map_or(0.0, |x| x.t);
-            let truth_log = truth_log(&out.truth, t0, t1);
-            let log = if truth_side { &truth_log } else { &r.log };
             match identify(log, &opts) {
                 Ok(fit) => {
-                    let (rel, which, abs) = errors(&truth, &fit.vessel);
-                    let of = |v: &Vec<holdfast::identify::report::ParamReport>| {
-                        let g =
-                            |n: &str| v.iter().find(|p| p.name == n).map_or(f64::NAN, |p| p.value);
-                        VesselParams {
-                            a11: g("a11"),
-                            a22: g("a22"),
-                            a23: g("a23"),
-                            a32: g("a32"),
-                            a33: g("a33"),
-                            b1: g("b1"),
-                            b2: g("b2"),
-                            b3: g("b3"),
-                            ..truth
-                        }
-                    };
-                    let (er, _, ea) = errors(&truth, &of(&fit.report.equation_error));
-                    let (or, _, oa) = errors(&truth, &of(&fit.report.output_error));
+                    let e = ParamErrors::of(&truth, &fit.vessel);
+                    let ee = ParamErrors::of(&truth, &fit.candidates.equation_error);
+                    let oe = ParamErrors::of(&truth, &fit.candidates.output_error);
                     println!(
-                        "  EE {:5.1} % {ea:.4}   OE {:5.1} % {oa:.4}",
-                        100.0 * er,
-                        100.0 * or
+                        "  EE {:5.1} % {:.4}   OE {:5.1} % {:.4}",
+                        100.0 * ee.worst_rel,
+                        ee.coupling,
+                        100.0 * oe.worst_rel,
+                        oe.coupling
                     );
                     n += 1;
-                    if rel < 0.10 && abs < 0.02 {
+                    if e.within_issue() {
                         pass += 1;
                     }
-                    worst = (worst.0.max(rel), worst.1.max(abs));
+                    worst = (worst.0.max(e.worst_rel), worst.1.max(e.coupling));
                     if table {
                         println!("{}", fit.report.table());
                     }
                     println!(
-                        "{:<8} s{seed}: worst {:5.1} % ({which:<3})  coupling {abs:.4}  kept {}",
+                        "{:<8} s{seed}: worst {:5.1} % ({:<3})  coupling {:.4}  kept {}",
                         name.split(' ').next().unwrap_or(name),
-                        100.0 * rel,
+                        100.0 * e.worst_rel,
+                        e.worst,
+                        e.coupling,
                         fit.report.chosen
                     );
                 }

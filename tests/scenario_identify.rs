@@ -3,65 +3,17 @@
 //! with the SITL's sensor noise and GPS wander; the fit judged against the truth; and the
 //! abort paths (mode change, sticks, stale telemetry) with the release rules of `holdfast run`.
 
-use holdfast::companion::guided::{RunEnd, RunResult, IDENTIFY_COMMAND};
+use holdfast::companion::guided::RunEnd;
 use holdfast::companion::PhaseKind;
+use holdfast::identify::identify;
 use holdfast::identify::log::DriveLog;
-use holdfast::identify::{identify, IdentifyOptions};
-use holdfast::lockstep::drive::truth_log;
-use holdfast::lockstep::{Op, Scenario, Session};
+use holdfast::lockstep::identify::{
+    fit_options, guided, identify_cmd, run_guided, run_to_result, ParamErrors, COMPANION,
+};
+use holdfast::lockstep::{Op, Scenario};
 use holdfast_core::model::vessel::VesselParams;
-use holdfast_mav::dialect::{MavCmd, MavMessage, MavResult};
+use holdfast_mav::dialect::{MavCmd, MavResult};
 use holdfast_mav::{msg, Address, RoverMode};
-
-const COMPANION: Address = Address::new(1, 191);
-
-fn identify_cmd(param1: f32) -> MavMessage {
-    msg::command_long(
-        COMPANION,
-        IDENTIFY_COMMAND,
-        [param1, 0., 0., 0., 0., 0., 0.],
-    )
-}
-
-/// Armed, in HOLD, the operator asks for the run at 3 s; GPS noise, compass noise and a
-/// 0.3 m GPS wander.
-fn guided(seed: u64, truth: VesselParams, duration_s: f64) -> Scenario {
-    let mut s = Scenario::quiet(seed).with_noise();
-    s.sitl.sensors.gps_wander_m = 0.3;
-    s.sitl.vessel = truth;
-    s.companion.identify.duration_s = duration_s;
-    s.script = vec![
-        (1.0, Op::Arm),
-        (1.2, Op::Mode(RoverMode::Hold)),
-        (3.0, Op::send(identify_cmd(1.0))),
-    ];
-    s.duration = duration_s + 20.0;
-    s
-}
-
-/// Run until the companion hands over a result (or `t_max`).
-fn run_to_result(s: &mut Session, t_max: f64) -> Option<RunResult> {
-    s.run_until_cond(t_max, |s| s.h.companion.identifying());
-    s.run_until_cond(t_max, |s| !s.h.companion.identifying());
-    s.h.companion.take_identify_result()
-}
-
-/// (name, truth, fitted) and the worst relative / absolute errors.
-fn errors(truth: &VesselParams, fit: &VesselParams) -> (f64, f64) {
-    let rel = [
-        (truth.a11, fit.a11),
-        (truth.a22, fit.a22),
-        (truth.a33, fit.a33),
-        (truth.b1, fit.b1),
-        (truth.b2, fit.b2),
-        (truth.b3, fit.b3),
-    ]
-    .iter()
-    .map(|(t, f)| ((f - t) / t).abs())
-    .fold(0.0, f64::max);
-    let abs = (fit.a23 - truth.a23).abs().max((fit.a32 - truth.a32).abs());
-    (rel, abs)
-}
 
 /// The four hulls through a 300 s run: each completes, says its progress, ends in HOLD
 /// without overrides, and gives (name, truth, the truth-side log, the recorded log).
@@ -75,11 +27,8 @@ fn four_runs(exact_sensors: bool) -> Vec<(&'static str, VesselParams, DriveLog, 
                 s.sitl.sensors = Scenario::quiet(1).sitl.sensors;
                 s.sitl.sensors.gps_rate_hz = 10.0;
             }
-            let mut sess = s.start().unwrap();
-            let r = run_to_result(&mut sess, 340.0).expect("a result");
-            let t_end = sess.t();
-            sess.run_until(t_end + 3.0);
-            let out = sess.outcome();
+            let run = run_guided(&s, 340.0).unwrap().expect("a result");
+            let (r, out) = (&run.result, &run.outcome);
             assert_eq!(r.end, RunEnd::Complete, "{name}: {:?}", out.texts);
             assert_eq!(
                 out.ack(COMPANION, MavCmd::MAV_CMD_USER_2),
@@ -102,13 +51,11 @@ fn four_runs(exact_sensors: bool) -> Vec<(&'static str, VesselParams, DriveLog, 
                 Some(RoverMode::Hold.number()),
                 "left in HOLD"
             );
-            assert!(!sess.overriding());
+            assert!(!run.overriding);
             assert!(r.log.samples.len() > 2900, "{}", r.log.samples.len());
             let slew = r.log.params.get("MOT_SLEWRATE");
             assert_eq!(slew, Some(&100.0), "the chain's parameters go with the log");
-            let t0 = r.origin.0;
-            let truth_side = truth_log(&out.truth, t0, t0 + r.log.samples.last().unwrap().t);
-            (name, truth, truth_side, r.log)
+            (name, truth, run.truth_log(), run.result.log)
         })
         .collect()
 }
@@ -117,24 +64,19 @@ fn fit_all(
     runs: &[(&'static str, VesselParams, DriveLog, DriveLog)],
     recorded: bool,
 ) -> (f64, f64) {
-    let p = VesselParams::paper();
-    let opts = IdentifyOptions {
-        actuator: Scenario::quiet(1).sitl.actuator,
-        masses: (p.m11, p.m22, p.m33),
-        coriolis: true,
-        ..IdentifyOptions::default()
-    };
+    let opts = fit_options();
     let mut worst = (0.0f64, 0.0f64);
     for (name, truth, truth_side, rec) in runs {
         let log = if recorded { rec } else { truth_side };
         let fit = identify(log, &opts).unwrap();
-        let (rel, abs) = errors(truth, &fit.vessel);
+        let e = ParamErrors::of(truth, &fit.vessel);
         eprintln!(
-            "{name}: worst {:.1} %, coupling {abs:.4}\n truth {truth:?}\n fit   {:?}",
-            100.0 * rel,
+            "{name}: worst {:.1} %, coupling {:.4}\n truth {truth:?}\n fit   {:?}",
+            100.0 * e.worst_rel,
+            e.coupling,
             fit.vessel
         );
-        worst = (worst.0.max(rel), worst.1.max(abs));
+        worst = (worst.0.max(e.worst_rel), worst.1.max(e.coupling));
     }
     eprintln!(
         "worst over the hulls: {:.1} % and {:.4}",

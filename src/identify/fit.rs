@@ -11,7 +11,7 @@ use nalgebra::Vector3;
 
 use super::log::{DriveLog, LogError};
 use super::report::{FitReport, HeldOut, ParamReport};
-use super::{prepare, Identified, IdentifyError, IdentifyOptions};
+use super::{prepare, Candidates, Identified, IdentifyError, IdentifyOptions};
 
 /// Stretches shorter than this (s) are not used.
 const MIN_RUN_S: f64 = 5.0;
@@ -397,6 +397,10 @@ fn run_with_timing(
         force_en: best.force(),
         report,
         actuator: opts.actuator,
+        candidates: Candidates {
+            equation_error: ee.vessel(&cfg),
+            output_error: oe.vessel(&cfg),
+        },
     })
 }
 

@@ -113,6 +113,16 @@ pub struct Identified {
     pub report: FitReport,
     /// The actuator the fit assumed.
     pub actuator: ActuatorParams,
+    /// The two estimates the report compares, `vessel` being one of them.
+    pub candidates: Candidates,
+}
+
+/// The equation-error estimate (the form the held-out part chose) and the output-error
+/// estimate refined from it, each as the vessel with the fit's masses.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Candidates {
+    pub equation_error: VesselParams,
+    pub output_error: VesselParams,
 }
 
 /// Why no model came out.

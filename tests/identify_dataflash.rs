@@ -9,8 +9,8 @@ mod companion_support;
 
 use std::process::Command;
 
-use holdfast::identify::dataflash;
 use holdfast::identify::log::{DriveLog, LogError};
+use holdfast::identify::{dataflash, rms};
 use holdfast::lockstep::{Op, Scenario};
 use holdfast_core::model::frames::{wrap_pi, yaw_ned_to_psi, GeoPoint, LocalFrame};
 use holdfast_mav::RoverMode;
@@ -52,10 +52,6 @@ fn truth_at(truth: &[Truth], t: f64) -> &Truth {
     let dt = truth[1].t - truth[0].t;
     let k = ((t / dt).round() as usize).min(truth.len() - 1);
     &truth[k]
-}
-
-fn rms(xs: &[f64]) -> f64 {
-    (xs.iter().map(|x| x * x).sum::<f64>() / xs.len() as f64).sqrt()
 }
 
 fn max_abs(xs: &[f64]) -> f64 {

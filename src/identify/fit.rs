@@ -1,5 +1,7 @@
 //! The pipeline of [`super::identify`]: series, excitation, fit, held-out judgement, checks.
 
+use std::borrow::Borrow;
+
 use holdfast_core::control::{ControllerConfig, DpController};
 use holdfast_core::ident::{
     active, equation_error, integral_equation_error, output_error, simulate_window, theta_of,
@@ -66,9 +68,11 @@ fn least_squares_or_iv(fit: Result<EquationFit, FitError>) -> Result<Estimate, F
 /// and 17 of 40.
 const OE_MARGIN: f64 = 1.1;
 
-fn rms(x: impl Iterator<Item = f64>) -> f64 {
+/// Root mean square (0 of nothing).
+pub fn rms<T: Borrow<f64>>(x: impl IntoIterator<Item = T>) -> f64 {
     let (mut s, mut n) = (0.0, 0usize);
     for v in x {
+        let v = *v.borrow();
         s += v * v;
         n += 1;
     }

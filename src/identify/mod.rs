@@ -27,7 +27,7 @@ use holdfast_core::ident::FitError;
 use holdfast_core::model::vessel::VesselParams;
 use thiserror::Error;
 
-pub use fit::{check_controller, held_out_windows, missing_excitation};
+pub use fit::{check_controller, held_out_windows, missing_excitation, rms};
 pub use report::{FitReport, HeldOut, ParamReport};
 
 use log::{DriveLog, LogError};

@@ -1,9 +1,11 @@
 //! The pipeline of [`super::identify`]: series, excitation, fit, held-out judgement, checks.
 
+use std::borrow::Borrow;
+
 use holdfast_core::control::{ControllerConfig, DpController};
 use holdfast_core::ident::{
     active, equation_error, integral_equation_error, output_error, simulate_window, theta_of,
-    Estimate, FitConfig, FitError, Param, Series, WindowSim,
+    EquationFit, Estimate, FitConfig, FitError, Param, Series, WindowSim,
 };
 use holdfast_core::model::frames::{relative_state, wrap_pi, Pose};
 use holdfast_core::model::vessel::VesselParams;
@@ -11,7 +13,7 @@ use nalgebra::Vector3;
 
 use super::log::{DriveLog, LogError};
 use super::report::{FitReport, HeldOut, ParamReport};
-use super::{prepare, Identified, IdentifyError, IdentifyOptions};
+use super::{prepare, Candidates, Identified, IdentifyError, IdentifyOptions};
 
 /// Stretches shorter than this (s) are not used.
 const MIN_RUN_S: f64 = 5.0;
@@ -41,20 +43,21 @@ const HAUSMAN_THRESHOLD: f64 = 3.0;
 /// from it by more than its own uncertainty explains (a Durbin-Wu-Hausman test with the
 /// instrumental-variable covariance alone, which makes it conservative): then least squares
 /// is biased by the noise in `v`, and the instrumental variables are kept.
-fn least_squares_or_iv(
-    ls: Result<Estimate, FitError>,
-    iv: Result<Estimate, FitError>,
-) -> Result<Estimate, FitError> {
-    let (Ok(l), Ok(i)) = (&ls, &iv) else {
-        return ls;
+fn least_squares_or_iv(fit: Result<EquationFit, FitError>) -> Result<Estimate, FitError> {
+    let EquationFit {
+        least_squares: l,
+        instrumental,
+    } = fit?;
+    let Some(Ok(i)) = instrumental else {
+        return Ok(l);
     };
     let d = nalgebra::Vector3::from_fn(|k, _| i.theta[SWAY[k]] - l.theta[SWAY[k]]);
     let v = nalgebra::Matrix3::from_fn(|a, b| i.covariance[(SWAY[a], SWAY[b])]);
     let h = v.try_inverse().map(|vi| (d.transpose() * vi * d)[0]);
     tracing::debug!(?h, "Durbin-Wu-Hausman statistic of the sway parameters");
     match h {
-        Some(h) if h.is_finite() && h > HAUSMAN_THRESHOLD => iv,
-        _ => ls,
+        Some(h) if h.is_finite() && h > HAUSMAN_THRESHOLD => Ok(i),
+        _ => Ok(l),
     }
 }
 
@@ -65,9 +68,11 @@ fn least_squares_or_iv(
 /// and 17 of 40.
 const OE_MARGIN: f64 = 1.1;
 
-fn rms(x: impl Iterator<Item = f64>) -> f64 {
+/// Root mean square (0 of nothing).
+pub fn rms<T: Borrow<f64>>(x: impl IntoIterator<Item = T>) -> f64 {
     let (mut s, mut n) = (0.0, 0usize);
     for v in x {
+        let v = *v.borrow();
         s += v * v;
         n += 1;
     }
@@ -309,21 +314,18 @@ fn run_with_timing(
     };
     let mut candidates = Vec::new();
     let mut first_err = None;
-    let iv = FitConfig {
+    let cfg_iv = FitConfig {
         iv_passes: IV_PASSES,
         ..cfg
     };
     for (name, est) in [
         (
             "equation error (differential)",
-            least_squares_or_iv(equation_error(&fit, &cfg), equation_error(&fit, &iv)),
+            least_squares_or_iv(equation_error(&fit, &cfg_iv)),
         ),
         (
             "equation error (integral)",
-            least_squares_or_iv(
-                integral_equation_error(&fit, &cfg),
-                integral_equation_error(&fit, &iv),
-            ),
+            least_squares_or_iv(integral_equation_error(&fit, &cfg_iv)),
         ),
     ] {
         match est {
@@ -399,6 +401,10 @@ fn run_with_timing(
         force_en: best.force(),
         report,
         actuator: opts.actuator,
+        candidates: Candidates {
+            equation_error: ee.vessel(&cfg),
+            output_error: oe.vessel(&cfg),
+        },
     })
 }
 

@@ -27,7 +27,7 @@ use holdfast_core::ident::FitError;
 use holdfast_core::model::vessel::VesselParams;
 use thiserror::Error;
 
-pub use fit::{check_controller, held_out_windows, missing_excitation};
+pub use fit::{check_controller, held_out_windows, missing_excitation, rms};
 pub use report::{FitReport, HeldOut, ParamReport};
 
 use log::{DriveLog, LogError};
@@ -113,6 +113,16 @@ pub struct Identified {
     pub report: FitReport,
     /// The actuator the fit assumed.
     pub actuator: ActuatorParams,
+    /// The two estimates the report compares, `vessel` being one of them.
+    pub candidates: Candidates,
+}
+
+/// The equation-error estimate (the form the held-out part chose) and the output-error
+/// estimate refined from it, each as the vessel with the fit's masses.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Candidates {
+    pub equation_error: VesselParams,
+    pub output_error: VesselParams,
 }
 
 /// Why no model came out.

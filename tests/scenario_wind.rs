@@ -92,7 +92,8 @@ fn five_newtons_from_every_side_in_auto() {
 
 /// 15 N + gusts, mode `auto`: head-on and from astern it holds, across it weathervanes; better
 /// than LOITER; p95 <= 1.5 m from any direction (issue 11's bullet; met since the MCC keeps
-/// eq (24)'s rate at saturation, issue 13; worst 1.23 m with the lateral trim).
+/// eq (24)'s rate at saturation, issue 13; worst 1.12 m with the lean law, 1.26 m with the
+/// lateral trim before it).
 #[test]
 fn fifteen_newtons_in_auto() {
     for rel in [0.0, 45.0, 90.0, 135.0, 180.0] {
@@ -235,7 +236,7 @@ fn still_water_with_the_default_noise() {
 
 /// 5 N from any side in `auto`: p95 <= 0.6 m; weathervaning, RMS about the force <= 5 deg.
 #[test]
-#[ignore = "issue 11 not met: p95 0.35-1.49 m, 9 of 15 holds over 0.6 m (seeds 4-8: 0.35-1.61 m, 19 of 25); weathervaned heading sd 3.2-13.3 deg; the lean loop's right-half-plane zero (weather::lean_zero, 0.058 1/s at 5 N) bounds the trim: stiffer gains measured worse"]
+#[ignore = "issue 11 not met: p95 0.34-1.53 m, 8 of 15 holds over 0.6 m (seeds 4-8: 0.34-1.35 m, 18 of 25); weathervaned heading sd 3.8-15.4 deg; the ideal linear lean law (examples/lean_bound, state known, no noise) meets this bullet in 0.38 of single holds at best"]
 fn acceptance_five_newtons_auto() {
     for rel in [0.0, 45.0, 90.0, 135.0, 180.0] {
         for seed in SEEDS {
@@ -251,7 +252,7 @@ fn acceptance_five_newtons_auto() {
 
 /// 5 N head-on in `hold`: p95 <= 0.5 m and RMS heading <= 3 deg.
 #[test]
-#[ignore = "issue 11 not met on seed 3: p95 1.07 m, RMS heading 5.9 deg (seeds 1, 2: 0.41 m / 2.95 deg and 0.46 m / 2.1 deg; seeds 4-8 0.45-1.10 m, 2.2-4.6 deg); hold has no trim, and mcc.z2_tol2 0.15-0.2 or near_max 0.08 gave no better"]
+#[ignore = "issue 11 not met on seed 3: p95 0.66 m, RMS heading 2.1 deg (seeds 1, 2: 0.34 m / 1.4 deg, 0.45 m / 1.4 deg; seeds 4-8 0.40-0.97 m, 1.2-2.8 deg); the ideal linear lean law (examples/lean_bound) meets it in 0.16 of single holds at best"]
 fn acceptance_head_on_in_hold() {
     for seed in SEEDS {
         let h = hold(base(seed, HeadingMode::Hold), 5.0, 0.0);

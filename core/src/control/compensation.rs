@@ -14,7 +14,9 @@
 //! integrator of its own (a disturbance observer): a fast `T_i` on top of it makes two
 //! integrators in the loop and a slow along-track oscillation (measured: 20 s gave +-0.5 m at
 //! a period of about a minute), hence the slow default. Anti-windup: it does not integrate
-//! towards a saturated command and is clamped to `integral_limit`.
+//! towards a saturated command, nor while `|z1|` is beyond `integral_range_m` (a weathervane
+//! turn, a far MCC run: 8 m downwind for 20 s in a 15 N turn wound it to its limit, and the boat
+//! then sat 0.4 m upwind for a minute and a half), and is clamped to `integral_limit`.
 
 use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
@@ -34,6 +36,8 @@ pub struct CompensationParams {
     pub integral_time_s: f64,
     /// Largest integral contribution to `tau_x` (eq 8 units).
     pub integral_limit: f64,
+    /// The integral holds still while the along-track error is beyond this (m).
+    pub integral_range_m: f64,
 }
 
 impl Default for CompensationParams {
@@ -42,6 +46,7 @@ impl Default for CompensationParams {
             feed_forward: true,
             integral_time_s: 100.0,
             integral_limit: 0.3,
+            integral_range_m: 2.0,
         }
     }
 }
@@ -50,6 +55,7 @@ impl CompensationParams {
     pub fn validate(&self, section: &str) -> Result<(), ConfigError> {
         positive(&format!("{section}.integral_time_s"), self.integral_time_s)?;
         positive(&format!("{section}.integral_limit"), self.integral_limit)?;
+        positive(&format!("{section}.integral_range_m"), self.integral_range_m)?;
         Ok(())
     }
 }
@@ -90,7 +96,8 @@ pub struct Integral {
 
 impl Integral {
     /// Integrate the along-track error `z1` of `x` over `dt`, with gain `k_p1 / T_i`; `last` is
-    /// the command applied over that time (a saturated axis does not wind up).
+    /// the command applied over that time (a saturated axis does not wind up, nor an error
+    /// beyond `integral_range_m`).
     pub fn update(
         &mut self,
         p: &CompensationParams,
@@ -101,7 +108,7 @@ impl Integral {
         limits: &TauLimits,
     ) -> f64 {
         let z1 = x[ix::Z1];
-        if !(z1.is_finite() && dt.is_finite() && dt > 0.0) {
+        if !(z1.is_finite() && dt.is_finite() && dt > 0.0) || z1.abs() > p.integral_range_m {
             return self.tau_x;
         }
         let d = -k_p1 / p.integral_time_s * z1 * dt.min(1.0);
@@ -154,6 +161,12 @@ mod tests {
             i.update(&p, 0.3, &x, 0.1, &Tau::zeros(), &limits);
         }
         assert!((i.tau_x - p.integral_limit).abs() < 1e-12, "clamped");
+        // Far behind (a turn, a far MCC run): it holds still either way.
+        let mut far = Integral::default();
+        x[ix::Z1] = -1.01 * p.integral_range_m;
+        assert_eq!(far.update(&p, 0.3, &x, 0.1, &Tau::zeros(), &limits), 0.0);
+        x[ix::Z1] = 1.01 * p.integral_range_m;
+        assert_eq!(i.update(&p, 0.3, &x, 0.1, &Tau::zeros(), &limits), p.integral_limit);
         x[ix::Z1] = f64::NAN;
         let before = i.tau_x;
         assert_eq!(i.update(&p, 0.3, &x, 0.1, &Tau::zeros(), &limits), before);

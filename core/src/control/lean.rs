@@ -39,10 +39,10 @@ pub fn lean_sway_m_per_rad(v: &VesselParams) -> f64 {
     v.b2 * v.a33 / (v.a22 * v.b3)
 }
 
-/// The low-frequency right-half-plane zero (1/s) of the lateral trim's loop from the lean
-/// `delta` to the position across a force of `force_n` N: `y(s)/delta(s) ~ |F| / (m22 s (s -
-/// a22)) + L`, `L` = [`lean_sway_m_per_rad`], is zero at `s^2 - a22 s = |F| / (m22 |L|)`. The
-/// trim's bandwidth must stay below it. `None` when `L` is not negative (no wrong-way sway) or
+/// The low-frequency right-half-plane zero (1/s) of the loop from the lean `delta` to the
+/// position across a force of `force_n` N: `y(s)/delta(s) ~ |F| / (m22 s (s - a22)) + L`,
+/// `L` = [`lean_sway_m_per_rad`], is zero at `s^2 - a22 s = |F| / (m22 |L|)`. The lateral
+/// loop's bandwidth must stay below it. `None` when `L` is not negative (no wrong-way sway) or
 /// the inputs are not finite and positive.
 pub fn lean_zero(v: &VesselParams, force_n: f64) -> Option<f64> {
     let l = lean_sway_m_per_rad(v);

@@ -44,7 +44,7 @@ const MAX_SENT: usize = 256;
 /// test machine loaded by two builds).
 const LAST_SENT: usize = 10;
 
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct RivalWatch {
     steering_channel: u8,
     throttle_channel: u8,
@@ -56,10 +56,18 @@ pub struct RivalWatch {
     samples: VecDeque<bool>,
     /// The last other sender seen driving holdfast's channels on the link.
     heard: Option<Address>,
-    /// A release of holdfast's channels heard since the last RC_CHANNELS sample.
-    release_heard: bool,
-    /// The RC_CHANNELS sample time after the last heard release.
-    released: Option<WallTime>,
+    /// The last release of holdfast's channels heard on the link.
+    release: Option<Release>,
+}
+
+/// A release heard, anchored at the first RC_CHANNELS sample after it (the sample that may
+/// show the receiver's value it put in force).
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Release {
+    /// No RC_CHANNELS sample since.
+    Unsampled,
+    /// The time of the first sample after it.
+    SampledAt(WallTime),
 }
 
 /// Whether `v` sets an RC channel (0 releases it on channels 1-8, 65535 leaves it alone).
@@ -76,8 +84,7 @@ impl RivalWatch {
             first: None,
             samples: VecDeque::new(),
             heard: None,
-            release_heard: false,
-            released: None,
+            release: None,
         }
     }
 
@@ -96,8 +103,7 @@ impl RivalWatch {
         self.first = None;
         self.samples.clear();
         self.heard = None;
-        self.release_heard = false;
-        self.released = None;
+        self.release = None;
     }
 
     /// A frame heard on holdfast's link from `from`: whether it is RC_CHANNELS_OVERRIDE or
@@ -125,7 +131,7 @@ impl RivalWatch {
                     && (value(self.steering_channel) == Some(0)
                         || value(self.throttle_channel) == Some(0))
                 {
-                    self.release_heard = true;
+                    self.release = Some(Release::Unsampled);
                 }
                 ours && (on(self.steering_channel) || on(self.throttle_channel))
             }
@@ -157,16 +163,15 @@ impl RivalWatch {
         while self.sent.len() > LAST_SENT && self.sent[1].0 < since {
             self.sent.pop_front();
         }
-        if std::mem::take(&mut self.release_heard) {
-            self.released = Some(now);
+        if self.release == Some(Release::Unsampled) {
+            self.release = Some(Release::SampledAt(now));
         }
         match self.first {
             Some(f) if f < since => {}
             _ => return false,
         }
-        let released = self
-            .released
-            .is_some_and(|r| now.secs() - r.secs() <= window);
+        let released =
+            matches!(self.release, Some(Release::SampledAt(r)) if now.secs() - r.secs() <= window);
         let raw = rc_channels(rc);
         let value = |c: u8| raw.get((c as usize).wrapping_sub(1)).copied();
         let strange = |c: u8, pick: fn(&(u16, u16)) -> u16| {
@@ -307,6 +312,28 @@ mod tests {
             rival.last().unwrap(),
             "a rival once the releases stop explaining"
         );
+    }
+
+    #[test]
+    fn clear_forgets_everything_but_the_channels() {
+        let fresh = RivalWatch::new(1, 3);
+        let mut w = fresh.clone();
+        let gcs = Address::new(255, 190);
+        w.sent(WallTime(0.0), (1600, 1700));
+        w.on_rc_channels(WallTime(1.0), 0.5, &rc(1500, 1500));
+        let drive = msg::RcOverride::new(Address::new(1, 0))
+            .set(1, 1500)
+            .build();
+        assert!(w.on_frame(gcs, ME, 1, &drive));
+        let release = msg::RcOverride::new(Address::new(1, 0)).set(3, 0).build();
+        w.on_frame(gcs, ME, 1, &release);
+        assert_ne!(w.sent, fresh.sent);
+        assert_ne!(w.first, fresh.first);
+        assert_ne!(w.samples, fresh.samples);
+        assert_ne!(w.heard, fresh.heard);
+        assert_ne!(w.release, fresh.release);
+        w.clear();
+        assert_eq!(w, fresh);
     }
 
     #[test]

@@ -19,6 +19,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::config::{finite, non_negative, positive, ConfigError};
 use crate::model::vessel::Tau;
+use crate::sim::first_order_lag;
 
 /// The `[actuator]` config section, used with the same keys by the SITL (applies the mapping)
 /// and by the companion (inverts it).
@@ -329,11 +330,7 @@ impl ThrusterResponse {
     ) -> Tau {
         if dt.is_finite() && dt > 0.0 {
             let thrust = a.throttle_pwm_to_thrust(throttle_pwm);
-            self.thrust = if a.thrust_time_constant > 0.0 {
-                self.thrust + (thrust - self.thrust) * (1.0 - (-dt / a.thrust_time_constant).exp())
-            } else {
-                thrust
-            };
+            self.thrust = first_order_lag(self.thrust, thrust, dt, a.thrust_time_constant);
             let azimuth = a.steering_pwm_to_azimuth(steering_pwm);
             self.azimuth =
                 slew_toward(self.azimuth, azimuth, a.azimuth_rate_deg_s.to_radians(), dt);

@@ -2,6 +2,8 @@
 //! eq (1)-(2) integrated by RK4 in the global frame, the DP controller applied with a zero-order
 //! hold at its own rate. Pure: the CLI writes the CSV and plots.
 
+use std::ops::{Add, Mul, Sub};
+
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
@@ -98,6 +100,20 @@ pub fn rk4_plant(v: &VesselParams, d: &Disturbance, s: &[f64; 6], tau: &Tau, h: 
     let k3 = plant_rhs(v, d, &add(s, &k2, h / 2.0), tau);
     let k4 = plant_rhs(v, d, &add(s, &k3, h), tau);
     std::array::from_fn(|i| s[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]))
+}
+
+/// One step of a first-order lag of time constant `tc` (s): `x` after `dt` s towards
+/// `target` held meanwhile. A time constant that is not positive is no lag (`target`).
+#[inline]
+pub fn first_order_lag<T>(x: T, target: T, dt: f64, tc: f64) -> T
+where
+    T: Copy + Add<Output = T> + Sub<Output = T> + Mul<f64, Output = T>,
+{
+    if tc > 0.0 {
+        x + (target - x) * (1.0 - (-dt / tc).exp())
+    } else {
+        target
+    }
 }
 
 /// Run `scenario` with the controller of `cfg` on a plant with the same vessel model.

@@ -25,6 +25,8 @@
 //!   keep their last value while no GPS is fused. `Rover::ekf_over_threshold` compares them
 //!   with FS_EKF_THRESH (0.8).
 
+use holdfast_core::sim::first_order_lag;
+
 use crate::autopilot::Nav;
 use crate::sensors::Measurement;
 
@@ -127,12 +129,11 @@ impl Ekf {
                 let (dvn, dve) = (g.v_north - self.v_north, g.v_east - self.v_east);
                 self.variances.pos_horiz = dn.hypot(de) / (GATE_SIGMAS * POSNE_M_NSE);
                 self.variances.velocity = dvn.hypot(dve) / (GATE_SIGMAS * VELNE_M_NSE);
-                let a = 1.0 - (-period / Self::POS_TIME_CONSTANT_S).exp();
-                let b = 1.0 - (-period / Self::VEL_TIME_CONSTANT_S).exp();
-                self.north += a * dn;
-                self.east += a * de;
-                self.v_north += b * dvn;
-                self.v_east += b * dve;
+                let (pos_tc, vel_tc) = (Self::POS_TIME_CONSTANT_S, Self::VEL_TIME_CONSTANT_S);
+                self.north = first_order_lag(self.north, gn, period, pos_tc);
+                self.east = first_order_lag(self.east, ge, period, pos_tc);
+                self.v_north = first_order_lag(self.v_north, g.v_north, period, vel_tc);
+                self.v_east = first_order_lag(self.v_east, g.v_east, period, vel_tc);
                 self.last_fix_t = Some(g.t);
             }
             (None, Aiding::Absolute) => {

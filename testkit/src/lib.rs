@@ -30,11 +30,20 @@ pub fn root() -> PathBuf {
 }
 
 /// `--set` overrides for the `holdfast-sitl` binary: exact GPS and compass.
-pub const QUIET_SETS: [&str; 3] = [
+const QUIET_SETS: [&str; 3] = [
     "sensors.gps_noise_m=0",
     "sensors.gps_vel_noise_m_s=0",
     "sensors.compass_noise_deg=0",
 ];
+
+/// The `--set` overrides of a test's SITL: `speedup`, exact sensors, then `sets` (which may
+/// replace any of those: they come last).
+pub fn sitl_sets(speedup: f64, sets: &[String]) -> Vec<String> {
+    std::iter::once(format!("sim.speedup={speedup}"))
+        .chain(QUIET_SETS.map(String::from))
+        .chain(sets.iter().cloned())
+        .collect()
+}
 
 /// A started `holdfast-sitl` binary and the addresses of its ready line
 /// (`holdfast-sitl ready tcp=HOST:PORT udp=HOST:PORT`).
@@ -67,19 +76,14 @@ impl SitlProcess {
         SitlProcess { child, ready_line }
     }
 
-    /// Start `bin` with TCP on a free loopback port, no UDP, at `speedup`, exact sensors, then
-    /// `sets` (which may replace any of those: they come last).
+    /// Start `bin` with TCP on a free loopback port, no UDP and [`sitl_sets`].
     pub fn tcp(bin: &Path, speedup: f64, sets: &[String]) -> SitlProcess {
         let mut args: Vec<String> = ["--tcp", "127.0.0.1:0", "--udp", ""]
             .map(String::from)
             .into();
-        let speed = format!("sim.speedup={speedup}");
-        for s in std::iter::once(speed.as_str())
-            .chain(QUIET_SETS)
-            .chain(sets.iter().map(String::as_str))
-        {
+        for s in sitl_sets(speedup, sets) {
             args.push("--set".into());
-            args.push(s.into());
+            args.push(s);
         }
         SitlProcess::start(bin, args)
     }

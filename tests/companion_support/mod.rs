@@ -189,8 +189,11 @@ pub async fn arm_and_drive(
 
 pub use holdfast_testkit::{
     key_file, mavproxy, root, run_peer, scratch_dir, start_mavproxy, stdout_lines, venv_python,
-    Kill, QUIET_SETS,
+    Kill,
 };
+
+/// The speed-up of [`AnySitl`].
+const ANY_SITL_SPEEDUP: f64 = 5.0;
 
 /// The `holdfast-sitl` binary when it has been built next to `holdfast` (a workspace build),
 /// at 5x with exact sensors, then `sets` (`sim.speedup=10` replaces the 5x); it and its TCP
@@ -202,7 +205,7 @@ pub fn sitl_binary_with(sets: &[String]) -> Option<(Kill, String)> {
     if !bin.exists() {
         return None;
     }
-    let sitl = SitlProcess::tcp(&bin, 5.0, sets);
+    let sitl = SitlProcess::tcp(&bin, ANY_SITL_SPEEDUP, sets);
     let tcp = sitl.addr("tcp");
     Some((sitl.child, tcp))
 }
@@ -227,11 +230,7 @@ impl AnySitl {
             };
         }
         eprintln!("holdfast-sitl binary not built: using the in-process SITL");
-        let all: Vec<String> = std::iter::once("sim.speedup=5")
-            .chain(QUIET_SETS)
-            .map(String::from)
-            .chain(sets.iter().cloned())
-            .collect();
+        let all = holdfast_testkit::sitl_sets(ANY_SITL_SPEEDUP, sets);
         let text = holdfast_sitl::config::apply_overrides("", &all).expect("--set overrides");
         let mut c = SitlConfig::from_toml(&text).expect("the SITL's config");
         c.links.tcp = "127.0.0.1:0".into();

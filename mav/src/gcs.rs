@@ -210,6 +210,16 @@ impl Gcs {
         what: &str,
         mut f: impl FnMut(&MavHeader, &MavMessage) -> bool,
     ) -> Result<MavMessage> {
+        self.next_of(what, |h, m| f(h, m).then(|| m.clone())).await
+    }
+
+    /// What `pick` takes from the next message it takes anything from (`what` names it in a
+    /// timeout); everything read on the way is noted.
+    pub async fn next_of<T>(
+        &mut self,
+        what: &str,
+        mut pick: impl FnMut(&MavHeader, &MavMessage) -> Option<T>,
+    ) -> Result<T> {
         let deadline = tokio::time::Instant::now() + self.timeout;
         loop {
             let (h, m) = match tokio::time::timeout_at(deadline, self.rx.recv()).await {
@@ -218,8 +228,8 @@ impl Gcs {
                 Err(_) => return Err(GcsError::Timeout(what.to_string())),
             };
             self.note(&h, &m);
-            if f(&h, &m) {
-                return Ok(m);
+            if let Some(t) = pick(&h, &m) {
+                return Ok(t);
             }
         }
     }
@@ -259,16 +269,16 @@ impl Gcs {
         {
             return Ok(t.clone());
         }
-        match self
-            .recv_match(&format!("STATUSTEXT '{needle}' from holdfast"), |h, m| {
-                matches!(m, MavMessage::STATUSTEXT(s) if h.component_id == COMPID_COMPANION
-                    && msg::text(&s.text).contains(needle))
-            })
-            .await?
-        {
-            MavMessage::STATUSTEXT(s) => Ok(msg::text(&s.text)),
-            _ => unreachable!("matched a STATUSTEXT"),
-        }
+        self.next_of(
+            &format!("STATUSTEXT '{needle}' from holdfast"),
+            |h, m| match m {
+                MavMessage::STATUSTEXT(s) if h.component_id == COMPID_COMPANION => {
+                    Some(msg::text(&s.text)).filter(|t| t.contains(needle))
+                }
+                _ => None,
+            },
+        )
+        .await
     }
 
     /// COMMAND_LONG to `target`; waits for its COMMAND_ACK from `target`, addressed to us.
@@ -299,17 +309,17 @@ impl Gcs {
 
     async fn wait_ack(&mut self, from: Option<Address>, command: MavCmd) -> Result<MavResult> {
         let me = self.me;
-        match self
-            .recv_match(&format!("COMMAND_ACK of {command:?}"), |h, m| {
-                matches!(m, MavMessage::COMMAND_ACK(a) if a.command == command
+        self.next_of(&format!("COMMAND_ACK of {command:?}"), |h, m| match m {
+            MavMessage::COMMAND_ACK(a)
+                if a.command == command
                     && Address::new(a.target_system, a.target_component) == me
-                    && from.is_none_or(|f| Address::of_sender(h) == f))
-            })
-            .await?
-        {
-            MavMessage::COMMAND_ACK(a) => Ok(a.result),
-            _ => unreachable!("matched a COMMAND_ACK"),
-        }
+                    && from.is_none_or(|f| Address::of_sender(h) == f) =>
+            {
+                Some(a.result)
+            }
+            _ => None,
+        })
+        .await
     }
 
     /// DO_SET_MODE with the custom-mode flag, as MAVProxy's `mode` command sends it.
@@ -382,16 +392,16 @@ impl Gcs {
             None => "autopilot HEARTBEAT".to_string(),
         };
         let ap = self.autopilot;
-        match self
-            .recv_match(&what, |h, m| {
-                matches!(m, MavMessage::HEARTBEAT(hb) if Address::of_sender(h) == ap
-                    && mode.is_none_or(|md| hb.custom_mode == md.number()))
-            })
-            .await?
-        {
-            MavMessage::HEARTBEAT(hb) => Ok(hb),
-            _ => unreachable!("matched a HEARTBEAT"),
-        }
+        self.next_of(&what, |h, m| match m {
+            MavMessage::HEARTBEAT(hb)
+                if Address::of_sender(h) == ap
+                    && mode.is_none_or(|md| hb.custom_mode == md.number()) =>
+            {
+                Some(hb.clone())
+            }
+            _ => None,
+        })
+        .await
     }
 
     /// The next autopilot HEARTBEAT.
@@ -399,15 +409,9 @@ impl Gcs {
         self.wait_mode(None).await
     }
 
-    /// The next message `pick` takes (`what` names it in a timeout).
-    async fn next_of<T>(&mut self, what: &str, pick: fn(&MavMessage) -> Option<T>) -> Result<T> {
-        let m = self.recv_match(what, |_, m| pick(m).is_some()).await?;
-        Ok(pick(&m).expect("recv_match returns what pick took"))
-    }
-
     /// The next SERVO_OUTPUT_RAW.
     pub async fn servo(&mut self) -> Result<SERVO_OUTPUT_RAW_DATA> {
-        self.next_of("SERVO_OUTPUT_RAW", |m| match m {
+        self.next_of("SERVO_OUTPUT_RAW", |_, m| match m {
             MavMessage::SERVO_OUTPUT_RAW(s) => Some(s.clone()),
             _ => None,
         })
@@ -416,7 +420,7 @@ impl Gcs {
 
     /// The next GLOBAL_POSITION_INT.
     pub async fn position(&mut self) -> Result<GLOBAL_POSITION_INT_DATA> {
-        self.next_of("GLOBAL_POSITION_INT", |m| match m {
+        self.next_of("GLOBAL_POSITION_INT", |_, m| match m {
             MavMessage::GLOBAL_POSITION_INT(g) => Some(g.clone()),
             _ => None,
         })
@@ -425,7 +429,7 @@ impl Gcs {
 
     /// The next ATTITUDE.
     pub async fn attitude(&mut self) -> Result<ATTITUDE_DATA> {
-        self.next_of("ATTITUDE", |m| match m {
+        self.next_of("ATTITUDE", |_, m| match m {
             MavMessage::ATTITUDE(a) => Some(a.clone()),
             _ => None,
         })

@@ -82,17 +82,12 @@ pub async fn servo_until(
     what: &str,
     f: impl Fn(&SERVO_OUTPUT_RAW_DATA) -> bool,
 ) -> SERVO_OUTPUT_RAW_DATA {
-    let m = g
-        .recv_match(
-            what,
-            |_, m| matches!(m, MavMessage::SERVO_OUTPUT_RAW(s) if f(s)),
-        )
-        .await
-        .unwrap_or_else(|e| panic!("{what}: {e}"));
-    match m {
-        MavMessage::SERVO_OUTPUT_RAW(s) => s,
-        _ => unreachable!("matched a SERVO_OUTPUT_RAW"),
-    }
+    g.next_of(what, |_, m| match m {
+        MavMessage::SERVO_OUTPUT_RAW(s) if f(s) => Some(s.clone()),
+        _ => None,
+    })
+    .await
+    .unwrap_or_else(|e| panic!("{what}: {e}"))
 }
 
 /// Ask for message `id` at `hz` and assert the request is ACCEPTED.

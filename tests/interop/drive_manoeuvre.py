@@ -14,15 +14,10 @@ Exit 0 and print PASS on success; exit 1 with the failed step otherwise.
 """
 import argparse
 import csv
-import os
-import sys
 import time
 
-# The shared pymavlink peer pieces live beside the SITL's own peers.
-sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "../../sitl/tests/interop"))
-from mavpeer import ACCEPTED, AUTOPILOT, HOLD, MANUAL, M, Fail, Gcs, check, run, src  # noqa: E402
+from holdfast_peer import ACCEPTED, AUTOPILOT, HOLD, MANUAL, WALL_TIMEOUT, M, Fail, Gcs, check, run, src
 
-WALL_TIMEOUT = 120.0
 # Through MAVProxy's UDP --out a command or its ACK can be lost: each is sent up to 5 times.
 TRIES, ACK_TIMEOUT = 5, 2.0
 

@@ -12,14 +12,8 @@ Usage: gcs_hold.py --connect tcp:127.0.0.1:5760
 Exit 0 and print PASS on success; exit 1 with the failed check otherwise.
 """
 import argparse
-import os
-import sys
 
-# The shared pymavlink peer pieces live beside the SITL's own peers.
-sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "../../sitl/tests/interop"))
-from mavpeer import AUTOPILOT, HOLD, HOLDFAST, MANUAL, M, Fail, Gcs, check, run, src  # noqa: E402
-
-WALL_TIMEOUT = 120.0
+from holdfast_peer import AUTOPILOT, HOLD, HOLDFAST, MANUAL, WALL_TIMEOUT, M, Fail, Gcs, check, run, src
 
 
 def main():

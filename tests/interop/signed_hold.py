@@ -17,8 +17,7 @@ Exit 0 and print PASS on success; exit 1 with the failed check otherwise.
 import argparse
 import math
 
-from gcs_hold import AUTOPILOT, HOLD, HOLDFAST, MANUAL, WALL_TIMEOUT, Gcs, check, run, src
-from mavpeer import metres  # gcs_hold put its folder on sys.path
+from holdfast_peer import AUTOPILOT, HOLD, HOLDFAST, MANUAL, WALL_TIMEOUT, Gcs, check, metres, run, src
 
 
 def main():

@@ -4,7 +4,7 @@ commands with their COMMAND_ACK, parameters, RC overrides, and the check / FAIL 
 protocol the Rust tests read (exit 0 with PASS, or exit 1 with "FAIL: <check>").
 
 The scripts of this folder import it directly (a script's own folder is on sys.path); those
-of holdfast's tests/interop add this folder with `sys.path` first (see gcs_hold.py).
+of holdfast's tests/interop through tests/interop/holdfast_peer.py.
 """
 import math
 import os
@@ -102,11 +102,8 @@ class Gcs:
         `wall_timeout`)."""
         deadline = time.monotonic() + (self.wall_timeout if timeout is None else timeout)
         while time.monotonic() < deadline:
-            msg = self.m.recv_match(blocking=True, timeout=1.0)
-            if msg is None or msg.get_type() == "BAD_DATA":
-                continue
-            self.note(msg)
-            if msg.get_type() in types and cond(msg):
+            msg = self.poll(1.0)
+            if msg is not None and msg.get_type() in types and cond(msg):
                 return msg
         raise Fail("timed out waiting for %s" % (what or types))
 

@@ -23,6 +23,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::config::{non_negative, positive, ConfigError};
 use crate::model::frames::wrap_pi;
+use crate::sim::first_order_lag;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "lowercase")]
@@ -264,7 +265,7 @@ impl HeadingPolicy {
         };
         if let Some(f) = force.filter(|f| f.iter().all(|v| v.is_finite())) {
             let mean = |m: Option<Vector2<f64>>, tc: f64| match m {
-                Some(m) => m + (f - m) * (1.0 - (-dt / tc).exp()),
+                Some(m) => first_order_lag(m, f, dt, tc),
                 None => f,
             };
             let fast = mean(self.fast, FAST_MEAN_S);

@@ -236,7 +236,7 @@ fn still_water_with_the_default_noise() {
 
 /// 5 N from any side in `auto`: p95 <= 0.6 m; weathervaning, RMS about the force <= 5 deg.
 #[test]
-#[ignore = "issue 11 not met: p95 0.34-1.53 m, 8 of 15 holds over 0.6 m (seeds 4-8: 0.34-1.35 m, 18 of 25); weathervaned heading sd 3.8-15.4 deg; the ideal linear lean law (examples/lean_bound, state known, no noise) meets this bullet in 0.38 of single holds at best"]
+#[ignore = "issue 11 not met: p95 0.29-1.50 m, 8 of 15 holds over 0.6 m (seeds 4-8: 0.31-1.30 m, 15 of 25); weathervaned heading sd 3.9-15.4 deg; the ideal linear lean law (examples/lean_bound, state known, no noise) meets this bullet in 0.38 of single holds at best"]
 fn acceptance_five_newtons_auto() {
     for rel in [0.0, 45.0, 90.0, 135.0, 180.0] {
         for seed in SEEDS {

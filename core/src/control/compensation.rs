@@ -55,7 +55,10 @@ impl CompensationParams {
     pub fn validate(&self, section: &str) -> Result<(), ConfigError> {
         positive(&format!("{section}.integral_time_s"), self.integral_time_s)?;
         positive(&format!("{section}.integral_limit"), self.integral_limit)?;
-        positive(&format!("{section}.integral_range_m"), self.integral_range_m)?;
+        positive(
+            &format!("{section}.integral_range_m"),
+            self.integral_range_m,
+        )?;
         Ok(())
     }
 }
@@ -166,7 +169,10 @@ mod tests {
         x[ix::Z1] = -1.01 * p.integral_range_m;
         assert_eq!(far.update(&p, 0.3, &x, 0.1, &Tau::zeros(), &limits), 0.0);
         x[ix::Z1] = 1.01 * p.integral_range_m;
-        assert_eq!(i.update(&p, 0.3, &x, 0.1, &Tau::zeros(), &limits), p.integral_limit);
+        assert_eq!(
+            i.update(&p, 0.3, &x, 0.1, &Tau::zeros(), &limits),
+            p.integral_limit
+        );
         x[ix::Z1] = f64::NAN;
         let before = i.tau_x;
         assert_eq!(i.update(&p, 0.3, &x, 0.1, &Tau::zeros(), &limits), before);

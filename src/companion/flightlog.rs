@@ -13,7 +13,7 @@ use super::station::Environment;
 pub const HEADER: &str = "t_s,mode,phase,target_x,target_y,target_psi,x_east,y_north,psi,\
 u,v,r,z1,z2,psi_err,tau_x,tau_y,tau_sf_x,tau_sf_y,tau_mc_x,tau_mc_y,pwm_steering,pwm_throttle,\
 z2_inf,lyapunov_v,mcc_on,fallback,force_east_n,force_north_n,force_std_n,moment_nm,converged,\
-goal_psi,weathervaning,tau_ff_x,tau_ff_y,tau_i_x";
+goal_psi,weathervaning,tau_ff_x,tau_ff_y,tau_i_x,lean";
 
 /// One control step, as logged.
 pub struct Row<'a> {
@@ -82,7 +82,7 @@ impl FlightLog {
             self.out,
             "{:.3},{},{},{:.4},{:.4},{:.5},{:.4},{:.4},{:.5},{:.5},{:.5},{:.5},{:.4},{:.4},{:.5},\
 {:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{},{},{},{},{},{},{:.3},{:.3},{:.3},{:.3},{},{:.5},{},\
-{:.5},{:.5},{:.5}",
+{:.5},{:.5},{:.5},{}",
             r.t,
             r.mode.map(|m| m.to_string()).unwrap_or_default(),
             r.phase,
@@ -120,6 +120,7 @@ impl FlightLog {
             r.env.tau_ff[0],
             r.env.tau_ff[1],
             r.env.tau_i,
+            s.lean as u8,
         )
     }
 
@@ -152,6 +153,7 @@ mod tests {
             z2_inf: Some(0.3),
             lyapunov_v: None,
             mcc_on: true,
+            lean: false,
             fallback: Some(Fallback::NotConverging(PredictError::NonFinite)),
         };
         {

@@ -71,6 +71,8 @@ pub struct DpStep {
     /// `V = z2_inf^2 / 2` (eq 19).
     pub lyapunov_v: Option<f64>,
     pub mcc_on: bool,
+    /// The lean law of [`super::lean`] made this command, not eq (18).
+    pub lean: bool,
     pub fallback: Option<Fallback>,
 }
 
@@ -84,6 +86,7 @@ impl DpStep {
             z2_inf: None,
             lyapunov_v: None,
             mcc_on: false,
+            lean: false,
             fallback,
         }
     }
@@ -225,6 +228,7 @@ impl DpController {
                     Tau::zeros()
                 },
                 tau_sf,
+                lean: true,
                 ..DpStep::idle(None)
             };
         }
@@ -294,6 +298,7 @@ impl DpController {
             z2_inf,
             lyapunov_v: z2_inf.map(|z| 0.5 * z * z),
             mcc_on: self.hysteresis.on,
+            lean: false,
             fallback,
         }
     }

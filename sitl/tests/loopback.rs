@@ -160,9 +160,22 @@ async fn manual_override_moves_the_boat_and_hold_stops_it() {
             break;
         }
     }
-    // Coasting to a stop: speed decays.
-    let p = g.position().await.unwrap();
-    assert!((p.vx as f64) < p1.vx as f64 * 0.9, "{} vs {}", p.vx, p1.vx);
+    // Coasting to a stop: speed decays (measured from a sample taken with the thrust already
+    // off: the boat still accelerated between p1 and the HOLD, by a wall-clock-dependent time).
+    let pa = g.position().await.unwrap();
+    let pb = loop {
+        let p = g.position().await.unwrap();
+        if p.time_boot_ms >= pa.time_boot_ms + 2000 {
+            break p;
+        }
+    };
+    assert!(pa.vx > 20, "still coasting at {} cm/s", pa.vx);
+    assert!(
+        (pb.vx as f64) < pa.vx as f64 * 0.9,
+        "{} vs {}",
+        pb.vx,
+        pa.vx
+    );
     sitl.shutdown().await;
 }
 

@@ -37,7 +37,7 @@ fn on_the_trivial_line_at_rest_the_input_gradient_is_zero_and_the_mcc_probes() {
         g[0],
         g[1]
     );
-    match mcc_move(p, &x, pred.z2_inf, &g, &cfg.mcc, None) {
+    match mcc_move(p, &x, pred.z2_inf, &g, &cfg.mcc) {
         MccMove::Probe(t) => assert!(t.norm() > 0.1, "probe {t:?}"),
         other => panic!("expected a probe, got {other:?}"),
     }

@@ -250,9 +250,7 @@ impl DpController {
                         t_v: m.t_v_at(p.z2_inf),
                         ..*m
                     };
-                    let far = self.mcc_far || p.z2_inf.abs() > 2.0 * m.z2_tol2;
-                    let cap = if far { None } else { m.near_max };
-                    mcc_move(&self.predictor, x, p.z2_inf, &g_dirs, &m, cap)
+                    mcc_move(&self.predictor, x, p.z2_inf, &g_dirs, &m)
                 } else {
                     MccMove::Yield
                 };

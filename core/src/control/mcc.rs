@@ -55,9 +55,6 @@ pub enum MccMove {
 /// chatters at the control rate with the boat at rest. Inside the hysteresis band such a point
 /// is left to the state feedback, which ends within `z2_tol2` of the goal (Section 3.4).
 ///
-/// `cap` limits `|tau_MC|` of eq (24)'s move ([`MccParams::near_max`] in a run near the
-/// manifold), before the held check: the command checked is the one applied.
-///
 /// Cost: one prediction more than eq (24) per MCC step (the held check), four more at
 /// degenerate steps (the probe).
 pub fn mcc_move(
@@ -66,7 +63,6 @@ pub fn mcc_move(
     z2_inf: f64,
     g_dirs: &SMatrix<f64, 1, 3>,
     mcc: &MccParams,
-    cap: Option<f64>,
 ) -> MccMove {
     let t_v = mcc.t_v;
     let cl = &predictor.cl;
@@ -82,16 +78,6 @@ pub fn mcc_move(
     if best_rate.is_finite() && best_rate >= DEGENERATE_SHARE * demand {
         let tau = tau_sf + tau_mc_directional(z2_inf, g_dirs, t_v);
         let tau = saturate_keeping_rate(limits, &gb, &tau);
-        let tau = match cap {
-            Some(max) => {
-                saturate(
-                    limits,
-                    &(tau_sf + super::compensation::cap(&(tau - tau_sf), max)),
-                )
-                .0
-            }
-            None => tau,
-        };
         // The rate of eq (20) is first-order: it must still lower |z2_inf| when held.
         if held(predictor, x, |_| tau).is_some_and(|z| z.abs() < z2_inf.abs()) {
             return MccMove::Gradient(tau);

@@ -236,7 +236,7 @@ fn still_water_with_the_default_noise() {
 
 /// 5 N from any side in `auto`: p95 <= 0.6 m; weathervaning, RMS about the force <= 5 deg.
 #[test]
-#[ignore = "issue 11 not met: p95 0.29-1.51 m, 8 of 15 holds over 0.6 m (seeds 4-8: 0.31-1.30 m, 15 of 25); weathervaned heading sd 3.9-15.4 deg; the ideal linear lean law (examples/lean_bound, state known, no noise) meets this bullet in 0.38 of single holds at best"]
+#[ignore = "issue 11 not met: p95 0.29-1.50 m, 8 of 15 holds over 0.6 m (seeds 4-8: 0.31-1.30 m, 15 of 25); weathervaned heading sd 3.9-15.4 deg; the ideal linear lean law (examples/lean_bound, state known, no noise) meets this bullet in 0.38 of single holds at best"]
 fn acceptance_five_newtons_auto() {
     for rel in [0.0, 45.0, 90.0, 135.0, 180.0] {
         for seed in SEEDS {
@@ -264,8 +264,8 @@ fn acceptance_head_on_in_hold() {
     }
 }
 
-/// GPS 0.7 m and compass 3 deg: the MCC switched on at most 5 times in 180 s. (Measured 2, 3,
-/// 3 with the shipped configuration, `mcc.on_steps` 5; 6, 5, 6 without the debounce. Seeds
+/// GPS 0.7 m and compass 3 deg: the MCC switched on at most 5 times in 180 s. (Measured 2, 4,
+/// 4 with the shipped configuration, `mcc.on_steps` 5; 6, 5, 6 without the debounce. Seeds
 /// 4-8: 4, 5, 2, 5, 3.)
 #[test]
 fn acceptance_noisy_mcc_switch_ons() {

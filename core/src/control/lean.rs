@@ -285,6 +285,33 @@ mod tests {
     }
 
     #[test]
+    fn extreme_forces_steps_and_hulls_give_a_stable_gain_or_an_error_never_a_panic() {
+        let v = VesselParams::paper();
+        let odd = VesselParams {
+            a22: 0.0,
+            b2: 1e-9,
+            ..v
+        };
+        for hull in [v, odd] {
+            for f_a in [-1e6, -50.0, -2.0, 2.0, 50.0, 1e6, f64::INFINITY] {
+                for dt in [1e-3, 0.1, 10.0] {
+                    if let Ok(g) = lean_gain(&hull, &weights(), f_a, 0.5, dt) {
+                        assert!(g.k.iter().all(|k| k.is_finite()), "{f_a} {dt}: {}", g.k);
+                        let (a, b) = lean_model(&hull, f_a, 0.5);
+                        let (a, b) = discretise(&a, &b, dt);
+                        let radius = (a - b * g.k)
+                            .complex_eigenvalues()
+                            .iter()
+                            .map(|l| l.norm())
+                            .fold(0.0, f64::max);
+                        assert!(radius < 1.0, "{f_a} {dt}: spectral radius {radius}");
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
     fn the_covariance_matches_a_monte_carlo_of_the_same_loop() {
         let v = VesselParams::paper();
         let g = lean_gain(&v, &weights(), -5.0, 0.0, 0.1).unwrap();

@@ -31,7 +31,7 @@ fn main() -> anyhow::Result<()> {
                 q_z2,
                 q_psi,
             };
-            let g = lean_gain(&v, &w, -force, 0.0, DT)?;
+            let g = lean_gain(&v, &w, -force, DT)?;
             let c = lateral_covariance(&v, &g, GUST_STD_N, GUST_TC_S)
                 .ok_or_else(|| anyhow::anyhow!("no covariance"))?;
             let holds = monte_carlo(&v, &g, force, windows);
@@ -63,7 +63,7 @@ fn monte_carlo(
     force: f64,
     n: usize,
 ) -> Vec<(f64, f64)> {
-    let (a, b) = lean_model(v, -force, 0.0);
+    let (a, b) = lean_model(v, -force);
     let (a, b) = discretise(&a, &b, DT);
     let phi = (-DT / GUST_TC_S).exp();
     let q = GUST_STD_N * (1.0 - phi * phi).sqrt();

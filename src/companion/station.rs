@@ -242,7 +242,7 @@ impl Station {
         last: &Tau,
     ) {
         if !env.converged {
-            ctl.set_lean(None, 0.0);
+            ctl.set_lean(None);
             // Until then the configured known force (`[disturbance]`, HF_DIST_E/N) is the
             // predictor's; the estimate, once converged, measures it with the rest.
             let known = ctl.config().disturbance.rotated(env.goal_psi);
@@ -264,7 +264,7 @@ impl Station {
         } else {
             None
         };
-        ctl.set_lean(lean, 0.0);
+        ctl.set_lean(lean);
         let known = Disturbance {
             force_east: along.force_east,
             force_north: 0.0,
@@ -275,9 +275,7 @@ impl Station {
             Tau::new(0.0, env.tau_ff[1]),
         );
     }
-}
 
-impl Station {
     /// The lean law's gain for a force `f_a` along the goal (N; negative from ahead, positive
     /// from astern) at step `dt`, reused while both are within [`LEAN_RESOLVE`] of the last
     /// one's (and the heading weight is the same). None for a force weaker than
@@ -299,7 +297,7 @@ impl Station {
         if let Some((g, _)) = kept {
             return Some(g);
         }
-        self.lean = match lean_gain(&cfg.vessel, &w, f_a, 0.0, dt) {
+        self.lean = match lean_gain(&cfg.vessel, &w, f_a, dt) {
             Ok(g) => Some((g, w)),
             Err(e) => {
                 tracing::debug!("no lean law for {f_a:.2} N along the goal: {e}");

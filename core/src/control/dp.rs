@@ -3,7 +3,7 @@
 
 use thiserror::Error;
 
-use crate::model::vessel::{ix, Disturbance, State, Tau};
+use crate::model::vessel::{Disturbance, State, Tau};
 
 use super::closed_loop::{saturate, ClosedLoop};
 use super::compensation::cap;
@@ -106,10 +106,8 @@ pub struct DpController {
     mcc_far: bool,
     /// Added to the law's command after the MCC, unseen by the predictor.
     feed_forward: Tau,
-    /// The lean law in place of the LQR and the MCC, and the heading error it leans about
-    /// ([`DpController::set_lean`]).
+    /// The lean law in place of the LQR and the MCC ([`DpController::set_lean`]).
     lean: Option<LeanGain>,
-    lean_psi: f64,
 }
 
 impl DpController {
@@ -131,7 +129,6 @@ impl DpController {
             mcc_far: false,
             feed_forward: Tau::zeros(),
             lean: None,
-            lean_psi: 0.0,
         };
         dp.set_goal_heading(0.0);
         Ok(dp)
@@ -178,12 +175,9 @@ impl DpController {
     /// With a gain, the steps use the lean law of [`super::lean`] (`-K6 x` plus the bias and
     /// feed-forward of [`DpController::set_environment`]) instead of eq (18): a force along the
     /// goal makes `z2` controllable by the state feedback and the MCC is not run. `None`: the
-    /// paper's law. `psi_eq` is the heading error (rad) at which the force is balanced, the
-    /// law's equilibrium: the estimated force is not exactly along the goal.
-    pub fn set_lean(&mut self, gain: Option<LeanGain>, psi_eq: f64) {
-        let finite = gain.is_some_and(|g| g.k.iter().all(|v| v.is_finite()));
-        self.lean = gain.filter(|_| finite && psi_eq.is_finite());
-        self.lean_psi = if self.lean.is_some() { psi_eq } else { 0.0 };
+    /// paper's law; a gain that is not finite is refused (the paper's law too).
+    pub fn set_lean(&mut self, gain: Option<LeanGain>) {
+        self.lean = gain.filter(|g| g.k.iter().all(|v| v.is_finite()));
     }
 
     pub fn lean(&self) -> Option<&LeanGain> {
@@ -197,7 +191,6 @@ impl DpController {
         next.hysteresis = self.hysteresis;
         next.mcc_far = self.mcc_far;
         next.lean = self.lean;
-        next.lean_psi = self.lean_psi;
         next.set_goal_heading(self.goal_heading);
         *self = next;
         Ok(())
@@ -217,9 +210,7 @@ impl DpController {
         if let Some(g) = self.lean {
             self.hysteresis.on = false;
             self.mcc_far = false;
-            let mut from_eq = *x;
-            from_eq[ix::PSI] -= self.lean_psi;
-            let tau_sf = g.tau(&from_eq) + self.predictor.cl.bias;
+            let tau_sf = g.tau(x) + self.predictor.cl.bias;
             let tau = saturate(&self.cfg.limits, &(tau_sf + self.feed_forward)).0;
             return DpStep {
                 tau: if tau.iter().all(|v| v.is_finite()) {
@@ -310,6 +301,7 @@ impl DpController {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::model::vessel::ix;
 
     #[test]
     fn the_feed_forward_reaches_the_command_unseen_by_the_predictor() {
@@ -347,10 +339,10 @@ mod tests {
             q_z2: 10.0,
             q_psi: 100.0,
         };
-        let g = lean_gain(&cfg.vessel, &w, -5.0, 0.0, 0.1).unwrap();
+        let g = lean_gain(&cfg.vessel, &w, -5.0, 0.1).unwrap();
         let (bias, ff) = (Tau::new(0.1, 0.0), Tau::new(0.0, 0.02));
         dp.set_environment(Disturbance::default(), bias, ff);
-        dp.set_lean(Some(g), 0.0);
+        dp.set_lean(Some(g));
         let s = dp.step(&x);
         assert!(
             !s.mcc_on && s.z2_inf.is_none() && s.tau_mc == Tau::zeros(),
@@ -358,18 +350,11 @@ mod tests {
         );
         assert!((s.tau - dp.saturate(&(g.tau(&x) + bias + ff))).norm() < 1e-12);
         assert!(s.tau[1].abs() > 1e-3, "it leans on z2");
-        // About an equilibrium heading error: the heading that balances the force is no error.
-        dp.set_lean(Some(g), 0.1);
-        let mut at_eq = State::zeros();
-        at_eq[ix::PSI] = 0.1;
-        assert!((dp.step(&at_eq).tau - dp.saturate(&(bias + ff))).norm() < 1e-12);
-        // A gain or equilibrium that is not finite is refused: the paper's law again.
+        // A gain that is not finite is refused: the paper's law again.
         let mut bad = g;
         bad.k[(0, 0)] = f64::NAN;
-        dp.set_lean(Some(bad), 0.0);
+        dp.set_lean(Some(bad));
         assert!(dp.lean().is_none() && dp.step(&x).mcc_on);
-        dp.set_lean(Some(g), f64::NAN);
-        assert!(dp.lean().is_none());
     }
 
     #[test]

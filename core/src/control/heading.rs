@@ -233,9 +233,9 @@ impl HeadingPolicy {
     }
 
     /// The lean law holds the position across the goal: `lean_q_z2` set, a mean force of
-    /// `min_force_n` (and [`LEAN_MIN_FORCE_N`]) settled as for a weathervane turn, the goal within [`LEAN_TURNED_DEG`] of the aim
-    /// (a weathervane turn is over) and the boat within [`LEAN_RANGE_M`] of the target. Beyond
-    /// any of them the MCC closes the offset (eq 18).
+    /// `min_force_n` (and [`LEAN_MIN_FORCE_N`]) settled as for a weathervane turn, the goal
+    /// within [`LEAN_TURNED_DEG`] of the aim (a weathervane turn is over) and the boat within
+    /// [`LEAN_RANGE_M`] of the target. Beyond any of them the MCC closes the offset (eq 18).
     pub fn leaning(&self) -> bool {
         let p = &self.params;
         p.lean_q_z2 > 0.0

@@ -6,7 +6,7 @@
 //! turning the bow by `psi` turns the thrust too and gives a force `|F| sin(psi)` across `F` for
 //! free. At that equilibrium (bow into the force, or its thrust reversed with the force from
 //! astern) eq (7)-(8) linearised gain one entry, `v_dot += -f_a psi / m22` for the force `f_a`
-//! along the goal (and `u_dot += f_l psi / m11` for `f_l` across it), and `z2` of eq (5), which
+//! along the goal, and `z2` of eq (5), which
 //! the paper's LQR cannot reach in still water (the zero column of eq 14, the MCC's job),
 //! becomes controllable through the heading. The gain is the discrete LQR of that six-state
 //! model at the control period: the lean and the heading are traded by one cost (`Q6 = diag(Q5
@@ -51,24 +51,23 @@ pub fn lean_zero(v: &VesselParams, force_n: f64) -> Option<f64> {
     (l < 0.0 && force_n > 0.0 && z.is_finite() && z > 0.0).then_some(z)
 }
 
-/// `A6`, `B6` of eq (5)-(8) linearised at rest at the goal with the force `(f_a, f_l)` (N, goal
-/// frame: along and across the goal heading) acting, over `[u, v, r, z1, z2, psi]`.
-pub fn lean_model(v: &VesselParams, f_a: f64, f_l: f64) -> (Mat6, Mat62) {
+/// `A6`, `B6` of eq (5)-(8) linearised at rest at the goal with the force `f_a` (N, along the
+/// goal heading) acting, over `[u, v, r, z1, z2, psi]`: `A5`, `B5` of eq (11) with the `z2`
+/// row (`z2_dot = v`) and the lean entry `v_dot += -f_a psi / m22`.
+pub fn lean_model(v: &VesselParams, f_a: f64) -> (Mat6, Mat62) {
+    // The states of x5 in x (eq 10 leaves out z2).
+    const X5: [usize; 5] = [ix::U, ix::V, ix::R, ix::Z1, ix::PSI];
+    let (a5, b5) = (v.a5(), v.b5());
     let mut a = Mat6::zeros();
-    a[(ix::U, ix::U)] = v.a11;
-    a[(ix::U, ix::PSI)] = f_l / v.m11;
-    a[(ix::V, ix::V)] = v.a22;
-    a[(ix::V, ix::R)] = v.a23;
-    a[(ix::V, ix::PSI)] = -f_a / v.m22;
-    a[(ix::R, ix::V)] = v.a32;
-    a[(ix::R, ix::R)] = v.a33;
-    a[(ix::Z1, ix::U)] = 1.0;
-    a[(ix::Z2, ix::V)] = 1.0;
-    a[(ix::PSI, ix::R)] = 1.0;
     let mut b = Mat62::zeros();
-    b[(ix::U, 0)] = v.b1;
-    b[(ix::V, 1)] = v.b2;
-    b[(ix::R, 1)] = v.b3;
+    for (i, &xi) in X5.iter().enumerate() {
+        for (j, &xj) in X5.iter().enumerate() {
+            a[(xi, xj)] = a5[(i, j)];
+        }
+        b.set_row(xi, &b5.row(i));
+    }
+    a[(ix::Z2, ix::V)] = 1.0;
+    a[(ix::V, ix::PSI)] = -f_a / v.m22;
     (a, b)
 }
 
@@ -130,19 +129,18 @@ pub fn lean_gain(
     v: &VesselParams,
     w: &LeanWeights,
     f_a: f64,
-    f_l: f64,
     dt: f64,
 ) -> Result<LeanGain, LqrError> {
     if !(dt.is_finite() && dt > 0.0) {
         return Err(LqrError::NonFinite("dt"));
     }
-    if !(f_a.is_finite() && f_l.is_finite()) {
+    if !f_a.is_finite() {
         return Err(LqrError::NonFinite("force"));
     }
     if !(w.q_z2 > 0.0 && w.q_psi >= 0.0) {
         return Err(LqrError::QNotPositiveSemiDefinite);
     }
-    let (ac, bc) = lean_model(v, f_a, f_l);
+    let (ac, bc) = lean_model(v, f_a);
     let (a, b) = discretise(&ac, &bc, dt);
     let q = w.q6() * dt;
     let r = Mat2::from_diagonal(&SVector::from(w.lqr.r)) * dt;
@@ -205,7 +203,7 @@ pub fn lateral_covariance(
     gust_std_n: f64,
     gust_tc_s: f64,
 ) -> Option<Mat6> {
-    let (ac, bc) = lean_model(v, gain.f_a, 0.0);
+    let (ac, bc) = lean_model(v, gain.f_a);
     // Augmented with the two gust states, which push u and v through 1/m11, 1/m22.
     let mut m = SMatrix::<f64, 8, 8>::zeros();
     m.fixed_view_mut::<6, 6>(0, 0)
@@ -252,14 +250,10 @@ mod tests {
     #[test]
     fn a_force_from_ahead_makes_the_lateral_offset_controllable_and_the_law_closes_it() {
         let v = VesselParams::paper();
-        let g = lean_gain(&v, &weights(), -5.0, 0.0, 0.1).unwrap();
+        let g = lean_gain(&v, &weights(), -5.0, 0.1).unwrap();
         assert!(g.k[(1, ix::Z2)].abs() > 1e-3, "{}", g.k);
         // Simulated on the linear model: an offset of 1 m across decays, the heading comes back.
-        let (a, b) = discretise(
-            &lean_model(&v, -5.0, 0.0).0,
-            &lean_model(&v, -5.0, 0.0).1,
-            0.1,
-        );
+        let (a, b) = discretise(&lean_model(&v, -5.0).0, &lean_model(&v, -5.0).1, 0.1);
         let mut x = State::zeros();
         x[ix::Z2] = 1.0;
         let mut worst_psi: f64 = 0.0;
@@ -274,14 +268,14 @@ mod tests {
     #[test]
     fn no_force_along_the_goal_no_gain() {
         let v = VesselParams::paper();
-        assert!(lean_gain(&v, &weights(), 0.0, 0.0, 0.1).is_err());
-        assert!(lean_gain(&v, &weights(), f64::NAN, 0.0, 0.1).is_err());
-        assert!(lean_gain(&v, &weights(), -5.0, 0.0, 0.0).is_err());
+        assert!(lean_gain(&v, &weights(), 0.0, 0.1).is_err());
+        assert!(lean_gain(&v, &weights(), f64::NAN, 0.1).is_err());
+        assert!(lean_gain(&v, &weights(), -5.0, 0.0).is_err());
         let none = LeanWeights {
             q_z2: 0.0,
             ..weights()
         };
-        assert!(lean_gain(&v, &none, -5.0, 0.0, 0.1).is_err());
+        assert!(lean_gain(&v, &none, -5.0, 0.1).is_err());
     }
 
     #[test]
@@ -295,9 +289,9 @@ mod tests {
         for hull in [v, odd] {
             for f_a in [-1e6, -50.0, -2.0, 2.0, 50.0, 1e6, f64::INFINITY] {
                 for dt in [1e-3, 0.1, 10.0] {
-                    if let Ok(g) = lean_gain(&hull, &weights(), f_a, 0.5, dt) {
+                    if let Ok(g) = lean_gain(&hull, &weights(), f_a, dt) {
                         assert!(g.k.iter().all(|k| k.is_finite()), "{f_a} {dt}: {}", g.k);
-                        let (a, b) = lean_model(&hull, f_a, 0.5);
+                        let (a, b) = lean_model(&hull, f_a);
                         let (a, b) = discretise(&a, &b, dt);
                         let radius = (a - b * g.k)
                             .complex_eigenvalues()
@@ -314,13 +308,9 @@ mod tests {
     #[test]
     fn the_covariance_matches_a_monte_carlo_of_the_same_loop() {
         let v = VesselParams::paper();
-        let g = lean_gain(&v, &weights(), -5.0, 0.0, 0.1).unwrap();
+        let g = lean_gain(&v, &weights(), -5.0, 0.1).unwrap();
         let c = lateral_covariance(&v, &g, 1.0, 5.0).unwrap();
-        let (a, b) = discretise(
-            &lean_model(&v, -5.0, 0.0).0,
-            &lean_model(&v, -5.0, 0.0).1,
-            0.1,
-        );
+        let (a, b) = discretise(&lean_model(&v, -5.0).0, &lean_model(&v, -5.0).1, 0.1);
         let phi = (-0.1f64 / 5.0).exp();
         let q = (1.0 - phi * phi).sqrt();
         let mut rng = crate::sim::Noise(0x9e37_79b9_7f4a_7c15);

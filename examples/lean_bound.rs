@@ -4,11 +4,12 @@
 //! the stationary standard deviations (`lateral_covariance`) and, from a Monte Carlo of 120 s
 //! windows (issue 11's judged span), how often one hold would meet issue 11's bullets.
 //! `cargo run --release --features sim --example lean_bound [FORCE_N] [WINDOWS]`.
+use holdfast::lockstep::metrics::quantile;
 use holdfast_core::control::lean::{
-    discretise, lateral_covariance, lean_gain, lean_model, LeanWeights,
+    lateral_covariance, lean_gain, GustedLoop, LeanGain, LeanWeights,
 };
 use holdfast_core::control::LqrWeights;
-use holdfast_core::model::vessel::{ix, State, VesselParams};
+use holdfast_core::model::vessel::{ix, VesselParams};
 use holdfast_sitl::rng::Rng;
 
 /// Issue 11's span of a hold that is judged (s) and the SITL's gusts (`WindCase`).
@@ -34,7 +35,7 @@ fn main() -> anyhow::Result<()> {
             let g = lean_gain(&v, &w, -force, DT)?;
             let c = lateral_covariance(&v, &g, GUST_STD_N, GUST_TC_S)
                 .ok_or_else(|| anyhow::anyhow!("no covariance"))?;
-            let holds = monte_carlo(&v, &g, force, windows);
+            let holds = monte_carlo(&v, &g, windows);
             let median = |mut x: Vec<f64>| {
                 x.sort_by(f64::total_cmp);
                 x[x.len() / 2]
@@ -57,43 +58,23 @@ fn main() -> anyhow::Result<()> {
 }
 
 /// `(p95 of |(z1, z2)|, RMS heading error in deg)` of `n` windows, each after 300 s run-in.
-fn monte_carlo(
-    v: &VesselParams,
-    g: &holdfast_core::control::lean::LeanGain,
-    force: f64,
-    n: usize,
-) -> Vec<(f64, f64)> {
-    let (a, b) = lean_model(v, -force);
-    let (a, b) = discretise(&a, &b, DT);
-    let phi = (-DT / GUST_TC_S).exp();
-    let q = GUST_STD_N * (1.0 - phi * phi).sqrt();
+fn monte_carlo(v: &VesselParams, g: &LeanGain, n: usize) -> Vec<(f64, f64)> {
     let mut rng = Rng::stream(1, 0);
-    let (mut x, mut gust) = (State::zeros(), [0.0f64; 2]);
-    let mut step = |x: &mut State, gust: &mut [f64; 2]| {
-        *gust = [
-            phi * gust[0] + q * rng.normal(),
-            phi * gust[1] + q * rng.normal(),
-        ];
-        let mut f = State::zeros();
-        f[ix::U] = gust[0] / v.m11 * DT;
-        f[ix::V] = gust[1] / v.m22 * DT;
-        *x = a * *x + b * g.tau(x) + f;
-    };
+    let mut sim = GustedLoop::new(v, g, GUST_STD_N, GUST_TC_S);
     (0..n)
         .map(|_| {
             for _ in 0..(300.0 / DT) as usize {
-                step(&mut x, &mut gust);
+                sim.step(|| rng.normal());
             }
             let mut err = Vec::new();
             let mut psi2 = 0.0;
             for _ in 0..(WINDOW_S / DT) as usize {
-                step(&mut x, &mut gust);
+                let x = sim.step(|| rng.normal());
                 err.push(x[ix::Z1].hypot(x[ix::Z2]));
                 psi2 += x[ix::PSI] * x[ix::PSI];
             }
-            err.sort_by(f64::total_cmp);
-            let p95 = err[(0.95 * (err.len() - 1) as f64).round() as usize];
-            (p95, (psi2 / err.len() as f64).sqrt().to_degrees())
+            let rms_psi = (psi2 / err.len() as f64).sqrt().to_degrees();
+            (quantile(&mut err, 0.95), rms_psi)
         })
         .collect()
 }

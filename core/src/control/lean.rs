@@ -230,6 +230,52 @@ pub fn lateral_covariance(
     None
 }
 
+/// The lean law's discrete closed loop on [`lean_model`], pushed by Gauss-Markov gusts held
+/// over each step (as the SITL's are over its own): the Monte Carlo counterpart of
+/// [`lateral_covariance`], for tests and `examples/lean_bound.rs`.
+#[derive(Debug, Clone)]
+pub struct GustedLoop {
+    a: Mat6,
+    b: Mat62,
+    gain: LeanGain,
+    /// Gust decay per step and innovation std (N).
+    phi: f64,
+    q: f64,
+    push: [f64; 2],
+    pub x: State,
+    gust: [f64; 2],
+}
+
+impl GustedLoop {
+    pub fn new(v: &VesselParams, gain: &LeanGain, gust_std_n: f64, gust_tc_s: f64) -> Self {
+        let (a, b) = lean_model(v, gain.f_a);
+        let (a, b) = discretise(&a, &b, gain.dt);
+        let phi = (-gain.dt / gust_tc_s).exp();
+        GustedLoop {
+            a,
+            b,
+            gain: *gain,
+            phi,
+            q: gust_std_n * (1.0 - phi * phi).sqrt(),
+            push: [gain.dt / v.m11, gain.dt / v.m22],
+            x: State::zeros(),
+            gust: [0.0; 2],
+        }
+    }
+
+    /// One control step; `normal` draws standard normal numbers.
+    pub fn step(&mut self, mut normal: impl FnMut() -> f64) -> &State {
+        for g in &mut self.gust {
+            *g = self.phi * *g + self.q * normal();
+        }
+        let mut f = State::zeros();
+        f[ix::U] = self.gust[0] * self.push[0];
+        f[ix::V] = self.gust[1] * self.push[1];
+        self.x = self.a * self.x + self.b * self.gain.tau(&self.x) + f;
+        &self.x
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -310,24 +356,13 @@ mod tests {
         let v = VesselParams::paper();
         let g = lean_gain(&v, &weights(), -5.0, 0.1).unwrap();
         let c = lateral_covariance(&v, &g, 1.0, 5.0).unwrap();
-        let (a, b) = discretise(&lean_model(&v, -5.0).0, &lean_model(&v, -5.0).1, 0.1);
-        let phi = (-0.1f64 / 5.0).exp();
-        let q = (1.0 - phi * phi).sqrt();
         let mut rng = crate::sim::Noise(0x9e37_79b9_7f4a_7c15);
-        let (mut x, mut gust) = (State::zeros(), [0.0f64; 2]);
+        let mut sim = GustedLoop::new(&v, &g, 1.0, 5.0);
         let (mut sum, mut n) = (0.0, 0.0);
         for i in 0..400_000 {
-            // The gust is held over the step (as the SITL's is over its own).
-            gust = [
-                phi * gust[0] + q * rng.normal(),
-                phi * gust[1] + q * rng.normal(),
-            ];
-            let mut f = State::zeros();
-            f[ix::U] = gust[0] / v.m11;
-            f[ix::V] = gust[1] / v.m22;
-            x = a * x + b * g.tau(&x) + f * 0.1;
+            let z2 = sim.step(|| rng.normal())[ix::Z2];
             if i > 5000 {
-                sum += x[ix::Z2] * x[ix::Z2];
+                sum += z2 * z2;
                 n += 1.0;
             }
         }

@@ -35,12 +35,8 @@ fn main() -> anyhow::Result<()> {
                 println!("{name} s{seed}: no result");
                 continue;
             };
-            let truth_log = run.truth_log();
-            let log = if truth_side {
-                &truth_log
-            } else {
-                &run.result.log
-            };
+            let truth_log = truth_side.then(|| run.truth_log());
+            let log = truth_log.as_ref().unwrap_or(&run.result.log);
             match identify(log, &opts) {
                 Ok(fit) => {
                     let e = ParamErrors::of(&truth, &fit.vessel);

@@ -6,6 +6,7 @@
 use holdfast::companion::config::CompanionConfig;
 use holdfast::lockstep::{Scenario, WindCase, WindResult};
 use holdfast_core::control::HeadingMode;
+use holdfast_core::model::vessel::VesselParams;
 use holdfast_mav::RoverMode;
 
 fn base(seed: u64, mode: HeadingMode) -> Scenario {
@@ -75,7 +76,7 @@ fn main() -> anyhow::Result<()> {
         if want("hulls") {
             for (name, k) in holdfast::lockstep::hulls::MODEL_ERRORS {
                 let mut s = base(seed, HeadingMode::Auto);
-                s.sitl.vessel = holdfast_core::model::vessel::VesselParams::paper_scaled(k);
+                s.sitl.vessel = VesselParams::paper_scaled(k);
                 row(&format!("hulls {name} s{seed}"), &run(s, 0.0, 0.0)?);
             }
         }

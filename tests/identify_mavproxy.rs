@@ -54,7 +54,7 @@ fn schedule() -> String {
 }
 
 fn truth() -> VesselParams {
-    holdfast_core::model::vessel::VesselParams::paper_scaled([1.5, 0.8, 1.4, 0.8, 1.3, 0.7])
+    VesselParams::paper_scaled([1.5, 0.8, 1.4, 0.8, 1.3, 0.7])
 }
 
 #[test]

@@ -32,8 +32,7 @@ fn identify_run_drives_records_fits_and_writes_the_vessel() {
         .build()
         .unwrap();
     let p = VesselParams::paper();
-    let truth =
-        holdfast_core::model::vessel::VesselParams::paper_scaled([1.5, 1.0, 0.7, 1.3, 1.0, 1.4]);
+    let truth = VesselParams::paper_scaled([1.5, 1.0, 0.7, 1.3, 1.0, 1.4]);
     let mut c = sitl_config(SPEEDUP);
     c.vessel = truth;
     let sitl = rt.block_on(spawn_sitl(c));

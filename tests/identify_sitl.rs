@@ -5,6 +5,7 @@
 
 use holdfast::identify::{identify, parse_log, Identified, IdentifyError, IdentifyOptions};
 use holdfast::lockstep::drive::{manoeuvre, record, Recording};
+use holdfast::lockstep::identify::ParamErrors;
 use holdfast::lockstep::Scenario;
 use holdfast_core::model::VesselParams;
 use holdfast_sitl::SitlConfig;
@@ -60,19 +61,8 @@ fn identify_hull(k: usize) -> Identified {
 
 /// Relative errors of a11, a22, a33, b1, b2, b3 and absolute errors of a23, a32.
 fn errors(id: &Identified, v: &VesselParams) -> ([f64; 6], [f64; 2]) {
-    let g = &id.vessel;
-    let rel = |a: f64, b: f64| (a - b).abs() / b.abs();
-    (
-        [
-            rel(g.a11, v.a11),
-            rel(g.a22, v.a22),
-            rel(g.a33, v.a33),
-            rel(g.b1, v.b1),
-            rel(g.b2, v.b2),
-            rel(g.b3, v.b3),
-        ],
-        [(g.a23 - v.a23).abs(), (g.a32 - v.a32).abs()],
-    )
+    let e = ParamErrors::of(v, &id.vessel);
+    (e.rel, e.abs)
 }
 
 /// a11, a33, b1, b2, b3 within the 10 %, a22 within 15 % and a23, a32 within 0.03

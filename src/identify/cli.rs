@@ -74,7 +74,7 @@ pub fn run(a: LogArgs, cfg: &CompanionConfig) -> anyhow::Result<()> {
 }
 
 /// Write the `[vessel]` text to `path`, making its directory.
-pub fn write_vessel(path: &std::path::Path, toml: &str) -> anyhow::Result<()> {
+pub(super) fn write_vessel(path: &std::path::Path, toml: &str) -> anyhow::Result<()> {
     if let Some(d) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(d).with_context(|| format!("create {}", d.display()))?;
     }

@@ -3,6 +3,7 @@
 //! and `examples/identify_sweep.rs` share.
 
 use holdfast_core::model::vessel::VesselParams;
+use holdfast_mav::addr::COMPID_COMPANION;
 use holdfast_mav::dialect::MavMessage;
 use holdfast_mav::{msg, Address, RoverMode};
 
@@ -13,7 +14,7 @@ use crate::identify::log::DriveLog;
 use crate::identify::IdentifyOptions;
 
 /// The companion's address on the harness.
-pub const COMPANION: Address = Address::new(1, 191);
+pub const COMPANION: Address = Address::new(1, COMPID_COMPANION);
 
 /// MAV_CMD_USER_2 to the companion: `param1` 1 starts the run, 0 stops it.
 pub fn identify_cmd(param1: f32) -> MavMessage {
@@ -93,6 +94,9 @@ pub fn fit_options() -> IdentifyOptions {
 /// A fitted vessel against the truth: issue 12's measures.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ParamErrors {
+    /// Relative errors of `a11 a22 a33 b1 b2 b3` and absolute errors of `a23 a32`.
+    pub rel: [f64; 6],
+    pub abs: [f64; 2],
     /// The worst relative error of `a11 a22 a33 b1 b2 b3`, and which.
     pub worst_rel: f64,
     pub worst: &'static str,
@@ -102,19 +106,26 @@ pub struct ParamErrors {
 
 impl ParamErrors {
     pub fn of(truth: &VesselParams, fit: &VesselParams) -> ParamErrors {
-        let (worst_rel, worst) = [
-            ("a11", truth.a11, fit.a11),
-            ("a22", truth.a22, fit.a22),
-            ("a33", truth.a33, fit.a33),
-            ("b1", truth.b1, fit.b1),
-            ("b2", truth.b2, fit.b2),
-            ("b3", truth.b3, fit.b3),
-        ]
-        .iter()
-        .map(|(n, t, f)| (((f - t) / t).abs(), *n))
-        .fold((0.0, ""), |a, b| if b.0 > a.0 { b } else { a });
-        let coupling = (fit.a23 - truth.a23).abs().max((fit.a32 - truth.a32).abs());
+        const NAMES: [&str; 6] = ["a11", "a22", "a33", "b1", "b2", "b3"];
+        let pairs = [
+            (truth.a11, fit.a11),
+            (truth.a22, fit.a22),
+            (truth.a33, fit.a33),
+            (truth.b1, fit.b1),
+            (truth.b2, fit.b2),
+            (truth.b3, fit.b3),
+        ];
+        let rel = pairs.map(|(t, f)| ((f - t) / t).abs());
+        let abs = [(fit.a23 - truth.a23).abs(), (fit.a32 - truth.a32).abs()];
+        let (worst_rel, worst) = rel
+            .iter()
+            .zip(NAMES)
+            .map(|(r, n)| (*r, n))
+            .fold((0.0, ""), |a, b| if b.0 > a.0 { b } else { a });
+        let coupling = abs[0].max(abs[1]);
         ParamErrors {
+            rel,
+            abs,
             worst_rel,
             worst,
             coupling,

@@ -152,7 +152,7 @@ pub fn run_peer<S: AsRef<OsStr>>(
     // Both pipes are drained while the peer runs: one that writes more than a pipe holds
     // would otherwise block until `limit`. A process the peer started may keep a pipe open
     // after it exits, so the text is waited for a bounded time.
-    let drain = |pipe: Option<Box<dyn std::io::Read + Send>>| {
+    fn drain<R: Read + Send + 'static>(pipe: Option<R>) -> std::sync::mpsc::Receiver<String> {
         let (tx, rx) = std::sync::mpsc::channel();
         std::thread::spawn(move || {
             let mut bytes = Vec::new();
@@ -162,9 +162,9 @@ pub fn run_peer<S: AsRef<OsStr>>(
             let _ = tx.send(String::from_utf8_lossy(&bytes).into_owned());
         });
         rx
-    };
-    let out_rx = drain(child.stdout.take().map(|p| Box::new(p) as _));
-    let err_rx = drain(child.stderr.take().map(|p| Box::new(p) as _));
+    }
+    let out_rx = drain(child.stdout.take());
+    let err_rx = drain(child.stderr.take());
     let start = Instant::now();
     let mut timed_out = false;
     let status = loop {

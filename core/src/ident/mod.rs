@@ -160,13 +160,6 @@ pub struct EquationFit {
     pub instrumental: Option<Result<Estimate, FitError>>,
 }
 
-impl EquationFit {
-    /// The last pass's estimate: the instrumental variables' if there were any.
-    pub fn last(self) -> Result<Estimate, FitError> {
-        self.instrumental.unwrap_or(Ok(self.least_squares))
-    }
-}
-
 /// The parameter vector of a vessel and a constant force (east, north; N): the inverse of
 /// [`Estimate::vessel`] and [`Estimate::force`].
 pub fn theta_of(v: &VesselParams, force_en: (f64, f64)) -> Theta {

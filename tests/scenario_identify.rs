@@ -105,22 +105,22 @@ fn a_five_minute_run_excites_every_parameter_of_four_hulls() {
 /// What holdfast records is what the hull did: with exact sensors at 10 Hz the recorded log
 /// gives the same model as the truth (the yaw rate paired with the position of the same
 /// instant, the throttle ramped under MOT_SLEWRATE so the servo follows the PWM recorded).
-/// With the steering-heavy excitation: worst 5.3 %, coupling 0.0183 (the heavy hull's).
+/// Measured: worst 1.1 %, coupling 0.0074 (before the output error's windows followed the
+/// instability and the command lead became 0.75 intervals: 5.3 %, 0.0183, the heavy hull's).
 #[test]
 fn the_recorded_log_is_the_truth_with_exact_sensors() {
     four_hulls_within_the_issue(true, true);
 }
 
 /// Issue 12's acceptance on the recorded log with the default noise and 0.3 m GPS wander.
-/// Not met. On this test's four drives: light 3.4 % / 0.005, heavy 6.2 % / 0.040, coupled
-/// 42.8 % (a22) / 0.089, mixed 2.8 % / 0.017. One drive per hull is a sample, not the centre:
-/// over seeds 1-20 of `examples/identify_sweep.rs` (80 drives) 41 are within 10 % and 0.02;
-/// the heavy hull 2 of 20 (median 14-17 %, a23 0.08: its sway barely rises above the GPS
-/// velocity noise, and the fit's own standard deviation of a22 is 14-23 %), the coupled hull 8
-/// of 20 (this drive's sway RMS is 0.065 m/s, an earlier drive of the same hull had 0.14),
-/// light 14 and mixed 17 of 20.
+/// Not met. On this test's four drives: light 4.0 % / 0.009, heavy 3.4 % / 0.023 (a23),
+/// coupled 7.8 % / 0.009, mixed 3.6 % / 0.019. One drive per hull is a sample, not the centre:
+/// over seeds 1-20 of `examples/identify_sweep.rs` (80 drives) 57 are within 10 % and 0.02;
+/// light 20, coupled 17 and mixed 18 of 20, the heavy hull 2 of 20 (median 13.5 %, coupling
+/// 0.068: its sway barely rises above the GPS noise, and the fit's own standard deviation of
+/// a22 is about 20 %; with the GPS position noise and wander off it passes 8 of 8 seeds).
 #[test]
-#[ignore = "issue 12: coupled hull a22 42.8 % off and a23 0.089 on this drive, heavy hull a23 0.040; over 80 drives (examples/identify_sweep.rs) 41 within 10 % and 0.02, the heavy hull 2 of 20"]
+#[ignore = "issue 12: heavy hull a23 0.023 on this drive (light 4.0 %, coupled 7.8 %, mixed 3.6 %); over 80 drives (examples/identify_sweep.rs) 57 within 10 % and 0.02, the heavy hull 2 of 20"]
 fn a_five_minute_run_recovers_four_truth_hulls_from_what_holdfast_recorded() {
     four_hulls_within_the_issue(false, true);
 }

@@ -24,10 +24,14 @@ const MIN_TAU_Y: f64 = 0.02;
 const MIN_SPEED: f64 = 0.1;
 const MIN_YAW_RATE: f64 = 0.02;
 /// How long before its timestamp a logged PWM acted, in log sample intervals: a command
-/// that changes at any instant, sampled, changed on average half an interval earlier. (Chosen
-/// on the held-out part among 0, 0.25 .. 1 instead, the held-out error told 0.5 from 0.75
-/// apart by 1.7 % only and made tests/identify_sitl.rs's hull 2 worse.)
-const COMMAND_LEAD: f64 = 0.5;
+/// that changes at any instant, sampled, changed on average half an interval earlier, and the
+/// fitted yaw dynamics said more. With 0.5 the heavy hull of examples/identify_sweep.rs came
+/// out with `a33` and `b3` 4-6 % fast on every seed (`a32` -0.015); 0.75 takes that out
+/// (0-2 %), 1.0 turns it round (-3 to -5 %). Within 10 % and 0.02, chosen on seeds 1-20 (80
+/// drives): 54 with 0.5, 57 with 0.75, 55 with 1.0; checked on seeds 21-40: 53 and 55; on the
+/// scripted drives of tests/identify_sitl.rs' hulls (8 seeds each) 21 of 32 with 0.5 and 0.75,
+/// 18 with 1.0.
+const COMMAND_LEAD: f64 = 0.75;
 /// Instrumental-variable passes of the equation error ([`least_squares_or_iv`]).
 const IV_PASSES: usize = 3;
 /// The sway parameters (a22, a23, b2) whose least squares a noisy `v` biases.

@@ -8,7 +8,9 @@ use super::{
     active, disturbance_of, solve_normal, vessel_of, Covariance, Estimate, FitConfig, FitError,
     Series, Theta,
 };
+use crate::model::vessel::{State, VesselParams};
 use crate::sim::rk4_plant;
+use nalgebra::{Matrix3, Vector3};
 
 /// A window's simulation: `[east, north, psi, u, v, r]` at each of its samples, the first
 /// being the measured start.
@@ -86,28 +88,70 @@ pub fn simulate_window(s: &Series, theta: &Theta, cfg: &FitConfig) -> WindowSim 
     out
 }
 
-/// The windows `(segment, from, to, start state)` of `window_s` over the segments; a
-/// segment's last short piece joins its last window.
-fn windows(segments: &[Series], window_s: f64) -> Vec<(usize, usize, usize, [f64; 6])> {
+/// A window ends where an error in its start state would have grown by this factor
+/// ([`growth_rate`]): at speed the Coriolis and Munk terms of eq (7) make the sway and yaw of
+/// the paper's kayak unstable (at 1.9 m/s the largest eigenvalue is +0.65 1/s, an error
+/// doubling every second), and an 8 s simulation from a start a few cm/s off then diverges
+/// from the measurements whatever the parameters. The fit then prefers parameters that damp
+/// the divergence: on 600 s drives of the coupled hull, 28-50 % off a11 and a22 with the
+/// velocity noise of 0.05 m/s, 1-3 % without it (examples/identify_sweep.rs).
+const MAX_GROWTH: f64 = 2.0;
+/// The shortest window (s) the growth limit cuts.
+const MIN_WINDOW_S: f64 = 2.0;
+
+/// The windows `(segment, from, to, start state)` of `window_s` over the segments, each
+/// shortened where a start-state error grows by [`MAX_GROWTH`] sooner under `v` (the initial
+/// estimate: the windows stay fixed while the parameters move); a segment's last short piece
+/// joins its last window.
+fn windows(
+    segments: &[Series],
+    window_s: f64,
+    v: &VesselParams,
+) -> Vec<(usize, usize, usize, [f64; 6])> {
     let mut w = Vec::new();
+    let ln_max = MAX_GROWTH.ln();
     for (k, s) in segments.iter().enumerate() {
         let len = ((window_s / s.dt).round() as usize).max(10);
+        let min_len = ((MIN_WINDOW_S / s.dt).round() as usize).clamp(10, len);
         let n = s.len();
         if n < len / 2 {
             continue;
         }
+        let growth: Vec<f64> =
+            s.nu.iter()
+                .map(|nu| growth_rate(v, nu).max(0.0) * s.dt)
+                .collect();
         let mut from = 0;
         while from < n {
-            let to = if n - from < len + len / 2 {
-                n
-            } else {
-                from + len
-            };
+            let mut to = (from + len).min(n);
+            let mut rest = len / 2;
+            let mut g = 0.0;
+            for (i, gi) in growth.iter().enumerate().take(to).skip(from) {
+                g += gi;
+                if g > ln_max && i + 1 >= from + min_len {
+                    (to, rest) = (i + 1, min_len / 2);
+                    break;
+                }
+            }
+            if n - to < rest {
+                to = n;
+            }
             w.push((k, from, to, start_state(s, from, start_half(s))));
             from = to;
         }
     }
     w
+}
+
+/// The largest real part of the eigenvalues of eq (7)'s Jacobian in `(u, v, r)` at `nu`
+/// (1/s): how fast an error in the velocities grows (positive) or decays there.
+fn growth_rate(v: &VesselParams, nu: &Vector3<f64>) -> f64 {
+    let x = State::from([nu[0], nu[1], nu[2], 0.0, 0.0, 0.0]);
+    let j: Matrix3<f64> = v.jacobian(&x).fixed_view::<3, 3>(0, 0).into_owned();
+    j.complex_eigenvalues()
+        .iter()
+        .map(|z| z.re)
+        .fold(f64::NEG_INFINITY, f64::max)
 }
 
 /// Outputs compared per sample: `u, v, r` (the measured body velocities) and, with
@@ -215,7 +259,7 @@ pub fn output_error(
     for s in segments {
         s.check()?;
     }
-    let wins = windows(segments, cfg.window_s);
+    let wins = windows(segments, cfg.window_s, &vessel_of(&init.theta, cfg));
     let act = active(cfg);
     let mut theta = init.theta;
     let k = outputs(cfg);

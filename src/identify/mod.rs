@@ -69,7 +69,12 @@ pub struct IdentifyOptions {
     pub masses: (f64, f64, f64),
     /// The last part of the log kept out of the fit and used to judge it.
     pub holdout_fraction: f64,
-    /// Output-error window (s).
+    /// Output-error window (s), and the held-out part's. The fit's windows are cut shorter
+    /// where the hull is unstable (`ident::output`), so a stable hull's sway gets long ones:
+    /// within 10 % and 0.02 over seeds 1-20 of examples/identify_sweep.rs (80 drives), 57
+    /// with 8 s, 58 with 12 s, 63 with 16 s, 62 with 20 s, 60 with 24 s (heavy hull 2, 5, 8,
+    /// 4, 7 of 20); on seeds 21-40, not used to choose, 55 with 8 s and 62 with 16 s; on the
+    /// scripted drives of tests/identify_sitl.rs' hulls (8 seeds each) 21 and 22 of 32.
     pub window_s: f64,
     /// Grid the log is resampled to (Hz).
     pub rate_hz: f64,
@@ -95,7 +100,7 @@ impl Default for IdentifyOptions {
             actuator,
             masses: (v.m11, v.m22, v.m33),
             holdout_fraction: 0.2,
-            window_s: 8.0,
+            window_s: 16.0,
             rate_hz: 10.0,
             fit_force: true,
             coriolis: v.coriolis,

@@ -108,7 +108,7 @@ impl Default for FitConfig {
             masses: (p.m11, p.m22, p.m33),
             coriolis: true,
             fit_force: true,
-            window_s: 8.0,
+            window_s: 16.0,
             max_iterations: 30,
             positions: true,
             iv_passes: 0,

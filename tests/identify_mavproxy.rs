@@ -168,11 +168,11 @@ fn identify_from_the_tlog(tlog: &std::path::Path, dir: &std::path::Path) {
             .expect("holdfast run loads it");
     let (t, f) = (truth(), cfg.controller.vessel);
     eprintln!("truth {t:?}\nfit   {f:?}");
-    // Every damping and thrust within the 10 % (measured over 7 runs, the real-time
-    // drive differing every run: at most 4.2 %). The couplings: a32 within 0.001, but a23
-    // between -0.035 and -0.005 for a truth of 0 (within the 0.02 in 3 of 7 runs;
-    // before the output error compared positions and was preferred, -0.118 to 0.096 over 17
-    // runs). They are held to 0.06, above the worst of the 7.
+    // Every damping and thrust within the 10 % (measured over 5 runs on 15 Dec, the
+    // real-time drive differing every run: at most 2.7 %). The couplings: a32 within 0.002,
+    // a23 -0.019 to -0.006 for a truth of 0 (within the 0.02 in 5 of 5; before the
+    // output error's windows followed the instability, -0.035 to -0.005 over 7 runs and 3 of 7
+    // within). They are held to 0.03: the worst run was at 0.019.
     for (name, a, b, tol) in [
         ("a11", t.a11, f.a11, 0.10),
         ("a22", t.a22, f.a22, 0.10),
@@ -184,6 +184,6 @@ fn identify_from_the_tlog(tlog: &std::path::Path, dir: &std::path::Path) {
         assert!(((b - a) / a).abs() < tol, "{name}: truth {a}, fit {b}");
     }
     for (name, a, b) in [("a23", t.a23, f.a23), ("a32", t.a32, f.a32)] {
-        assert!((b - a).abs() < 0.06, "{name}: truth {a}, fit {b}");
+        assert!((b - a).abs() < 0.03, "{name}: truth {a}, fit {b}");
     }
 }

@@ -203,8 +203,11 @@ fn residuals(
             });
         };
         run(*x0, &mut base);
+        // The start position only shifts the simulated positions (nothing in eq (1)-(2)
+        // depends on it): its sensitivities are the position weights themselves, not simulated.
         let h = 1e-4;
-        for (j, e) in sens.iter_mut().enumerate().take(ns) {
+        let simulated = ns.min(4);
+        for (j, e) in sens.iter_mut().enumerate().take(simulated) {
             let mut xp = *x0;
             xp[START[j]] += h;
             run(xp, e);
@@ -215,8 +218,13 @@ fn residuals(
         let mut b = nalgebra::Vector6::<f64>::zeros();
         let mut g = nalgebra::Vector6::<f64>::zeros();
         for i in 0..base.len() {
-            for j in 0..ns {
+            for j in 0..simulated {
                 g[j] = (sens[j][i] - base[i]) / h;
+            }
+            for j in simulated..ns {
+                // START[4], START[5]: east0, north0, outputs 3 and 4.
+                let out = j - 1;
+                g[j] = if i % k == out { w[out] } else { 0.0 };
             }
             a += g * g.transpose();
             b -= g * base[i];

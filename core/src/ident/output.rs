@@ -374,3 +374,56 @@ pub fn output_error(
         iterations,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::vessel::Tau;
+
+    /// The paper's kayak: stable at rest, course-unstable at speed (eq (7)'s Coriolis and
+    /// Munk terms), as `a22 a33 < (m22 - m11) m11 / (m22 m33) u^2` says.
+    #[test]
+    fn the_growth_rate_turns_positive_at_speed() {
+        let v = VesselParams::paper();
+        assert!(growth_rate(&v, &Vector3::zeros()) < 0.0);
+        let u_crit = (v.a22 * v.a33 * v.m22 * v.m33 / ((v.m22 - v.m11) * v.m11)).sqrt();
+        assert!(growth_rate(&v, &Vector3::new(0.9 * u_crit, 0.0, 0.0)) < 0.0);
+        assert!(growth_rate(&v, &Vector3::new(1.1 * u_crit, 0.0, 0.0)) > 0.0);
+        let g = growth_rate(&v, &Vector3::new(1.9, 0.0, 0.0));
+        assert!((g - 0.65).abs() < 0.05, "{g}");
+    }
+
+    /// Windows are `window_s` long at rest and cut (not below `MIN_WINDOW_S`) at speed; they
+    /// cover the series without gaps.
+    #[test]
+    fn windows_are_cut_where_an_error_would_double() {
+        let v = VesselParams::paper();
+        let n = 600;
+        let s = Series {
+            dt: 0.1,
+            t: (0..n).map(|i| i as f64 * 0.1).collect(),
+            east: vec![0.0; n],
+            north: vec![0.0; n],
+            psi: vec![0.0; n],
+            // 30 s at rest, then 30 s at 1.9 m/s.
+            nu: (0..n)
+                .map(|i| Vector3::new(if i < 300 { 0.0 } else { 1.9 }, 0.0, 0.0))
+                .collect(),
+            tau: vec![Tau::zeros(); n],
+        };
+        let w = windows(std::slice::from_ref(&s), 8.0, &v);
+        let mut next = 0;
+        for &(_, from, to, _) in &w {
+            assert_eq!(from, next);
+            next = to;
+            let len = to - from;
+            if to <= 300 {
+                assert_eq!(len, 80, "{from}..{to}");
+            } else if from >= 300 {
+                // ln 2 / 0.65 = 1.07 s, raised to the 2 s minimum.
+                assert!((20..30).contains(&len), "{from}..{to}");
+            }
+        }
+        assert_eq!(next, n);
+    }
+}

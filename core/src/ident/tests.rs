@@ -233,3 +233,26 @@ fn theta_of_is_the_inverse_of_the_estimates_vessel_and_force() {
     };
     assert_eq!(super::theta_of(&est.vessel(&cfg), est.force()), theta);
 }
+
+/// At speed the hull is course-unstable (above 0.8 m/s; its thrust gain b1 0.45 takes it up to
+/// 2 m/s, where an error in the sway and yaw doubles in about a second; 687 of the 6000
+/// samples are above 1 m/s), and the output error's windows are cut where a start-state error
+/// would have doubled. Measured on this drive: every parameter within 0.8 %, the couplings
+/// within 0.001; with uncut 16 s windows a33 4.6 %, b3 3.4 %, b2 2.7 %, a22 2.2 % (this test
+/// and the windows' own fail then).
+#[test]
+fn output_error_is_not_biased_by_a_course_unstable_hull_at_speed() {
+    let v = VesselParams {
+        b1: 0.45,
+        ..truth()
+    };
+    let s = generate(&v, (0.0, 0.0), 600.0, 0.05);
+    let fast = s.nu.iter().filter(|n| n[0] > 1.0).count();
+    assert!(fast > 500, "{fast} samples above 1 m/s");
+    let cfg = FitConfig::default();
+    let ee = equation_error(std::slice::from_ref(&s), &cfg)
+        .unwrap()
+        .least_squares;
+    let oe = output_error(&[s], &cfg, &ee).unwrap();
+    assert_close(&oe, &v, (0.0, 0.0), 0.02, 0.005);
+}

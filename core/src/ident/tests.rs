@@ -256,3 +256,22 @@ fn output_error_is_not_biased_by_a_course_unstable_hull_at_speed() {
     let oe = output_error(&[s], &cfg, &ee).unwrap();
     assert_close(&oe, &v, (0.0, 0.0), 0.02, 0.005);
 }
+
+/// The velocity-only output error (`FitConfig::positions` off: three outputs, three start
+/// components per window) recovers the model from a drive without noise.
+#[test]
+fn output_error_without_positions_recovers_a_noise_free_model() {
+    let v = truth();
+    let s = generate(&v, (0.0, 0.0), 300.0, 0.0);
+    let cfg = FitConfig {
+        positions: false,
+        ..FitConfig::default()
+    };
+    let mut start = equation_error(std::slice::from_ref(&s), &cfg)
+        .unwrap()
+        .least_squares;
+    start.theta = Theta::from([-0.1, -0.17, 0.0, 0.0, -0.5, 0.2, 0.11, -0.18, 0.0, 0.0]);
+    let oe = output_error(&[s], &cfg, &start).unwrap();
+    assert_close(&oe, &v, (0.0, 0.0), 0.01, 0.002);
+    assert!(oe.iterations > 1);
+}

@@ -119,18 +119,24 @@ fn output_error_recovers_a_noisy_model_with_a_force() {
     }
 }
 
+/// The output error of `s` started from the paper's parameters (no force), not from the
+/// equation error.
+fn output_error_from_the_paper(s: Series, cfg: &FitConfig) -> Estimate {
+    let mut start = equation_error(std::slice::from_ref(&s), cfg)
+        .unwrap()
+        .least_squares;
+    start.theta = theta_of(&VesselParams::paper(), (0.0, 0.0));
+    let oe = output_error(&[s], cfg, &start).unwrap();
+    assert!(oe.iterations > 1);
+    oe
+}
+
 #[test]
 fn output_error_from_a_poor_start_converges() {
     let v = truth();
     let s = generate(&v, (0.0, 0.0), 300.0, 0.01);
-    let cfg = FitConfig::default();
-    let mut start = equation_error(std::slice::from_ref(&s), &cfg)
-        .unwrap()
-        .least_squares;
-    start.theta = Theta::from([-0.1, -0.17, 0.0, 0.0, -0.5, 0.2, 0.11, -0.18, 0.0, 0.0]);
-    let oe = output_error(&[s], &cfg, &start).unwrap();
+    let oe = output_error_from_the_paper(s, &FitConfig::default());
     assert_close(&oe, &v, (0.0, 0.0), 0.03, 0.01);
-    assert!(oe.iterations > 1);
 }
 
 #[test]
@@ -267,11 +273,6 @@ fn output_error_without_positions_recovers_a_noise_free_model() {
         positions: false,
         ..FitConfig::default()
     };
-    let mut start = equation_error(std::slice::from_ref(&s), &cfg)
-        .unwrap()
-        .least_squares;
-    start.theta = Theta::from([-0.1, -0.17, 0.0, 0.0, -0.5, 0.2, 0.11, -0.18, 0.0, 0.0]);
-    let oe = output_error(&[s], &cfg, &start).unwrap();
+    let oe = output_error_from_the_paper(s, &cfg);
     assert_close(&oe, &v, (0.0, 0.0), 0.01, 0.002);
-    assert!(oe.iterations > 1);
 }

@@ -169,7 +169,7 @@ fn identify_from_the_tlog(tlog: &std::path::Path, dir: &std::path::Path) {
     let (t, f) = (truth(), cfg.controller.vessel);
     eprintln!("truth {t:?}\nfit   {f:?}");
     // Every damping and thrust within the 10 % (measured over 5 runs on 15 Dec, the
-    // real-time drive differing every run: at most 2.7 %). The couplings: a32 within 0.002,
+    // real-time drive differing every run: at most 2.6 %). The couplings: a32 within 0.002,
     // a23 -0.019 to -0.006 for a truth of 0 (within the 0.02 in 5 of 5; before the
     // output error's windows followed the instability, -0.035 to -0.005 over 7 runs and 3 of 7
     // within). They are held to 0.03: the worst run was at 0.019.

@@ -59,12 +59,6 @@ fn identify_hull(k: usize) -> Identified {
     identify_bytes(&record_hull(k).tlog)
 }
 
-/// Relative errors of a11, a22, a33, b1, b2, b3 and absolute errors of a23, a32.
-fn errors(id: &Identified, v: &VesselParams) -> ([f64; 6], [f64; 2]) {
-    let e = ParamErrors::of(v, &id.vessel);
-    (e.rel, e.abs)
-}
-
 /// Each hull within bounds set from 8 drives of it (this one and 7 with other noise and
 /// manoeuvre seeds, tlog and `.bin`, 15 Dec): worst errors hull 0 13 % / 0.029, hull 1 10 % /
 /// 0.092 (`a23`), hull 2 12 % / 0.061, hull 3 8 % / 0.009. Only hull 3 meets the 10 %
@@ -85,26 +79,25 @@ fn four_hulls_are_recovered_from_a_tlog_and_the_autopilots_bin() {
     {
         let v = hull(k);
         let id = identify_bytes(if kind == "tlog" { &rec.tlog } else { &rec.bin });
-        let (rel, abs) = errors(&id, &v);
-        let k_hull = k;
-        let k = format!("{k} ({kind})");
+        let ParamErrors { rel, abs, .. } = ParamErrors::of(&v, &id.vessel);
+        let name = format!("{k} ({kind})");
         eprintln!(
-            "hull {k}: rel a11 a22 a33 b1 b2 b3 {rel:.3?}, abs a23 a32 {abs:.3?}\n{}",
+            "hull {name}: rel a11 a22 a33 b1 b2 b3 {rel:.3?}, abs a23 a32 {abs:.3?}\n{}",
             id.report.table()
         );
-        let (tol_rel, tol_abs) = [(0.15, 0.04), (0.12, 0.10), (0.15, 0.07), (0.10, 0.02)][k_hull];
+        let (tol_rel, tol_abs) = [(0.15, 0.04), (0.12, 0.10), (0.15, 0.07), (0.10, 0.02)][k];
         for (i, e) in rel.iter().enumerate() {
             if *e > tol_rel {
-                bad.push(format!("hull {k} param {i}: {e:.3} > {tol_rel}"));
+                bad.push(format!("hull {name} param {i}: {e:.3} > {tol_rel}"));
             }
         }
         for (i, e) in abs.iter().enumerate() {
             if *e > tol_abs {
-                bad.push(format!("hull {k} cross {i}: {e:.3} > {tol_abs}"));
+                bad.push(format!("hull {name} cross {i}: {e:.3} > {tol_abs}"));
             }
         }
         let h = id.report.held_out.expect("a held-out part");
-        assert!(h.rms_velocity_m_s < 0.2, "hull {k}: {h:?}");
+        assert!(h.rms_velocity_m_s < 0.2, "hull {name}: {h:?}");
     }
     assert!(bad.is_empty(), "{bad:#?}");
 }
@@ -129,10 +122,10 @@ fn hold_p95(truth: VesselParams, model: VesselParams, seed: u64) -> f64 {
 /// truth model itself it ranges 0.22-0.77 m over these seeds, and which hold runs the MCC once
 /// more is chance: a model 4 % off in b2 held 0.49 m against the truth model's 0.33 m on hull
 /// 0 seed 1 (+49 %) and 0.53 m against 0.59 m on seed 6. Measured means (truth, identified):
-/// hull 0 0.411 / 0.413 m, hull 1 0.560 / 0.521, hull 2 0.454 / 0.440, hull 3 0.490 /
-/// 0.510 (+4.0 %) (15 Dec, after the output error's windows followed the instability; before: 0.455 /
-/// 0.460, 0.472 / 0.467, 0.452 / 0.444, 0.442 / 0.470); single pairs differed by up to +49 %
-/// (hull 0 seed 1) and -19 %.
+/// hull 0 0.411 / 0.413 m, hull 1 0.560 / 0.521, hull 2 0.454 / 0.440, hull 3 0.490 / 0.510
+/// (+4.0 %) (15 Dec, after the output error's windows followed the instability; before: 0.455
+/// / 0.460, 0.472 / 0.467, 0.452 / 0.444, 0.442 / 0.470); single pairs differed by up to +49
+/// % (hull 0 seed 1) and -19 %.
 #[test]
 fn holding_with_the_identified_model_is_as_good_as_with_the_truth() {
     let mut bad = Vec::new();

@@ -119,7 +119,8 @@ fn the_recorded_log_is_the_truth_with_exact_sensors() {
 /// over seeds 1-20 of `examples/identify_sweep.rs` (80 drives) 63 are within 10 % and 0.02;
 /// light 18, coupled 20 and mixed 17 of 20, the heavy hull 8 of 20 (median 10.1 %, coupling
 /// 0.038: its sway barely rises above the GPS noise, and the fit's own standard deviation of
-/// a22 is about 20 %; with the GPS position noise and wander off it passed 8 of 8 seeds).
+/// a22 is 20-25 %; with the GPS position noise and wander off it passed 8 of 8 seeds, measured
+/// with 8 s windows and the command lead of 0.5).
 #[test]
 #[ignore = "issue 12: heavy hull 11.7 % and a23 0.057 on this drive (the others within 3.7 % and 0.008); over 80 drives (examples/identify_sweep.rs) 63 within 10 % and 0.02, the heavy hull 8 of 20"]
 fn a_five_minute_run_recovers_four_truth_hulls_from_what_holdfast_recorded() {

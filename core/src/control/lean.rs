@@ -6,9 +6,8 @@
 //! turning the bow by `psi` turns the thrust too and gives a force `|F| sin(psi)` across `F` for
 //! free. At that equilibrium (bow into the force, or its thrust reversed with the force from
 //! astern) eq (7)-(8) linearised gain one entry, `v_dot += -f_a psi / m22` for the force `f_a`
-//! along the goal, and `z2` of eq (5), which
-//! the paper's LQR cannot reach in still water (the zero column of eq 14, the MCC's job),
-//! becomes controllable through the heading. The gain is the discrete LQR of that six-state
+//! along the goal, and `z2` of eq (5), which the paper's LQR cannot reach in still water (the
+//! zero column of eq 14, the MCC's job), becomes controllable through the heading. The gain is the discrete LQR of that six-state
 //! model at the control period: the lean and the heading are traded by one cost (`Q6 = diag(Q5
 //! over u, v, r, z1; q_z2; q_psi)`, `R` of eq 13).
 //!
@@ -299,7 +298,8 @@ mod tests {
         let g = lean_gain(&v, &weights(), -5.0, 0.1).unwrap();
         assert!(g.k[(1, ix::Z2)].abs() > 1e-3, "{}", g.k);
         // Simulated on the linear model: an offset of 1 m across decays, the heading comes back.
-        let (a, b) = discretise(&lean_model(&v, -5.0).0, &lean_model(&v, -5.0).1, 0.1);
+        let (a, b) = lean_model(&v, -5.0);
+        let (a, b) = discretise(&a, &b, 0.1);
         let mut x = State::zeros();
         x[ix::Z2] = 1.0;
         let mut worst_psi: f64 = 0.0;

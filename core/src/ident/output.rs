@@ -91,8 +91,8 @@ pub fn simulate_window(s: &Series, theta: &Theta, cfg: &FitConfig) -> WindowSim 
 /// A window ends where an error in its start state would have grown by this factor
 /// ([`growth_rate`]): at speed the Coriolis and Munk terms of eq (7) make the sway and yaw of
 /// the paper's kayak unstable (at 1.9 m/s the largest eigenvalue is +0.65 1/s, an error
-/// doubling every second), and an 8 s simulation from a start a few cm/s off then diverges
-/// from the measurements whatever the parameters. The fit then prefers parameters that damp
+/// doubling every second), and a simulation of 8 s or more from a start a few cm/s off then
+/// diverges from the measurements whatever the parameters. The fit then prefers parameters that damp
 /// the divergence: on 600 s drives of the coupled hull, 28-50 % off a11 and a22 with the
 /// velocity noise of 0.05 m/s, 1-3 % without it (examples/identify_sweep.rs).
 const MAX_GROWTH: f64 = 2.0;
@@ -222,8 +222,8 @@ fn residuals(
                 g[j] = (sens[j][i] - base[i]) / h;
             }
             for j in simulated..ns {
-                // START[4], START[5]: east0, north0, outputs 3 and 4.
-                let out = j - 1;
+                // east0, north0 (states 0, 1) shift outputs 3, 4 (east, north).
+                let out = 3 + START[j];
                 g[j] = if i % k == out { w[out] } else { 0.0 };
             }
             a += g * g.transpose();
@@ -412,6 +412,7 @@ mod tests {
             tau: vec![Tau::zeros(); n],
         };
         let w = windows(std::slice::from_ref(&s), 8.0, &v);
+        assert!(w.iter().filter(|x| x.1 >= 300).count() >= 10, "{w:?}");
         let mut next = 0;
         for &(_, from, to, _) in &w {
             assert_eq!(from, next);

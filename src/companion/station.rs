@@ -98,9 +98,19 @@ pub struct Station {
     heading: HeadingPolicy,
     comp: CompensationParams,
     integral: Integral,
-    /// The last lean law's gain, kept while the force along the goal stays within
+    /// The last solve of the lean law, kept while the force along the goal stays within
     /// [`LEAN_RESOLVE`] of the one it was solved for.
-    lean: Option<(LeanGain, LeanWeights)>,
+    lean: Option<LeanSolve>,
+}
+
+/// One solve of the lean law: what it was asked for and its gain, `None` where it had none
+/// (kept too, so that a force without a lean law is not solved again every step).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct LeanSolve {
+    f_a: f64,
+    dt: f64,
+    weights: LeanWeights,
+    gain: Option<LeanGain>,
 }
 
 /// The lean law's gain is solved again when the force along the goal (or the step) has
@@ -278,8 +288,8 @@ impl Station {
 
     /// The lean law's gain for a force `f_a` along the goal (N; negative from ahead, positive
     /// from astern) at step `dt`, reused while both are within [`LEAN_RESOLVE`] of the last
-    /// one's (and the heading weight is the same). None for a force weaker than
-    /// [`LEAN_MIN_FORCE_N`] along the goal: across it the lean cannot hold.
+    /// solve's (and the heading weight is the same), and so is a failed solve. None for a
+    /// force weaker than [`LEAN_MIN_FORCE_N`] along the goal: across it the lean cannot hold.
     fn lean_gain(&mut self, ctl: &DpController, f_a: f64, dt: f64) -> Option<LeanGain> {
         if f_a.is_nan() || f_a.abs() < LEAN_MIN_FORCE_N {
             return None;
@@ -293,18 +303,24 @@ impl Station {
         let near = |a: f64, b: f64| (a - b).abs() <= LEAN_RESOLVE * b.abs();
         let kept = self
             .lean
-            .filter(|(g, gw)| *gw == w && near(f_a, g.f_a) && near(dt, g.dt));
-        if let Some((g, _)) = kept {
-            return Some(g);
+            .filter(|l| l.weights == w && near(f_a, l.f_a) && near(dt, l.dt));
+        if let Some(l) = kept {
+            return l.gain;
         }
-        self.lean = match lean_gain(&cfg.vessel, &w, f_a, dt) {
-            Ok(g) => Some((g, w)),
+        let gain = match lean_gain(&cfg.vessel, &w, f_a, dt) {
+            Ok(g) => Some(g),
             Err(e) => {
                 tracing::debug!("no lean law for {f_a:.2} N along the goal: {e}");
                 None
             }
         };
-        self.lean.map(|(g, _)| g)
+        self.lean = Some(LeanSolve {
+            f_a,
+            dt,
+            weights: w,
+            gain,
+        });
+        gain
     }
 }
 
@@ -463,7 +479,7 @@ mod tests {
         let g = apply(&mut s, &mut env, &mut ctl).expect("leaning");
         assert!((g.f_a + 5.0).abs() < 1e-9, "{g:?}");
         let hold = HeadingParams::default().lean_q_psi_hold;
-        assert_eq!(s.lean.unwrap().1.q_psi, hold, "hold's heading weight");
+        assert_eq!(s.lean.unwrap().weights.q_psi, hold, "hold's heading weight");
         // 4 % more force: the same gain; 30 % more: solved again.
         env.force.force_north = -5.2;
         assert_eq!(apply(&mut s, &mut env, &mut ctl), Some(g));
@@ -479,6 +495,38 @@ mod tests {
         env.force.force_north = -5.0;
         env.converged = false;
         assert_eq!(apply(&mut s, &mut env, &mut ctl), None);
+    }
+
+    /// A solve that fails (here: a zero step, as a repeated timestamp gives) is not tried
+    /// again every step: it is kept like a gain, until the force moves on.
+    #[test]
+    fn a_failed_lean_solve_is_kept_until_the_force_changes() {
+        let mut s = station(HeadingParams::default());
+        s.start(FRAC_PI_2, true);
+        for _ in 0..600 {
+            s.heading.update(0.1, Some(Vector2::new(0.0, -5.0)));
+        }
+        s.heading.set_offset(&Vector2::new(0.3, 0.0));
+        assert!(s.heading.leaning());
+        let mut ctl = DpController::new(&ControllerConfig::paper()).unwrap();
+        let mut env = Environment {
+            force: Disturbance {
+                force_east: 0.0,
+                force_north: -5.0,
+            },
+            converged: true,
+            goal_psi: FRAC_PI_2,
+            ..Environment::default()
+        };
+        let mut apply = |s: &mut Station, north: f64| {
+            env.force.force_north = north;
+            s.apply(&mut env, &mut ctl, &State::zeros(), 0.0, &Tau::zeros());
+            (ctl.lean().copied(), s.lean.map(|l| (l.f_a, l.gain)))
+        };
+        assert_eq!(apply(&mut s, -5.0), (None, Some((-5.0, None))));
+        // Within 10 %: the failed solve for -5 N is what is kept, not a new one for -5.2 N.
+        assert_eq!(apply(&mut s, -5.2), (None, Some((-5.0, None))));
+        assert_eq!(apply(&mut s, -6.5), (None, Some((-6.5, None))));
     }
 
     #[test]

@@ -40,8 +40,8 @@ fn main() -> anyhow::Result<()> {
             match identify(log, &opts) {
                 Ok(fit) => {
                     let e = ParamErrors::of(&truth, &fit.vessel);
-                    let ee = ParamErrors::of(&truth, &fit.candidates.equation_error);
-                    let oe = ParamErrors::of(&truth, &fit.candidates.output_error);
+                    let ee = ParamErrors::of(&truth, &fit.candidates().equation_error);
+                    let oe = ParamErrors::of(&truth, &fit.candidates().output_error);
                     println!(
                         "  EE {:5.1} % {:.4}   OE {:5.1} % {:.4}",
                         100.0 * ee.worst_rel,

@@ -13,7 +13,7 @@ use nalgebra::Vector3;
 
 use super::log::{DriveLog, LogError};
 use super::report::{FitReport, HeldOut, ParamReport};
-use super::{prepare, Candidates, Identified, IdentifyError, IdentifyOptions};
+use super::{prepare, Identified, IdentifyError, IdentifyOptions};
 
 /// Stretches shorter than this (s) are not used.
 const MIN_RUN_S: f64 = 5.0;
@@ -46,14 +46,20 @@ const HAUSMAN_THRESHOLD: f64 = 3.0;
 /// Least squares, unless the instrumental-variable estimate of the sway parameters differs
 /// from it by more than its own uncertainty explains (a Durbin-Wu-Hausman test with the
 /// instrumental-variable covariance alone, which makes it conservative): then least squares
-/// is biased by the noise in `v`, and the instrumental variables are kept.
+/// is biased by the noise in `v`, and the instrumental variables are kept. Where they fail
+/// (a singular system), least squares, said in the log.
 fn least_squares_or_iv(fit: Result<EquationFit, FitError>) -> Result<Estimate, FitError> {
     let EquationFit {
         least_squares: l,
         instrumental,
     } = fit?;
-    let Some(Ok(i)) = instrumental else {
-        return Ok(l);
+    let i = match instrumental {
+        Some(Ok(i)) => i,
+        Some(Err(e)) => {
+            tracing::debug!("instrumental variables failed, least squares kept: {e}");
+            return Ok(l);
+        }
+        None => return Ok(l),
     };
     let d = nalgebra::Vector3::from_fn(|k, _| i.theta[SWAY[k]] - l.theta[SWAY[k]]);
     let v = nalgebra::Matrix3::from_fn(|a, b| i.covariance[(SWAY[a], SWAY[b])]);
@@ -405,10 +411,6 @@ fn run_with_timing(
         force_en: best.force(),
         report,
         actuator: opts.actuator,
-        candidates: Candidates {
-            equation_error: ee.vessel(&cfg),
-            output_error: oe.vessel(&cfg),
-        },
     })
 }
 

@@ -118,8 +118,6 @@ pub struct Identified {
     pub report: FitReport,
     /// The actuator the fit assumed.
     pub actuator: ActuatorParams,
-    /// The two estimates the report compares, `vessel` being one of them.
-    pub candidates: Candidates,
 }
 
 /// The equation-error estimate (the form the held-out part chose) and the output-error
@@ -153,5 +151,32 @@ impl Identified {
     /// actuator the fit assumed as comments.
     pub fn vessel_toml(&self) -> String {
         report::vessel_toml(self)
+    }
+
+    /// The two estimates the report compares (`vessel` is one of them), each with the fit's
+    /// masses.
+    pub fn candidates(&self) -> Candidates {
+        let of = |params: &[report::ParamReport]| {
+            let mut v = self.vessel;
+            for p in params {
+                let field = match p.name {
+                    "a11" => &mut v.a11,
+                    "a22" => &mut v.a22,
+                    "a23" => &mut v.a23,
+                    "a32" => &mut v.a32,
+                    "a33" => &mut v.a33,
+                    "b1" => &mut v.b1,
+                    "b2" => &mut v.b2,
+                    "b3" => &mut v.b3,
+                    _ => continue,
+                };
+                *field = p.value;
+            }
+            v
+        };
+        Candidates {
+            equation_error: of(&self.report.equation_error),
+            output_error: of(&self.report.output_error),
+        }
     }
 }

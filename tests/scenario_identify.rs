@@ -141,17 +141,16 @@ fn aborted(op: Op, reason: &str, hold_after: bool) {
 fn aborted_in(s: Scenario, op: Op, reason: &str, hold_after: bool) {
     let mut s = s.then(20.0, op);
     s.companion.rc.watch_channels = vec![1, 3, 4];
-    let mut sess = s.start().unwrap();
-    let r = run_to_result(&mut sess, 40.0).expect("a result");
-    match &r.end {
+    let run = run_guided(&s, 40.0).unwrap().expect("a result");
+    match &run.result.end {
         RunEnd::Aborted(why) => assert!(why.contains(reason), "{why}"),
         e => panic!("{e:?}"),
     }
-    assert!(r.log.samples.len() > 100, "{}", r.log.samples.len());
-    sess.run_until(sess.t() + 2.0);
-    let out = sess.outcome();
+    let n = run.result.log.samples.len();
+    assert!(n > 100, "{n}");
+    let out = &run.outcome;
     assert!(out.saw_text("identify: aborted"), "{:?}", out.texts);
-    assert!(!sess.overriding());
+    assert!(!run.overriding);
     assert_ne!(out.status.phase, PhaseKind::Engaged);
     if hold_after {
         assert_eq!(out.last_mode(), Some(RoverMode::Hold.number()));

@@ -114,6 +114,12 @@ pub fn overlay(base: &mut toml::Table, top: toml::Table) {
     }
 }
 
+/// `s` as a TOML string literal (quoted, escaped): the value of a `section.key=value`
+/// override ([`apply_overrides`]) that must stay a string whatever it holds.
+pub fn toml_string(s: &str) -> String {
+    toml::Value::String(s.to_string()).to_string()
+}
+
 /// Apply `section.key=value` overrides (as given to `--set`) to a file's table. The value is
 /// parsed as a TOML value (number, boolean, quoted string, array); anything else is taken as a
 /// string, so `--set link.address=tcpout:127.0.0.1:5760` needs no quotes. Pure: the schema is
@@ -276,6 +282,17 @@ mod tests {
         let source = std::error::Error::source(&e).expect("the toml error is the source");
         assert!(source.to_string().contains("m22"), "{source}");
         assert!(!e.to_string().contains("m22"), "not repeated: {e}");
+    }
+
+    /// A string that TOML would read as something else (a number, an array, a quote) stays
+    /// the same string through an override.
+    #[test]
+    fn a_quoted_override_is_the_string_it_was() {
+        for name in ["5760", "[1, 2]", r#"C:\logs\"run" 1.csv"#, "true", ""] {
+            let sets = vec![format!("own.name={}", toml_string(name))];
+            let (_, p) = parse_with_controller::<Prog>(PAPER, &sets).unwrap();
+            assert_eq!(p.own.name, name);
+        }
     }
 
     #[test]

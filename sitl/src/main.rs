@@ -4,6 +4,7 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use clap::Parser;
+use holdfast_core::config::toml_string;
 use holdfast_sitl::config::{apply_overrides, SitlConfig};
 use holdfast_sitl::Sitl;
 
@@ -43,10 +44,6 @@ struct Args {
     print_config: bool,
 }
 
-fn quote(s: &str) -> String {
-    toml::Value::String(s.to_string()).to_string()
-}
-
 fn load(args: &Args) -> anyhow::Result<SitlConfig> {
     let text = match &args.config {
         Some(p) => {
@@ -62,18 +59,21 @@ fn load(args: &Args) -> anyhow::Result<SitlConfig> {
         sets.push(format!("sim.seed={s}"));
     }
     if let Some(t) = &args.tcp {
-        sets.push(format!("links.tcp={}", quote(t)));
+        sets.push(format!("links.tcp={}", toml_string(t)));
     }
     if let Some(u) = &args.udp {
-        sets.push(format!("links.udp={}", quote(u)));
+        sets.push(format!("links.udp={}", toml_string(u)));
     }
     if let Some(p) = &args.truth_log {
-        sets.push(format!("sim.truth_log={}", quote(&p.display().to_string())));
+        sets.push(format!(
+            "sim.truth_log={}",
+            toml_string(&p.display().to_string())
+        ));
     }
     if let Some(p) = &args.dataflash {
         sets.push(format!(
             "sim.dataflash_log={}",
-            quote(&p.display().to_string())
+            toml_string(&p.display().to_string())
         ));
     }
     if let Some(h) = &args.home {

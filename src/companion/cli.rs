@@ -4,6 +4,8 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 
+use holdfast_core::config::toml_string;
+
 use super::config::{CompanionConfig, SHIPPED_TOML};
 
 #[derive(Debug, Clone, clap::Args)]
@@ -38,17 +40,12 @@ pub struct RunArgs {
     pub csv: Option<PathBuf>,
 }
 
-/// A TOML string literal.
-pub(crate) fn quote(s: &str) -> String {
-    toml::Value::String(s.to_string()).to_string()
-}
-
 impl RunArgs {
     /// `--set` and then the specific flags, as `section.key=value` overrides.
     pub fn overrides(&self) -> Vec<String> {
         let mut sets = self.sets.clone();
         if let Some(a) = &self.address {
-            sets.push(format!("link.address={}", quote(a)));
+            sets.push(format!("link.address={}", toml_string(a)));
         }
         if let Some(s) = self.sysid {
             sets.push(format!("link.sysid={s}"));
@@ -66,7 +63,7 @@ impl RunArgs {
             sets.push(format!("engage.control_rate_hz={r:?}"));
         }
         if let Some(p) = &self.csv {
-            sets.push(format!("log.csv={}", quote(&p.display().to_string())));
+            sets.push(format!("log.csv={}", toml_string(&p.display().to_string())));
         }
         sets
     }

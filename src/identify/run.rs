@@ -61,7 +61,7 @@ impl IdentifyArgs {
         if let Some(o) = &self.out {
             link.sets.push(format!(
                 "identify.out={}",
-                crate::companion::cli::quote(&o.display().to_string())
+                holdfast_core::config::toml_string(&o.display().to_string())
             ));
         }
         link.config()

@@ -452,18 +452,18 @@ mod tests {
         assert!((env.goal_psi - FRAC_PI_2).abs() < 1e-9 && !env.weathervaning);
     }
 
-    #[test]
-    fn a_settled_force_along_the_goal_puts_the_lean_law_in_and_keeps_its_gain() {
+    /// A station leaning into 5 N from ahead of a boat facing north (pushing south), settled
+    /// and converged, with its controller and environment.
+    fn leaning() -> (Station, DpController, Environment) {
         let mut s = station(HeadingParams::default());
         s.start(FRAC_PI_2, true);
-        // 5 N from ahead of a boat facing north (pushing south), settled.
         for _ in 0..600 {
             s.heading.update(0.1, Some(Vector2::new(0.0, -5.0)));
         }
         s.heading.set_offset(&Vector2::new(0.3, 0.0));
         assert!(s.heading.leaning());
-        let mut ctl = DpController::new(&ControllerConfig::paper()).unwrap();
-        let mut env = Environment {
+        let ctl = DpController::new(&ControllerConfig::paper()).unwrap();
+        let env = Environment {
             force: Disturbance {
                 force_east: 0.0,
                 force_north: -5.0,
@@ -472,6 +472,12 @@ mod tests {
             goal_psi: FRAC_PI_2,
             ..Environment::default()
         };
+        (s, ctl, env)
+    }
+
+    #[test]
+    fn a_settled_force_along_the_goal_puts_the_lean_law_in_and_keeps_its_gain() {
+        let (mut s, mut ctl, mut env) = leaning();
         let apply = |s: &mut Station, env: &mut Environment, ctl: &mut DpController| {
             s.apply(env, ctl, &State::zeros(), 0.1, &Tau::zeros());
             ctl.lean().copied()
@@ -501,23 +507,7 @@ mod tests {
     /// again every step: it is kept like a gain, until the force moves on.
     #[test]
     fn a_failed_lean_solve_is_kept_until_the_force_changes() {
-        let mut s = station(HeadingParams::default());
-        s.start(FRAC_PI_2, true);
-        for _ in 0..600 {
-            s.heading.update(0.1, Some(Vector2::new(0.0, -5.0)));
-        }
-        s.heading.set_offset(&Vector2::new(0.3, 0.0));
-        assert!(s.heading.leaning());
-        let mut ctl = DpController::new(&ControllerConfig::paper()).unwrap();
-        let mut env = Environment {
-            force: Disturbance {
-                force_east: 0.0,
-                force_north: -5.0,
-            },
-            converged: true,
-            goal_psi: FRAC_PI_2,
-            ..Environment::default()
-        };
+        let (mut s, mut ctl, mut env) = leaning();
         let mut apply = |s: &mut Station, north: f64| {
             env.force.force_north = north;
             s.apply(&mut env, &mut ctl, &State::zeros(), 0.0, &Tau::zeros());

@@ -52,6 +52,11 @@ pub type Result<T, E = GcsError> = std::result::Result<T, E>;
 
 /// Default bound of a single wait: generous for a loaded 2-core CI machine.
 pub const DEFAULT_TIMEOUT: Duration = Duration::from_secs(120);
+/// A command without an ACK this long (wall time) is sent again ([`Gcs::command_to`]) by
+/// default.
+pub const COMMAND_RETRY: Duration = Duration::from_secs(3);
+/// How many times [`Gcs::command_to`] sends a command at most.
+pub const COMMAND_SENDS: u8 = 5;
 
 /// A ground station connection.
 pub struct Gcs {
@@ -65,6 +70,8 @@ pub struct Gcs {
     /// MAVLink version of what we send.
     pub version: MavlinkVersion,
     pub timeout: Duration,
+    /// A command without an ACK this long is sent again ([`Gcs::command_to`]).
+    pub command_retry: Duration,
     /// Every STATUSTEXT seen: (sender, text).
     pub statustexts: Vec<(Address, String)>,
     /// Every NAMED_VALUE_FLOAT seen: (name, value).
@@ -102,6 +109,7 @@ impl Gcs {
             autopilot: Address::AUTOPILOT,
             version: MavlinkVersion::V2,
             timeout: DEFAULT_TIMEOUT,
+            command_retry: COMMAND_RETRY,
             statustexts: Vec::new(),
             named: Vec::new(),
             last_heartbeat: None,
@@ -218,9 +226,19 @@ impl Gcs {
     pub async fn next_of<T>(
         &mut self,
         what: &str,
-        mut pick: impl FnMut(&MavHeader, &MavMessage) -> Option<T>,
+        pick: impl FnMut(&MavHeader, &MavMessage) -> Option<T>,
     ) -> Result<T> {
         let deadline = tokio::time::Instant::now() + self.timeout;
+        self.next_of_until(deadline, what, pick).await
+    }
+
+    /// [`Gcs::next_of`] until `deadline` (wall time).
+    async fn next_of_until<T>(
+        &mut self,
+        deadline: tokio::time::Instant,
+        what: &str,
+        mut pick: impl FnMut(&MavHeader, &MavMessage) -> Option<T>,
+    ) -> Result<T> {
         loop {
             let (h, m) = match tokio::time::timeout_at(deadline, self.rx.recv()).await {
                 Ok(Some(x)) => x,
@@ -282,14 +300,36 @@ impl Gcs {
     }
 
     /// COMMAND_LONG to `target`; waits for its COMMAND_ACK from `target`, addressed to us.
+    /// Without an ACK within `command_retry` ([`COMMAND_RETRY`]) the command is sent again with its
+    /// `confirmation` counted up, [`COMMAND_SENDS`] times in all, as the MAVLink command
+    /// protocol has a ground station do (MAVProxy, QGroundControl): a saturated link drops
+    /// frames. The whole wait is bounded by `timeout`.
     pub async fn command_to(
         &mut self,
         target: Address,
         command: MavCmd,
         p: [f32; 7],
     ) -> Result<MavResult> {
-        self.send(&msg::command_long(target, command, p)).await?;
-        self.ack_from(target, command).await
+        let deadline = tokio::time::Instant::now() + self.timeout;
+        let what = format!("COMMAND_ACK of {command:?}");
+        let mut sent = 0u8;
+        loop {
+            let mut m = msg::command_long(target, command, p);
+            if let MavMessage::COMMAND_LONG(c) = &mut m {
+                c.confirmation = sent;
+            }
+            self.send(&m).await?;
+            sent += 1;
+            let until = if sent < COMMAND_SENDS {
+                deadline.min(tokio::time::Instant::now() + self.command_retry)
+            } else {
+                deadline
+            };
+            match self.ack_until(until, Some(target), command, &what).await {
+                Err(GcsError::Timeout(_)) if until < deadline => continue,
+                r => return r,
+            }
+        }
     }
 
     /// COMMAND_LONG to the autopilot; waits for its COMMAND_ACK.
@@ -308,8 +348,20 @@ impl Gcs {
     }
 
     async fn wait_ack(&mut self, from: Option<Address>, command: MavCmd) -> Result<MavResult> {
+        let deadline = tokio::time::Instant::now() + self.timeout;
+        let what = format!("COMMAND_ACK of {command:?}");
+        self.ack_until(deadline, from, command, &what).await
+    }
+
+    async fn ack_until(
+        &mut self,
+        deadline: tokio::time::Instant,
+        from: Option<Address>,
+        command: MavCmd,
+        what: &str,
+    ) -> Result<MavResult> {
         let me = self.me;
-        self.next_of(&format!("COMMAND_ACK of {command:?}"), |h, m| match m {
+        self.next_of_until(deadline, what, |h, m| match m {
             MavMessage::COMMAND_ACK(a)
                 if a.command == command
                     && Address::new(a.target_system, a.target_component) == me
@@ -446,5 +498,78 @@ impl Forward<Frame> for Parsed {
             Some(x) => self.0.send(x).is_ok(),
             None => true,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A vehicle on UDP that drops the first `drop` COMMAND_LONGs it gets and ACKs the next,
+    /// returning the confirmation fields it saw.
+    async fn lossy_vehicle(socket: UdpSocket, drop: usize) -> Vec<u8> {
+        let mut seen = Vec::new();
+        let mut buf = vec![0u8; 2048];
+        loop {
+            let (n, from) = socket.recv_from(&mut buf).await.unwrap();
+            for f in frames::decode_datagram(&buf[..n]) {
+                let Some((h, MavMessage::COMMAND_LONG(c))) = f.into_message() else {
+                    continue;
+                };
+                seen.push(c.confirmation);
+                if seen.len() > drop {
+                    let ack = msg::command_ack(
+                        Address::of_sender(&h),
+                        c.command,
+                        MavResult::MAV_RESULT_ACCEPTED,
+                    );
+                    let b = frames::encode(Address::AUTOPILOT.header(0), &ack).unwrap();
+                    socket.send_to(&b, from).await.unwrap();
+                    return seen;
+                }
+            }
+        }
+    }
+
+    async fn gcs_to(drop: usize, retry_ms: u64, timeout_ms: u64) -> (Result<MavResult>, Vec<u8>) {
+        let socket = UdpSocket::bind("127.0.0.1:0").await.unwrap();
+        let addr = socket.local_addr().unwrap();
+        let vehicle = tokio::spawn(lossy_vehicle(socket, drop));
+        let mut g = Gcs::udp(addr, Address::GCS).await.unwrap();
+        g.command_retry = Duration::from_millis(retry_ms);
+        g.timeout = Duration::from_millis(timeout_ms);
+        let r = g
+            .command(
+                MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+                [1.0, 0., 0., 0., 0., 0., 0.],
+            )
+            .await;
+        let seen = if r.is_ok() {
+            vehicle.await.unwrap()
+        } else {
+            vehicle.abort();
+            Vec::new()
+        };
+        (r, seen)
+    }
+
+    /// A lost command is sent again, its confirmation counted up, until it is answered.
+    #[tokio::test]
+    async fn a_command_without_an_ack_is_sent_again() {
+        let (r, seen) = gcs_to(2, 50, 10_000).await;
+        assert_eq!(r.unwrap(), MavResult::MAV_RESULT_ACCEPTED);
+        assert_eq!(seen, [0, 1, 2]);
+    }
+
+    /// At most `COMMAND_SENDS` sends, and never beyond the timeout.
+    #[tokio::test]
+    async fn a_command_never_answered_times_out() {
+        let (r, _) = gcs_to(usize::MAX, 20, 500).await;
+        assert!(matches!(r, Err(GcsError::Timeout(_))), "{r:?}");
+        let (r, _) = gcs_to(COMMAND_SENDS as usize, 20, 500).await;
+        assert!(matches!(r, Err(GcsError::Timeout(_))), "{r:?}");
+        let (r, seen) = gcs_to(COMMAND_SENDS as usize - 1, 20, 10_000).await;
+        assert_eq!(r.unwrap(), MavResult::MAV_RESULT_ACCEPTED);
+        assert_eq!(seen.len(), COMMAND_SENDS as usize);
     }
 }

@@ -60,10 +60,11 @@ fn schedule() -> String {
 /// four hulls (the SITL's seed 1; the real-time drive differs every run):
 /// - light, coupled and mixed: every damping and thrust within 4.5 % (the 10 %), `a23`
 ///   and `a32` within 0.012 but for one run of the mixed hull (`a23` 0.024): held to 0.03;
-/// - heavy (1.8x the paper's sway damping, 0.5x its `b2`): `a11 a33 b1 b3` within 5.4 %, but
-///   `a22` 17-27 % and `b2` 14-28 % off, `a23` -0.16 to -0.09 (on four more SITL seeds: `a22`
-///   5-15 %, `a23` 0.03-0.07), the limit of what its small sway tells under the GPS noise
-///   (docs/identify.md). Those three are held at measured levels, not the issue's.
+/// - heavy (1.8x the paper's sway damping, 0.5x its `b2`), seven runs: `a11 a33 b1 b3` within
+///   5.4 %, but `a22` 3-27 % and `b2` 3-28 % off, `a23` -0.16 to -0.009 (one run of the seven
+///   within the bounds; on four more SITL seeds `a22` 5-15 %, `a23` -0.03 to +0.07),
+///   the limit of what its small sway tells under the GPS noise (docs/identify.md). Those three
+///   are held at measured levels, not the issue's.
 fn bound(hull: usize, param: &str) -> f64 {
     match (hull, param) {
         (1, "a22" | "b2") => 0.35,

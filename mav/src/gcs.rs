@@ -300,10 +300,12 @@ impl Gcs {
     }
 
     /// COMMAND_LONG to `target`; waits for its COMMAND_ACK from `target`, addressed to us.
-    /// Without an ACK within `command_retry` ([`COMMAND_RETRY`]) the command is sent again with its
-    /// `confirmation` counted up, [`COMMAND_SENDS`] times in all, as the MAVLink command
-    /// protocol has a ground station do (MAVProxy, QGroundControl): a saturated link drops
-    /// frames. The whole wait is bounded by `timeout`.
+    /// Without an ACK within `command_retry` ([`COMMAND_RETRY`]) the command is sent again
+    /// with its `confirmation` counted up, [`COMMAND_SENDS`] times in all, as the MAVLink
+    /// command protocol has a ground station do (MAVProxy, QGroundControl): a saturated link
+    /// drops frames. The whole wait is bounded by `timeout`. As for any ground station, an
+    /// ACK slower than `command_retry` can be answered twice; the second ACK is then left for
+    /// the next wait on the same command.
     pub async fn command_to(
         &mut self,
         target: Address,

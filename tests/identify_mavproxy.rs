@@ -18,6 +18,7 @@ use companion_support::{
 };
 use holdfast::companion::excitation::{Drive, Excitation, IdentifyConfig};
 use holdfast::lockstep::hulls::identify_hulls;
+use holdfast::lockstep::identify::ParamErrors;
 use holdfast_core::actuator::ActuatorParams;
 use holdfast_core::model::frames::Pose;
 use holdfast_core::model::vessel::VesselParams;
@@ -80,21 +81,12 @@ fn mavproxy_records_a_tlog_of_a_pymavlink_driven_manoeuvre() {
     for (hull, (name, t)) in identify_hulls().into_iter().enumerate() {
         let f = drive_and_identify(&t);
         eprintln!("{name}\ntruth {t:?}\nfit   {f:?}");
-        for (param, a, b) in [
-            ("a11", t.a11, f.a11),
-            ("a22", t.a22, f.a22),
-            ("a33", t.a33, f.a33),
-            ("b1", t.b1, f.b1),
-            ("b2", t.b2, f.b2),
-            ("b3", t.b3, f.b3),
-        ] {
-            if ((b - a) / a).abs() >= bound(hull, param) {
-                failed.push(format!("{name}: {param} truth {a}, fit {b}"));
-            }
-        }
-        for (param, a, b) in [("a23", t.a23, f.a23), ("a32", t.a32, f.a32)] {
-            if (b - a).abs() >= bound(hull, param) {
-                failed.push(format!("{name}: {param} truth {a}, fit {b}"));
+        let e = ParamErrors::of(&t, &f);
+        let rel = ParamErrors::REL.into_iter().zip(e.rel);
+        let abs = ParamErrors::ABS.into_iter().zip(e.abs);
+        for (param, err) in rel.chain(abs) {
+            if err >= bound(hull, param) {
+                failed.push(format!("{name}: {param} off by {err:.4}"));
             }
         }
     }

@@ -23,7 +23,7 @@ pub mod tlog;
 use std::path::Path;
 
 use holdfast_core::actuator::ActuatorParams;
-use holdfast_core::ident::FitError;
+use holdfast_core::ident::{theta_of, with_theta, FitError, Param};
 use holdfast_core::model::vessel::VesselParams;
 use thiserror::Error;
 
@@ -156,23 +156,14 @@ impl Identified {
     /// The two estimates the report compares (`vessel` is one of them), each with the fit's
     /// masses.
     pub fn candidates(&self) -> Candidates {
-        let of = |params: &[report::ParamReport]| {
-            let mut v = self.vessel;
+        let of = |params: &[ParamReport]| {
+            let mut theta = theta_of(&self.vessel, self.force_en);
             for p in params {
-                let field = match p.name {
-                    "a11" => &mut v.a11,
-                    "a22" => &mut v.a22,
-                    "a23" => &mut v.a23,
-                    "a32" => &mut v.a32,
-                    "a33" => &mut v.a33,
-                    "b1" => &mut v.b1,
-                    "b2" => &mut v.b2,
-                    "b3" => &mut v.b3,
-                    _ => continue,
-                };
-                *field = p.value;
+                if let Some(q) = Param::ALL.iter().find(|q| q.name() == p.name) {
+                    theta[q.index()] = p.value;
+                }
             }
-            v
+            with_theta(&self.vessel, &theta)
         };
         Candidates {
             equation_error: of(&self.report.equation_error),

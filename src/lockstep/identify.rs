@@ -105,8 +105,11 @@ pub struct ParamErrors {
 }
 
 impl ParamErrors {
+    /// The parameters of [`ParamErrors::rel`] and of [`ParamErrors::abs`], in their order.
+    pub const REL: [&'static str; 6] = ["a11", "a22", "a33", "b1", "b2", "b3"];
+    pub const ABS: [&'static str; 2] = ["a23", "a32"];
+
     pub fn of(truth: &VesselParams, fit: &VesselParams) -> ParamErrors {
-        const NAMES: [&str; 6] = ["a11", "a22", "a33", "b1", "b2", "b3"];
         let pairs = [
             (truth.a11, fit.a11),
             (truth.a22, fit.a22),
@@ -119,7 +122,7 @@ impl ParamErrors {
         let abs = [(fit.a23 - truth.a23).abs(), (fit.a32 - truth.a32).abs()];
         let (worst_rel, worst) = rel
             .iter()
-            .zip(NAMES)
+            .zip(Self::REL)
             .map(|(r, n)| (*r, n))
             .fold((0.0, ""), |a, b| if b.0 > a.0 { b } else { a });
         let coupling = abs[0].max(abs[1]);

@@ -7,9 +7,9 @@
 //! free. At that equilibrium (bow into the force, or its thrust reversed with the force from
 //! astern) eq (7)-(8) linearised gain one entry, `v_dot += -f_a psi / m22` for the force `f_a`
 //! along the goal, and `z2` of eq (5), which the paper's LQR cannot reach in still water (the
-//! zero column of eq 14, the MCC's job), becomes controllable through the heading. The gain is the discrete LQR of that six-state
-//! model at the control period: the lean and the heading are traded by one cost (`Q6 = diag(Q5
-//! over u, v, r, z1; q_z2; q_psi)`, `R` of eq 13).
+//! zero column of eq 14, the MCC's job), becomes controllable through the heading. The gain is
+//! the discrete LQR of that six-state model at the control period: the lean and the heading
+//! are traded by one cost (`Q6 = diag(Q5 over u, v, r, z1; q_z2; q_psi)`, `R` of eq 13).
 //!
 //! **Why it is slow.** The lean is made by the same `tau_y` that pushes the stern sideways
 //! (`b2`, `b3` of eq 8 are tied): a turn by `psi` first moves the boat the wrong way, by

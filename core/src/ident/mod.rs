@@ -177,6 +177,20 @@ fn disturbance_of(theta: &Theta) -> Disturbance {
 }
 
 fn vessel_of(theta: &Theta, cfg: &FitConfig) -> VesselParams {
+    let (m11, m22, m33) = cfg.masses;
+    let base = VesselParams {
+        m11,
+        m22,
+        m33,
+        coriolis: cfg.coriolis,
+        ..VesselParams::paper()
+    };
+    with_theta(&base, theta)
+}
+
+/// `base` with the damping and thrust terms of `theta` (its masses and Coriolis flag kept):
+/// the inverse of [`theta_of`] for the vessel.
+pub fn with_theta(base: &VesselParams, theta: &Theta) -> VesselParams {
     VesselParams {
         a11: theta[0],
         a22: theta[1],
@@ -186,10 +200,7 @@ fn vessel_of(theta: &Theta, cfg: &FitConfig) -> VesselParams {
         b1: theta[5],
         b2: theta[6],
         b3: theta[7],
-        m11: cfg.masses.0,
-        m22: cfg.masses.1,
-        m33: cfg.masses.2,
-        coriolis: cfg.coriolis,
+        ..*base
     }
 }
 

@@ -92,9 +92,9 @@ pub fn simulate_window(s: &Series, theta: &Theta, cfg: &FitConfig) -> WindowSim 
 /// ([`growth_rate`]): at speed the Coriolis and Munk terms of eq (7) make the sway and yaw of
 /// the paper's kayak unstable (at 1.9 m/s the largest eigenvalue is +0.65 1/s, an error
 /// doubling every second), and a simulation of 8 s or more from a start a few cm/s off then
-/// diverges from the measurements whatever the parameters. The fit then prefers parameters that damp
-/// the divergence: on 600 s drives of the coupled hull, 28-50 % off a11 and a22 with the
-/// velocity noise of 0.05 m/s, 1-3 % without it (examples/identify_sweep.rs).
+/// diverges from the measurements whatever the parameters. The fit then prefers parameters
+/// that damp the divergence: on 600 s drives of the coupled hull, 28-50 % off a11 and a22 with
+/// the velocity noise of 0.05 m/s, 1-3 % without it (examples/identify_sweep.rs).
 const MAX_GROWTH: f64 = 2.0;
 /// The shortest window (s) the growth limit cuts.
 const MIN_WINDOW_S: f64 = 2.0;

@@ -59,13 +59,14 @@ fn identify_hull(k: usize) -> Identified {
     identify_bytes(&record_hull(k).tlog)
 }
 
-/// Each hull within bounds set from 8 drives of it (this one and 7 with other noise and
-/// manoeuvre seeds, tlog and `.bin`, 15 Dec): worst errors hull 0 13 % / 0.029, hull 1 10 % /
-/// 0.092 (`a23`), hull 2 12 % / 0.061, hull 3 8 % / 0.009. Only hull 3 meets the issue's 10 %
-/// and 0.02 on all 8; the others on 3-7 of 8 (a single drive is a sample, and this scripted
-/// drive excites less than `identify --run`'s; issue 12's acceptance on that is
-/// tests/scenario_identify.rs). Hull 2 has `a23`, `a32` and at full throttle (2.2 m/s) unstable
-/// sway and yaw. See docs/identify.md.
+/// Each hull within bounds set from 16 fits of it (this drive and 7 with other noise and
+/// manoeuvre seeds, each from its tlog and its `.bin`; 21 Dec, 64 s output-error windows with
+/// the outputs weighted by their noise): worst errors hull 0 8.3 % / 0.025, hull 1 2.6 % /
+/// 0.019, hull 2 7.6 % / 0.034 (`a23`), hull 3 9.5 % / 0.016 (this drive's `.bin`: `b2`). 60
+/// of the 64 fits meet the issue's 10 % and 0.02 (hulls 15, 16, 13, 16 of 16; before, with
+/// 16 s windows weighted once, 21-22 of 32 tlogs). This scripted drive excites less than
+/// `identify --run`'s, whose acceptance is tests/scenario_identify.rs. Hull 2 has `a23`,
+/// `a32` and at full throttle (2.2 m/s) unstable sway and yaw. See docs/identify.md.
 ///
 /// The same drive's DataFlash `.bin`, as the SITL writes it like ArduPilot's SD card, is held
 /// to the same bounds.
@@ -85,7 +86,7 @@ fn four_hulls_are_recovered_from_a_tlog_and_the_autopilots_bin() {
             "hull {name}: rel a11 a22 a33 b1 b2 b3 {rel:.3?}, abs a23 a32 {abs:.3?}\n{}",
             id.report.table()
         );
-        let (tol_rel, tol_abs) = [(0.15, 0.04), (0.12, 0.10), (0.15, 0.07), (0.10, 0.02)][k];
+        let (tol_rel, tol_abs) = [(0.10, 0.03), (0.10, 0.02), (0.10, 0.04), (0.10, 0.02)][k];
         for (i, e) in rel.iter().enumerate() {
             if *e > tol_rel {
                 bad.push(format!("hull {name} param {i}: {e:.3} > {tol_rel}"));

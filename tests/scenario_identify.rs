@@ -105,24 +105,24 @@ fn a_five_minute_run_excites_every_parameter_of_four_hulls() {
 /// What holdfast records is what the hull did: with exact sensors at 10 Hz the recorded log
 /// gives the same model as the truth (the yaw rate paired with the position of the same
 /// instant, the throttle ramped under MOT_SLEWRATE so the servo follows the PWM recorded).
-/// Measured: worst 2.6 %, coupling 0.0120 with 16 s windows (1.1 %, 0.0074 with 8 s; before
-/// the windows followed the instability and the command lead became 0.75 intervals: 5.3 %,
-/// 0.0183, the heavy hull's).
+/// Measured: worst 1.1 %, coupling 0.0103 with 64 s windows and the outputs weighted by their
+/// noise (2.6 %, 0.0120 with 16 s windows before that; before the windows followed the
+/// instability and the command lead became 0.75 intervals: 5.3 %, 0.0183, the heavy hull's).
 #[test]
 fn the_recorded_log_is_the_truth_with_exact_sensors() {
     four_hulls_within_the_issue(true, true);
 }
 
 /// Issue 12's acceptance on the recorded log with the default noise and 0.3 m GPS wander.
-/// Not met. On this test's four drives: light 3.5 % / 0.001, heavy 11.7 % / 0.057 (a23),
-/// coupled 3.7 % / 0.008, mixed 2.3 % / 0.001. One drive per hull is a sample, not the centre:
-/// over seeds 1-20 of `examples/identify_sweep.rs` (80 drives) 63 are within 10 % and 0.02;
-/// light 18, coupled 20 and mixed 17 of 20, the heavy hull 8 of 20 (median 10.1 %, coupling
-/// 0.038: its sway barely rises above the GPS noise, and the fit's own standard deviation of
-/// a22 is 20-25 %; with the GPS position noise and wander off it passed 8 of 8 seeds, measured
-/// with 8 s windows and the command lead of 0.5).
+/// Not met. On this test's four drives: light 1.8 % / 0.004, heavy 7.8 % / 0.033 (`a23`),
+/// coupled 2.8 % / 0.002, mixed 1.3 % / 0.007. One drive per hull is a sample, not the
+/// centre: over seeds 1-20 of `examples/identify_sweep.rs` (80 drives) 71 are within 10 % and
+/// 0.02; light 20, coupled 18 and mixed 20 of 20, the heavy hull 14 of 20 (worst 12.2 % and
+/// 0.052; its `a23` is what fails); seeds 21-40: 74, the heavy hull 16. Before the output
+/// error weighted the yaw rate by its noise and took 64 s windows (21 Dec): 63 of 80, the
+/// heavy hull 8 of 20, and on this drive 11.7 % and 0.057.
 #[test]
-#[ignore = "issue 12: heavy hull 11.7 % and a23 0.057 on this drive (the others within 3.7 % and 0.008); over 80 drives (examples/identify_sweep.rs) 63 within 10 % and 0.02, the heavy hull 8 of 20"]
+#[ignore = "issue 12: heavy hull a23 0.033 on this drive (the others within 2.8 % and 0.008); over 80 drives (examples/identify_sweep.rs) 71 within 10 % and 0.02, the heavy hull 14 of 20"]
 fn a_five_minute_run_recovers_four_truth_hulls_from_what_holdfast_recorded() {
     four_hulls_within_the_issue(false, true);
 }

@@ -32,6 +32,13 @@ const MIN_YAW_RATE: f64 = 0.02;
 /// scripted drives of tests/identify_sitl.rs' hulls (8 seeds each) 21 of 32 with 0.5 and 0.75,
 /// 18 with 1.0.
 const COMMAND_LEAD: f64 = 0.75;
+/// The held-out part is simulated in windows of this length (s) from its measured states,
+/// whatever the fit's windows: a judge of the candidates that does not change with them. With
+/// the held-out windows as long as the fit's 64 s, the open-loop simulation of a fast,
+/// course-unstable hull diverged over them, and the judge preferred the more damped equation
+/// error: on the light hull 4 drives of 20 (seeds 1-20) kept an equation error 14-20 % off
+/// `a11` against an output error within 1.3 %.
+const HELD_OUT_WINDOW_S: f64 = 16.0;
 /// Instrumental-variable passes of the equation error ([`least_squares_or_iv`]).
 const IV_PASSES: usize = 3;
 /// The sway parameters (a22, a23, b2) whose least squares a noisy `v` biases.
@@ -151,8 +158,8 @@ fn split(segs: Vec<Series>, fraction: f64) -> (Vec<Series>, Vec<Series>) {
     (fit, held)
 }
 
-/// The held-out series cut into windows of `cfg.window_s`, each with `theta` simulated over
-/// it from its measured start.
+/// The held-out series cut into windows of [`HELD_OUT_WINDOW_S`], each with `theta`
+/// simulated over it from its measured start.
 fn window_sims(
     held: &[Series],
     theta: &holdfast_core::ident::Theta,
@@ -160,7 +167,7 @@ fn window_sims(
 ) -> Vec<(Series, WindowSim)> {
     let mut out = Vec::new();
     for s in held {
-        let len = ((cfg.window_s / s.dt) as usize).max(2);
+        let len = ((HELD_OUT_WINDOW_S / s.dt) as usize).max(2);
         let mut from = 0;
         while from + 1 < s.len() {
             let to = (from + len).min(s.len());
@@ -190,7 +197,7 @@ fn held_out(held: &[Series], est: &Estimate, cfg: &FitConfig) -> Option<HeldOut>
         let n = n as f64;
         HeldOut {
             duration_s: duration,
-            window_s: cfg.window_s,
+            window_s: HELD_OUT_WINDOW_S,
             rms_position_m: (dp / n).sqrt(),
             rms_heading_deg: (dh / n).sqrt().to_degrees(),
             rms_velocity_m_s: (dv / n).sqrt(),

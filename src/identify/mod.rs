@@ -69,12 +69,17 @@ pub struct IdentifyOptions {
     pub masses: (f64, f64, f64),
     /// The last part of the log kept out of the fit and used to judge it.
     pub holdout_fraction: f64,
-    /// Output-error window (s), and the held-out part's. The fit's windows are cut shorter
-    /// where the hull is unstable (`ident::output`), so a stable hull's sway gets long ones:
-    /// within 10 % and 0.02 over seeds 1-20 of examples/identify_sweep.rs (80 drives), 57
-    /// with 8 s, 58 with 12 s, 63 with 16 s, 62 with 20 s, 60 with 24 s (heavy hull 2, 5, 8,
-    /// 4, 7 of 20); on seeds 21-40, not used to choose, 55 with 8 s and 62 with 16 s; on the
-    /// scripted drives of tests/identify_sitl.rs' hulls (8 seeds each) 21 and 22 of 32.
+    /// Output-error window (s). The fit's windows are cut shorter where the hull is unstable
+    /// (`ident::output`), so a stable hull's sway gets long ones. Within 10 % and 0.02 over
+    /// the guided drives of examples/identify_sweep.rs (four hulls, one drive per seed),
+    /// seeds 1-20: 57 of 80 with 16 s, 60 with 32 s, 70 with 48 s, 70 with 64 s, 67 with
+    /// 96 s (heavy hull 7, 5, 14, 14, 12 of 20); seeds 21-40, not used to choose: 58, 69 and
+    /// 71 of 80 with 16, 48 and 64 s. Shorter windows bias the heavy hull's sway (`a22` off
+    /// by -7.6 % on average with 16 s, -6.1 % with 32 s, -1.7 % with 64 s; seeds 1-20), once
+    /// the output error weights the yaw rate by its noise. (Before that re-weighting: 63 of
+    /// 80 with 16 s, heavy hull 8; seeds 21-40: 62, heavy hull 4.) Measured with the exact
+    /// variable-projection Jacobian; with Kaufman's (`ident::output`, 2x faster) 64 s gives
+    /// 71 and 74 of 80 (heavy hull 14 and 16).
     pub window_s: f64,
     /// Grid the log is resampled to (Hz).
     pub rate_hz: f64,
@@ -100,7 +105,7 @@ impl Default for IdentifyOptions {
             actuator,
             masses: (v.m11, v.m22, v.m33),
             holdout_fraction: 0.2,
-            window_s: 16.0,
+            window_s: 64.0,
             rate_hz: 10.0,
             fit_force: true,
             coriolis: v.coriolis,

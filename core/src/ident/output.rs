@@ -10,7 +10,7 @@ use super::{
 };
 use crate::model::vessel::{State, VesselParams};
 use crate::sim::rk4_plant;
-use nalgebra::{Matrix3, Vector3};
+use nalgebra::{Matrix3, Matrix6, Vector3, Vector6};
 
 /// A window's simulation: `[east, north, psi, u, v, r]` at each of its samples, the first
 /// being the measured start.
@@ -175,6 +175,38 @@ const START: [usize; 6] = [3, 4, 5, 2, 0, 1];
 /// the damping (variable projection: the outer Jacobian sees the start states already
 /// optimised). Fitting the start position also takes out the slow GPS error (wander) of each
 /// window, so that the positions inform the fit with their white noise only.
+/// A window's fitted start state and the sensitivities of its weighted residuals to the
+/// start state (one row per residual) with the inverse of their normal matrix: what
+/// [`projected_column`] needs.
+struct WindowLin {
+    x0: [f64; 6],
+    g: Vec<Vector6<f64>>,
+    a_inv: Matrix6<f64>,
+}
+
+/// The weighted residuals of samples `[from, to)` of `s` simulated from `x0`, appended to `e`.
+#[allow(clippy::too_many_arguments)]
+fn window_residuals(
+    s: &Series,
+    theta: &Theta,
+    cfg: &FitConfig,
+    (from, to): (usize, usize),
+    x0: [f64; 6],
+    w: &[f64; 5],
+    e: &mut Vec<f64>,
+) {
+    let positions = outputs(cfg) == 5;
+    simulate(s, theta, cfg, from, to, x0, |i, x| {
+        for j in 0..3 {
+            e.push((x[3 + j] - s.nu[i][j]) * w[j]);
+        }
+        if positions {
+            e.push((x[0] - s.east[i]) * w[3]);
+            e.push((x[1] - s.north[i]) * w[4]);
+        }
+    });
+}
+
 fn residuals(
     segments: &[Series],
     wins: &[(usize, usize, usize, [f64; 6])],
@@ -182,8 +214,12 @@ fn residuals(
     cfg: &FitConfig,
     w: &[f64; 5],
     out: &mut Vec<f64>,
+    mut lin: Option<&mut Vec<WindowLin>>,
 ) {
     out.clear();
+    if let Some(l) = lin.as_deref_mut() {
+        l.clear();
+    }
     let k = outputs(cfg);
     let ns = if cfg.positions { 6 } else { 3 };
     let mut base = Vec::new();
@@ -192,15 +228,7 @@ fn residuals(
         let s = &segments[*seg];
         let run = |x0: [f64; 6], e: &mut Vec<f64>| {
             e.clear();
-            simulate(s, theta, cfg, *from, *to, x0, |i, x| {
-                for j in 0..3 {
-                    e.push((x[3 + j] - s.nu[i][j]) * w[j]);
-                }
-                if k == 5 {
-                    e.push((x[0] - s.east[i]) * w[3]);
-                    e.push((x[1] - s.north[i]) * w[4]);
-                }
-            });
+            window_residuals(s, theta, cfg, (*from, *to), x0, w, e);
         };
         run(*x0, &mut base);
         // The start position only shifts the simulated positions (nothing in eq (1)-(2)
@@ -214,9 +242,10 @@ fn residuals(
         }
         // On the stack: this runs for every window at every residual evaluation. Components
         // not fitted (ns = 3) keep a unit diagonal and a zero right-hand side.
-        let mut a = nalgebra::Matrix6::<f64>::zeros();
-        let mut b = nalgebra::Vector6::<f64>::zeros();
-        let mut g = nalgebra::Vector6::<f64>::zeros();
+        let mut a = Matrix6::<f64>::zeros();
+        let mut b = Vector6::<f64>::zeros();
+        let mut g = Vector6::<f64>::zeros();
+        let mut rows = Vec::new();
         for i in 0..base.len() {
             for j in 0..simulated {
                 g[j] = (sens[j][i] - base[i]) / h;
@@ -228,6 +257,9 @@ fn residuals(
             }
             a += g * g.transpose();
             b -= g * base[i];
+            if lin.is_some() {
+                rows.push(g);
+            }
         }
         let ridge = 1e-9 * a.trace().max(1e-12);
         for j in 0..6 {
@@ -238,27 +270,85 @@ fn residuals(
             .solve(&b)
             .filter(|d| d.iter().take(3).all(|x| x.is_finite() && x.abs() < 5.0))
             .filter(|d| d.iter().skip(3).all(|x| x.is_finite() && x.abs() < 50.0));
-        match step {
-            Some(d) => {
-                let mut x = *x0;
-                for j in 0..ns {
-                    x[START[j]] += d[j];
-                }
-                run(x, &mut base);
-                out.extend_from_slice(&base);
+        let mut x = *x0;
+        if let Some(d) = step {
+            for j in 0..ns {
+                x[START[j]] += d[j];
             }
-            None => out.extend_from_slice(&base),
+            run(x, &mut base);
+        }
+        out.extend_from_slice(&base);
+        if let Some(l) = lin.as_deref_mut() {
+            l.push(WindowLin {
+                x0: x,
+                g: rows,
+                a_inv: a.try_inverse().unwrap_or_else(Matrix6::zeros),
+            });
         }
     }
+}
+
+/// The Jacobian column of the residuals `r` (at the parameters whose linearisation is `lin`)
+/// for the parameters `theta_p`, a step `h` away in one of them: each window simulated from
+/// its fitted start, its difference from `r` projected off the window's start-state
+/// sensitivities. Kaufman's approximation of the variable-projection Jacobian: one
+/// simulation per window instead of the start-state fit's five (and the same minimum, since
+/// the residuals themselves are exact).
+fn projected_column(
+    segments: &[Series],
+    wins: &[(usize, usize, usize, [f64; 6])],
+    theta_p: &Theta,
+    cfg: &FitConfig,
+    w: &[f64; 5],
+    (lin, r): (&[WindowLin], &[f64]),
+    h: f64,
+) -> Vec<f64> {
+    let mut col = Vec::with_capacity(r.len());
+    for ((seg, from, to, _), l) in wins.iter().zip(lin) {
+        let start = col.len();
+        window_residuals(
+            &segments[*seg],
+            theta_p,
+            cfg,
+            (*from, *to),
+            l.x0,
+            w,
+            &mut col,
+        );
+        let d = &mut col[start..];
+        for (c, r0) in d.iter_mut().zip(&r[start..]) {
+            *c = (*c - r0) / h;
+        }
+        let gt: Vector6<f64> = d.iter().zip(&l.g).map(|(c, g)| g * *c).sum();
+        let coef = l.a_inv * gt;
+        for (c, g) in d.iter_mut().zip(&l.g) {
+            *c -= g.dot(&coef);
+        }
+    }
+    col
 }
 
 fn cost(r: &[f64]) -> f64 {
     r.iter().map(|x| x * x).sum()
 }
 
-/// Levenberg-Marquardt from `init` on the velocity output error over windows of
-/// `cfg.window_s`. The residuals of each output are weighted by the inverse of their RMS at
-/// `init`, so that u, v and r count alike.
+/// Re-weighting rounds at most: each ends with Levenberg-Marquardt converged under its
+/// weights; the next starts from there with every output weighted by its residual RMS.
+const MAX_ROUNDS: usize = 8;
+/// Rounds end once no output's weight changes by more than this fraction.
+const WEIGHT_TOLERANCE: f64 = 0.05;
+
+/// Levenberg-Marquardt from `init` on the output error over windows of `cfg.window_s`.
+///
+/// Each output is weighted by the inverse of its residual RMS, re-estimated at the solution
+/// until the weights settle (`MAX_ROUNDS`, `WEIGHT_TOLERANCE`): the least squares of
+/// outputs with unknown, different noise levels, which is their maximum likelihood. Weights
+/// taken once at `init` are those of the initial model's errors, not of the noise: the yaw
+/// rate (a gyro, far less noisy than the GPS velocity) then counted 50 times too little.
+/// Weighted by its noise, it tells the sway through the Munk moment `(m11 - m22) u v` of
+/// eq (7), and on the heavy hull of examples/identify_sweep.rs the spread of `a22` over 20
+/// guided drives fell from 13 % to 4-6 %. `iterations` counts all rounds together, within
+/// `cfg.max_iterations`.
 pub fn output_error(
     segments: &[Series],
     cfg: &FitConfig,
@@ -272,7 +362,7 @@ pub fn output_error(
     let mut theta = init.theta;
     let k = outputs(cfg);
     let mut r = Vec::new();
-    residuals(segments, &wins, &theta, cfg, &[1.0; 5], &mut r);
+    residuals(segments, &wins, &theta, cfg, &[1.0; 5], &mut r, None);
     if r.len() < k * 4 * act.len() {
         return Err(FitError::Series(super::SeriesError::TooShort {
             have: r.len() / k,
@@ -283,70 +373,42 @@ pub fn output_error(
         let n = r.len() / k;
         (r.iter().skip(j).step_by(k).map(|x| x * x).sum::<f64>() / n.max(1) as f64).sqrt()
     };
-    let w = [0, 1, 2, 3, 4].map(|j| {
-        if j < k {
-            1.0 / rms(&r, j).max(1e-6)
-        } else {
-            0.0
-        }
-    });
-    residuals(segments, &wins, &theta, cfg, &w, &mut r);
-    let mut c = cost(&r);
-    let mut lambda = 1e-3;
-    let mut jac: Vec<Vec<f64>> = vec![Vec::new(); act.len()];
-    let mut rp = Vec::new();
+    // Weights that bring each output's RMS, of residuals weighted by `w`, to one.
+    let reweighted = |r: &[f64], w: &[f64; 5]| {
+        [0, 1, 2, 3, 4].map(|j| {
+            if j < k {
+                w[j] / rms(r, j).max(1e-6 * w[j])
+            } else {
+                0.0
+            }
+        })
+    };
+    let mut w = reweighted(&r, &[1.0; 5]);
     let mut iterations = 0;
-    let mut jtj;
-    // The Jacobian at the current parameters, then a damped step; it ends with the
-    // Jacobian at the final parameters (for the covariance).
-    loop {
-        // Forward-difference Jacobian of the residuals.
-        for (col, &p) in act.iter().enumerate() {
-            let h = 1e-6 * theta[p].abs().max(if p >= 8 { 1.0 } else { 1e-2 });
-            let mut tp = theta;
-            tp[p] += h;
-            residuals(segments, &wins, &tp, cfg, &w, &mut rp);
-            jac[col] = rp.iter().zip(&r).map(|(a, b)| (a - b) / h).collect();
+    let mut round = 0;
+    let (jtj, r, c) = loop {
+        round += 1;
+        let (jtj, r, c) = levenberg_marquardt(
+            &mut theta,
+            &act,
+            cfg.max_iterations,
+            &mut iterations,
+            |t: &Theta, out: &mut Vec<f64>, lin: &mut Vec<WindowLin>| {
+                residuals(segments, &wins, t, cfg, &w, out, Some(lin))
+            },
+            |t: &Theta, lin: &[WindowLin], r: &[f64], h: f64| {
+                projected_column(segments, &wins, t, cfg, &w, (lin, r), h)
+            },
+        )?;
+        let next = reweighted(&r, &w);
+        let change = (0..k)
+            .map(|j| (next[j] / w[j] - 1.0).abs())
+            .fold(0.0, f64::max);
+        if round >= MAX_ROUNDS || change < WEIGHT_TOLERANCE || iterations >= cfg.max_iterations {
+            break (jtj, r, c);
         }
-        jtj = Covariance::zeros();
-        let mut jtr = Theta::zeros();
-        for (a, &pa) in act.iter().enumerate() {
-            jtr[pa] = jac[a].iter().zip(&r).map(|(x, y)| x * y).sum();
-            for (b, &pb) in act.iter().enumerate().skip(a) {
-                let v: f64 = jac[a].iter().zip(&jac[b]).map(|(x, y)| x * y).sum();
-                jtj[(pa, pb)] = v;
-                jtj[(pb, pa)] = v;
-            }
-        }
-        if iterations >= cfg.max_iterations {
-            break;
-        }
-        iterations += 1;
-        let mut improved = false;
-        for _ in 0..10 {
-            let mut damped = jtj;
-            for &p in &act {
-                damped[(p, p)] *= 1.0 + lambda;
-            }
-            let (step, _) = solve_normal(&damped, &(-jtr), &act)?;
-            let trial = theta + step;
-            residuals(segments, &wins, &trial, cfg, &w, &mut rp);
-            let ct = cost(&rp);
-            if ct.is_finite() && ct < c {
-                let rel = (c - ct) / c.max(1e-300);
-                theta = trial;
-                std::mem::swap(&mut r, &mut rp);
-                c = ct;
-                lambda = (lambda / 3.0).max(1e-9);
-                improved = rel > 1e-7;
-                break;
-            }
-            lambda *= 4.0;
-        }
-        if !improved {
-            break;
-        }
-    }
+        w = next;
+    };
     if theta.iter().any(|x| !x.is_finite()) {
         return Err(FitError::Diverged("non-finite parameters".into()));
     }
@@ -373,6 +435,74 @@ pub fn output_error(
         rms: (unweighted(0), unweighted(1), unweighted(2)),
         iterations,
     })
+}
+
+/// Levenberg-Marquardt (Marquardt's diagonal scaling, forward-difference Jacobian) of the
+/// residuals `eval` over the parameters `act` of `theta`, from `theta` until a step gains
+/// less than 1e-7 of the cost or `iterations` reaches `max_iterations`; `column` gives a
+/// Jacobian column from the linearisation `eval` left. Returns `J^T J` at the final
+/// parameters (for the covariance), their residuals and cost.
+fn levenberg_marquardt(
+    theta: &mut Theta,
+    act: &[usize],
+    max_iterations: usize,
+    iterations: &mut usize,
+    eval: impl Fn(&Theta, &mut Vec<f64>, &mut Vec<WindowLin>),
+    column: impl Fn(&Theta, &[WindowLin], &[f64], f64) -> Vec<f64>,
+) -> Result<(Covariance, Vec<f64>, f64), FitError> {
+    let (mut r, mut lin) = (Vec::new(), Vec::new());
+    eval(theta, &mut r, &mut lin);
+    let mut c = cost(&r);
+    let mut lambda = 1e-3;
+    let mut jac: Vec<Vec<f64>> = vec![Vec::new(); act.len()];
+    let (mut rp, mut lin_p) = (Vec::new(), Vec::new());
+    loop {
+        for (col, &p) in act.iter().enumerate() {
+            let h = 1e-6 * theta[p].abs().max(if p >= 8 { 1.0 } else { 1e-2 });
+            let mut tp = *theta;
+            tp[p] += h;
+            jac[col] = column(&tp, &lin, &r, h);
+        }
+        let mut jtj = Covariance::zeros();
+        let mut jtr = Theta::zeros();
+        for (a, &pa) in act.iter().enumerate() {
+            jtr[pa] = jac[a].iter().zip(&r).map(|(x, y)| x * y).sum();
+            for (b, &pb) in act.iter().enumerate().skip(a) {
+                let v: f64 = jac[a].iter().zip(&jac[b]).map(|(x, y)| x * y).sum();
+                jtj[(pa, pb)] = v;
+                jtj[(pb, pa)] = v;
+            }
+        }
+        if *iterations >= max_iterations {
+            return Ok((jtj, r, c));
+        }
+        *iterations += 1;
+        let mut improved = false;
+        for _ in 0..10 {
+            let mut damped = jtj;
+            for &p in act {
+                damped[(p, p)] *= 1.0 + lambda;
+            }
+            let (step, _) = solve_normal(&damped, &(-jtr), act)?;
+            let trial = *theta + step;
+            eval(&trial, &mut rp, &mut lin_p);
+            let ct = cost(&rp);
+            if ct.is_finite() && ct < c {
+                let rel = (c - ct) / c.max(1e-300);
+                *theta = trial;
+                std::mem::swap(&mut r, &mut rp);
+                std::mem::swap(&mut lin, &mut lin_p);
+                c = ct;
+                lambda = (lambda / 3.0).max(1e-9);
+                improved = rel > 1e-7;
+                break;
+            }
+            lambda *= 4.0;
+        }
+        if !improved {
+            return Ok((jtj, r, c));
+        }
+    }
 }
 
 #[cfg(test)]

@@ -7,7 +7,8 @@
 //! without the sensors) is fitted and the errors against the truth printed: worst relative
 //! error of a11 a22 a33 b1 b2 b3, worst absolute error of a23 a32, the estimate kept, and the
 //! same for the equation-error and output-error candidates. One run takes a fraction of a
-//! second: a single run per hull (the tests) is a sample of this spread, not its centre.
+//! second: a single run per hull (the tests) is a sample of this spread, not its centre. Ends
+//! with each hull's count within the issue's bounds and its median errors.
 use holdfast::identify::identify;
 use holdfast::lockstep::hulls::identify_hulls;
 use holdfast::lockstep::identify::{fit_options, guided, run_guided, ParamErrors};
@@ -27,7 +28,9 @@ fn main() -> anyhow::Result<()> {
     let mut worst = (0.0f64, 0.0f64);
     let mut pass = 0;
     let mut n = 0;
+    let mut per_hull = Vec::new();
     for (name, truth) in identify_hulls() {
+        let (mut hull_pass, mut rel, mut coupling) = (0, Vec::new(), Vec::new());
         for seed in a..=b {
             let mut s = guided(seed, truth, 300.0);
             s.companion.identify.seed = seed;
@@ -52,7 +55,10 @@ fn main() -> anyhow::Result<()> {
                     n += 1;
                     if e.within_issue() {
                         pass += 1;
+                        hull_pass += 1;
                     }
+                    rel.push(e.worst_rel);
+                    coupling.push(e.coupling);
                     worst = (worst.0.max(e.worst_rel), worst.1.max(e.coupling));
                     if table {
                         println!("{}", fit.report.table());
@@ -69,6 +75,14 @@ fn main() -> anyhow::Result<()> {
                 Err(e) => println!("{name} s{seed}: {e}"),
             }
         }
+        per_hull.push((name, hull_pass, rel.len(), median(rel), median(coupling)));
+    }
+    for (name, p, of, rel, coupling) in per_hull {
+        println!(
+            "{name}: {p} of {of} within 10 % and 0.02; median worst {:.1} %, coupling {:.4}",
+            100.0 * rel,
+            coupling
+        );
     }
     println!(
         "within 10 % and 0.02: {pass} of {n}; worst {:.1} % and {:.4}",
@@ -76,4 +90,13 @@ fn main() -> anyhow::Result<()> {
         worst.1
     );
     Ok(())
+}
+
+fn median(mut x: Vec<f64>) -> f64 {
+    x.sort_by(f64::total_cmp);
+    match x.len() {
+        0 => f64::NAN,
+        n if n % 2 == 1 => x[n / 2],
+        n => 0.5 * (x[n / 2 - 1] + x[n / 2]),
+    }
 }

@@ -66,6 +66,11 @@ fn schedule() -> String {
 ///   within the bounds; on four more SITL seeds `a22` 5-15 %, `a23` -0.03 to +0.07),
 ///   the limit of what its small sway tells under the GPS noise (docs/identify.md). Those three
 ///   are held at measured levels, not the issue's.
+///
+/// Since the output error weights each output by its noise (21 Dec, three runs): light within
+/// 8.5 % (`b2`) and 0.018, coupled within 3.6 % and 0.010, mixed within 4.1 % and 0.008; heavy
+/// within the bounds on one run (7.4 %, 0.011), the other two `a22` 18 % and 19 %,
+/// `b2` 9 %, `a23` 0.11. Bounds unchanged: three runs do not measure a new level.
 fn bound(hull: usize, param: &str) -> f64 {
     match (hull, param) {
         (1, "a22" | "b2") => 0.35,
@@ -82,6 +87,10 @@ fn mavproxy_records_a_tlog_of_a_pymavlink_driven_manoeuvre() {
         let f = drive_and_identify(&t);
         eprintln!("{name}\ntruth {t:?}\nfit   {f:?}");
         let e = ParamErrors::of(&t, &f);
+        eprintln!(
+            "errors: rel a11 a22 a33 b1 b2 b3 {:.4?}, abs a23 a32 {:.4?}",
+            e.rel, e.abs
+        );
         let rel = ParamErrors::REL.into_iter().zip(e.rel);
         let abs = ParamErrors::ABS.into_iter().zip(e.abs);
         for (param, err) in rel.chain(abs) {

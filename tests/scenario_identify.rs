@@ -117,12 +117,12 @@ fn the_recorded_log_is_the_truth_with_exact_sensors() {
 /// Not met. On this test's four drives: light 1.8 % / 0.004, heavy 7.8 % / 0.033 (`a23`),
 /// coupled 2.8 % / 0.002, mixed 1.3 % / 0.007. One drive per hull is a sample, not the
 /// centre: over seeds 1-20 of `examples/identify_sweep.rs` (80 drives) 71 are within 10 % and
-/// 0.02; light 20, coupled 18 and mixed 20 of 20, the heavy hull 14 of 20 (worst 12.2 % and
-/// 0.052; its `a23` is what fails); seeds 21-40: 74, the heavy hull 16. Before the output
+/// 0.02; light 20, coupled 18 and mixed 20 of 20, the heavy hull 13 of 20 (worst 12.2 % and
+/// 0.052; its `a23` is what fails); seeds 21-40: 74, the heavy hull 15. Before the output
 /// error weighted the yaw rate by its noise and took 64 s windows (21 Dec): 63 of 80, the
 /// heavy hull 8 of 20, and on this drive 11.7 % and 0.057.
 #[test]
-#[ignore = "issue 12: heavy hull a23 0.033 on this drive (the others within 2.8 % and 0.008); over 80 drives (examples/identify_sweep.rs) 71 within 10 % and 0.02, the heavy hull 14 of 20"]
+#[ignore = "issue 12: heavy hull a23 0.033 on this drive (the others within 2.8 % and 0.008); over 80 drives (examples/identify_sweep.rs) 71 within 10 % and 0.02, the heavy hull 13 of 20"]
 fn a_five_minute_run_recovers_four_truth_hulls_from_what_holdfast_recorded() {
     four_hulls_within_the_issue(false, true);
 }

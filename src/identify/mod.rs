@@ -79,7 +79,7 @@ pub struct IdentifyOptions {
     /// the output error weights the yaw rate by its noise. (Before that re-weighting: 63 of
     /// 80 with 16 s, heavy hull 8; seeds 21-40: 62, heavy hull 4.) Measured with the exact
     /// variable-projection Jacobian; with Kaufman's (`ident::output`, 2x faster) 64 s gives
-    /// 71 and 74 of 80 (heavy hull 14 and 16).
+    /// 71 and 74 of 80 (heavy hull 13 and 15).
     pub window_s: f64,
     /// Grid the log is resampled to (Hz).
     pub rate_hz: f64,

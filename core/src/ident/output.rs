@@ -168,13 +168,6 @@ fn outputs(cfg: &FitConfig) -> usize {
 /// `east0`, `north0`.
 const START: [usize; 6] = [3, 4, 5, 2, 0, 1];
 
-/// The weighted residuals of every window. Each window's start state is fitted too (one
-/// Gauss-Newton step on `[u0, v0, r0]`, and `psi0, east0, north0` when positions are
-/// compared, which the residuals are nearly linear in over a short window): the measured
-/// start is noisy, and an error in it decays with the damping being fitted, which would bias
-/// the damping (variable projection: the outer Jacobian sees the start states already
-/// optimised). Fitting the start position also takes out the slow GPS error (wander) of each
-/// window, so that the positions inform the fit with their white noise only.
 /// A window's fitted start state and the sensitivities of its weighted residuals to the
 /// start state (one row per residual) with the inverse of their normal matrix: what
 /// [`projected_column`] needs.
@@ -185,7 +178,6 @@ struct WindowLin {
 }
 
 /// The weighted residuals of samples `[from, to)` of `s` simulated from `x0`, appended to `e`.
-#[allow(clippy::too_many_arguments)]
 fn window_residuals(
     s: &Series,
     theta: &Theta,
@@ -207,6 +199,15 @@ fn window_residuals(
     });
 }
 
+/// The weighted residuals of every window. Each window's start state is fitted too (one
+/// Gauss-Newton step on `[u0, v0, r0]`, and `psi0, east0, north0` when positions are
+/// compared, which the residuals are nearly linear in over a short window): the measured
+/// start is noisy, and an error in it decays with the damping being fitted, which would bias
+/// the damping (variable projection: the outer Jacobian sees the start states already
+/// optimised). Fitting the start position also takes out the slow GPS error (wander) of each
+/// window, so that the positions inform the fit with their white noise only.
+/// With `lin`, each window's fitted start and sensitivities are kept for
+/// [`projected_column`].
 fn residuals(
     segments: &[Series],
     wins: &[(usize, usize, usize, [f64; 6])],

@@ -276,3 +276,44 @@ fn output_error_without_positions_recovers_a_noise_free_model() {
     let oe = output_error_from_the_paper(s, &cfg);
     assert_close(&oe, &v, (0.0, 0.0), 0.01, 0.002);
 }
+
+/// `s` with white (uniform) noise of standard deviation `sd_uv` on `u` and `v`, `sd_r` on
+/// `r` and `sd_pos` on the positions (a GPS's velocity and position, a gyro's yaw rate).
+fn with_sensor_noise(mut s: Series, sd_uv: f64, sd_r: f64, sd_pos: f64) -> Series {
+    let mut x = 987654321u64;
+    let mut e = |sd: f64| {
+        x = x
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        ((x >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 2.0 * 3f64.sqrt() * sd
+    };
+    for i in 0..s.len() {
+        s.nu[i] += Vector3::new(e(sd_uv), e(sd_uv), e(sd_r));
+        s.east[i] += e(sd_pos);
+        s.north[i] += e(sd_pos);
+    }
+    s
+}
+
+/// With the GPS's noise on the velocities (0.05 m/s) and positions (0.2 m) and a gyro's on
+/// the yaw rate (0.0004 rad/s), each output ends weighted by its own noise: the yaw rate's
+/// residual RMS is its noise, not the initial model's error, and the sway, which the yaw
+/// rate tells through the Munk moment, comes out close.
+#[test]
+fn output_error_weights_each_output_by_its_noise() {
+    let v = truth();
+    let s = with_sensor_noise(generate(&v, (0.0, 0.0), 300.0, 0.0), 0.05, 0.0004, 0.2);
+    let cfg = FitConfig {
+        window_s: 64.0,
+        ..FitConfig::default()
+    };
+    let oe = output_error_from_the_paper(s, &cfg);
+    let (ru, rv, rr) = oe.rms;
+    assert!(
+        (ru / 0.05 - 1.0).abs() < 0.2 && (rv / 0.05 - 1.0).abs() < 0.2,
+        "{:?}",
+        oe.rms
+    );
+    assert!((rr / 0.0004 - 1.0).abs() < 0.2, "yaw rate residual {rr}");
+    assert_close(&oe, &v, (0.0, 0.0), 0.03, 0.01);
+}

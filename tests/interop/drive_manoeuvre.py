@@ -27,6 +27,27 @@ def command(g, cmd, *p):
     check(result == ACCEPTED, "command %d accepted (answered %d)" % (cmd, result))
 
 
+def hold(g):
+    """HOLD, confirmed by its COMMAND_ACK or by the autopilot's HEARTBEAT in HOLD (as a ground
+    station shows the mode): at the end of the drive, with both cores loaded, MAVProxy fell
+    behind the SITL's 10x streams and five ACKs in 10 s were all lost (a CI run, 21 Dec)."""
+    def done(m):
+        if src(m) != AUTOPILOT:
+            return False
+        if m.get_type() == "COMMAND_ACK":
+            return m.command == M.MAV_CMD_DO_SET_MODE
+        return m.custom_mode == HOLD
+    for attempt in range(2 * TRIES):
+        g.m.mav.command_long_send(*AUTOPILOT, M.MAV_CMD_DO_SET_MODE, attempt, 1, HOLD, 0, 0, 0, 0, 0)
+        try:
+            m = g.recv(["COMMAND_ACK", "HEARTBEAT"], done, "HOLD", 2 * ACK_TIMEOUT)
+        except Fail:
+            continue
+        check(m.get_type() == "HEARTBEAT" or m.result == ACCEPTED, "HOLD (%s)" % m.get_type())
+        return
+    raise Fail("no HOLD: neither COMMAND_ACK nor HEARTBEAT in HOLD in %d tries" % (2 * TRIES))
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--connect", required=True)
@@ -57,7 +78,7 @@ def main():
             g.override(rows[i - 1][1], rows[i - 1][2])
             sent = i
     g.override(0, 0)
-    command(g, M.MAV_CMD_DO_SET_MODE, 1, HOLD)
+    hold(g)
     print(f"PASS drove {len(rows)} steps, {g.sim_ms / 1000.0 - t0:.1f} simulated s", flush=True)
 
 

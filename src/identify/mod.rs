@@ -72,7 +72,7 @@ pub struct IdentifyOptions {
     /// Output-error window (s). The fit's windows are cut shorter where the hull is unstable
     /// (`ident::output`), so a stable hull's sway gets long ones. Within 10 % and 0.02 over
     /// the guided drives of examples/identify_sweep.rs (four hulls, one drive per seed),
-    /// seeds 1-20: 57 of 80 with 16 s, 60 with 32 s, 70 with 48 s, 70 with 64 s, 67 with
+    /// seeds 1-20: 57 of 80 with 16 s, 60 with 32 s (its held-out judge also at 32 s), 70 with 48 s, 70 with 64 s, 67 with
     /// 96 s (heavy hull 7, 5, 14, 14, 12 of 20); seeds 21-40, not used to choose: 58, 69 and
     /// 71 of 80 with 16, 48 and 64 s. Shorter windows bias the heavy hull's sway (`a22` off
     /// by -7.6 % on average with 16 s, -6.1 % with 32 s, -1.7 % with 64 s; seeds 1-20), once

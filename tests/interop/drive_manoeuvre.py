@@ -31,21 +31,11 @@ def hold(g):
     """HOLD, confirmed by its COMMAND_ACK or by the autopilot's HEARTBEAT in HOLD (as a ground
     station shows the mode): at the end of the drive, with both cores loaded, MAVProxy fell
     behind the SITL's 10x streams and five ACKs in 10 s were all lost (a CI run, 21 Dec)."""
-    def done(m):
-        if src(m) != AUTOPILOT:
-            return False
-        if m.get_type() == "COMMAND_ACK":
-            return m.command == M.MAV_CMD_DO_SET_MODE
-        return m.custom_mode == HOLD
-    for attempt in range(2 * TRIES):
-        g.m.mav.command_long_send(*AUTOPILOT, M.MAV_CMD_DO_SET_MODE, attempt, 1, HOLD, 0, 0, 0, 0, 0)
-        try:
-            m = g.recv(["COMMAND_ACK", "HEARTBEAT"], done, "HOLD", 2 * ACK_TIMEOUT)
-        except Fail:
-            continue
-        check(m.get_type() == "HEARTBEAT" or m.result == ACCEPTED, "HOLD (%s)" % m.get_type())
-        return
-    raise Fail("no HOLD: neither COMMAND_ACK nor HEARTBEAT in HOLD in %d tries" % (2 * TRIES))
+    in_hold = (["HEARTBEAT"], lambda h: src(h) == AUTOPILOT and h.custom_mode == HOLD)
+    result = g.command(
+        M.MAV_CMD_DO_SET_MODE, 1, HOLD, tries=2 * TRIES, ack_timeout=2 * ACK_TIMEOUT, done_when=in_hold
+    )
+    check(result == ACCEPTED, "HOLD (answered %d)" % result)
 
 
 def main():

@@ -201,7 +201,7 @@ fn window_residuals(
 
 /// The weighted residuals of every window. Each window's start state is fitted too (one
 /// Gauss-Newton step on `[u0, v0, r0]`, and `psi0, east0, north0` when positions are
-/// compared, which the residuals are nearly linear in over a short window): the measured
+/// compared, which the residuals are nearly linear in): the measured
 /// start is noisy, and an error in it decays with the damping being fitted, which would bias
 /// the damping (variable projection: the outer Jacobian sees the start states already
 /// optimised). Fitting the start position also takes out the slow GPS error (wander) of each
@@ -347,9 +347,9 @@ const WEIGHT_TOLERANCE: f64 = 0.05;
 /// taken once at `init` are those of the initial model's errors, not of the noise: the yaw
 /// rate (a gyro, far less noisy than the GPS velocity) then counted 50 times too little.
 /// Weighted by its noise, it tells the sway through the Munk moment `(m11 - m22) u v` of
-/// eq (7), and on the heavy hull of examples/identify_sweep.rs the spread of `a22` over 20
-/// guided drives fell from 13 % to 4-6 %. `iterations` counts all rounds together, within
-/// `cfg.max_iterations`.
+/// eq (7), and on the heavy hull of examples/identify_sweep.rs (guided drives, seeds 1-16,
+/// 16 s windows) the spread of `a22` fell from 13.3 % to 3.9 %. `iterations` counts all
+/// rounds together, within `cfg.max_iterations`.
 pub fn output_error(
     segments: &[Series],
     cfg: &FitConfig,

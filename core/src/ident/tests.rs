@@ -21,17 +21,20 @@ fn truth() -> VesselParams {
     }
 }
 
+/// The next of a deterministic pseudo-random sequence (an LCG on `x`), uniform in [0, 1).
+fn uniform(x: &mut u64) -> f64 {
+    *x = x
+        .wrapping_mul(6364136223846793005)
+        .wrapping_add(1442695040888963407);
+    (*x >> 11) as f64 / (1u64 << 53) as f64
+}
+
 /// `duration` s at 10 Hz of the model driven by pseudo-random steps of tau held 2-6 s,
 /// integrated at 100 Hz, with an optional constant force; `noise` m/s (and rad/s / 5) of a
 /// deterministic pseudo-random measurement error on nu.
 pub(crate) fn generate(v: &VesselParams, force: (f64, f64), duration: f64, noise: f64) -> Series {
     let mut x = 12345u64;
-    let mut rnd = || {
-        x = x
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        (x >> 11) as f64 / (1u64 << 53) as f64
-    };
+    let mut rnd = || uniform(&mut x);
     let dist = Disturbance {
         force_east: force.0,
         force_north: force.1,
@@ -281,12 +284,7 @@ fn output_error_without_positions_recovers_a_noise_free_model() {
 /// `r` and `sd_pos` on the positions (a GPS's velocity and position, a gyro's yaw rate).
 fn with_sensor_noise(mut s: Series, sd_uv: f64, sd_r: f64, sd_pos: f64) -> Series {
     let mut x = 987654321u64;
-    let mut e = |sd: f64| {
-        x = x
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        ((x >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 2.0 * 3f64.sqrt() * sd
-    };
+    let mut e = |sd: f64| (uniform(&mut x) - 0.5) * 2.0 * 3f64.sqrt() * sd;
     for i in 0..s.len() {
         s.nu[i] += Vector3::new(e(sd_uv), e(sd_uv), e(sd_r));
         s.east[i] += e(sd_pos);

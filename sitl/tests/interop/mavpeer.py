@@ -111,23 +111,27 @@ class Gcs:
         """One GCS HEARTBEAT (an autopilot answers a UDP peer, and holds SYSID_MYGCS, on it)."""
         self.m.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
 
-    def command(self, cmd, *params, target=AUTOPILOT, tries=1, ack_timeout=None):
+    def command(self, cmd, *params, target=AUTOPILOT, tries=1, ack_timeout=None, done_when=None):
         """COMMAND_LONG to `target`; the result of its COMMAND_ACK. Sent up to `tries` times,
-        each waiting `ack_timeout` s (default `wall_timeout`), for a lossy link."""
+        each waiting `ack_timeout` s (default `wall_timeout`), for a lossy link. `done_when`
+        (message types, predicate): a message that shows the command done also counts, as
+        ACCEPTED, when its ACK is lost."""
         p = list(params) + [0.0] * (7 - len(params))
         what = "COMMAND_ACK %d from %s" % (cmd, target)
+        types, shown = done_when or ([], lambda m: False)
+
+        def answer(m):
+            if m.get_type() == "COMMAND_ACK":
+                return m.command == cmd and src(m) == target
+            return shown(m)
+
         for attempt in range(tries):
             self.m.mav.command_long_send(target[0], target[1], cmd, attempt, *p)
             try:
-                ack = self.recv(
-                    ["COMMAND_ACK"],
-                    lambda a: a.command == cmd and src(a) == target,
-                    what,
-                    ack_timeout,
-                )
+                m = self.recv(["COMMAND_ACK"] + list(types), answer, what, ack_timeout)
             except Fail:
                 continue
-            return ack.result
+            return m.result if m.get_type() == "COMMAND_ACK" else M.MAV_RESULT_ACCEPTED
         raise Fail("timed out waiting for %s (%d tries)" % (what, tries))
 
     def set_mode(self, mode):

@@ -60,11 +60,12 @@ fn identify_hull(k: usize) -> Identified {
 }
 
 /// Each hull within bounds set from 16 fits of it (this drive and 7 with other noise and
-/// manoeuvre seeds, each from its tlog and its `.bin`; 21 Dec, 64 s output-error windows with
-/// the outputs weighted by their noise): worst errors hull 0 8.3 % / 0.025, hull 1 2.6 % /
-/// 0.019, hull 2 7.6 % / 0.034 (`a23`), hull 3 9.5 % / 0.016 (this drive's `.bin`: `b2`). 60
-/// of the 64 fits meet the 10 % and 0.02 (hulls 15, 16, 13, 16 of 16; before, with
-/// 16 s windows weighted once, 21-22 of 32 tlogs). This scripted drive excites less than
+/// manoeuvre seeds, each from its tlog and its `.bin`; 21 Dec, the samples after a command
+/// change weighted apart): worst errors hull 0 6.4 % / 0.014, hull 1 2.5 % / 0.017, hull 2
+/// 5.2 % / 0.024 (`a23`), hull 3 6.9 % / 0.008. 63 of the 64 fits meet the 10 % and
+/// 0.02 (hulls 16, 16, 15, 16 of 16; before, with one weight per output, 60: worst 8.3 % /
+/// 0.025, 2.6 % / 0.019, 7.6 % / 0.034, 9.5 % / 0.016; with 16 s windows weighted once, 21-22
+/// of 32 tlogs). This scripted drive excites less than
 /// `identify --run`'s, whose acceptance is tests/scenario_identify.rs. Hull 2 has `a23`,
 /// `a32` and at full throttle (2.2 m/s) unstable sway and yaw. See docs/identify.md.
 ///
@@ -86,7 +87,7 @@ fn four_hulls_are_recovered_from_a_tlog_and_the_autopilots_bin() {
             "hull {name}: rel a11 a22 a33 b1 b2 b3 {rel:.3?}, abs a23 a32 {abs:.3?}\n{}",
             id.report.table()
         );
-        let (tol_rel, tol_abs) = [(0.10, 0.03), (0.10, 0.02), (0.10, 0.04), (0.10, 0.02)][k];
+        let (tol_rel, tol_abs) = [(0.10, 0.02), (0.10, 0.02), (0.10, 0.03), (0.10, 0.02)][k];
         for (i, e) in rel.iter().enumerate() {
             if *e > tol_rel {
                 bad.push(format!("hull {name} param {i}: {e:.3} > {tol_rel}"));

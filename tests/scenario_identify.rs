@@ -105,24 +105,25 @@ fn a_five_minute_run_excites_every_parameter_of_four_hulls() {
 /// What holdfast records is what the hull did: with exact sensors at 10 Hz the recorded log
 /// gives the same model as the truth (the yaw rate paired with the position of the same
 /// instant, the throttle ramped under MOT_SLEWRATE so the servo follows the PWM recorded).
-/// Measured: worst 1.1 %, coupling 0.0103 with 64 s windows and the outputs weighted by their
-/// noise (2.6 %, 0.0120 with 16 s windows before that; before the windows followed the
-/// instability and the command lead became 0.75 intervals: 5.3 %, 0.0183, the heavy hull's).
+/// Measured: worst 1.3 %, coupling 0.0015 with the servo PWM the override ends as and the
+/// samples after a command change weighted apart (1.1 %, 0.0103 before, 64 s windows and
+/// the outputs weighted by their noise; 2.6 %, 0.0120 with 16 s windows; before the windows
+/// followed the instability and the command lead became 0.75 intervals: 5.3 %, 0.0183, the
+/// heavy hull's).
 #[test]
 fn the_recorded_log_is_the_truth_with_exact_sensors() {
     four_hulls_within_the_issue(true, true);
 }
 
 /// Issue 12's acceptance on the recorded log with the default noise and 0.3 m GPS wander.
-/// Not met. On this test's four drives: light 1.8 % / 0.004, heavy 7.8 % / 0.033 (`a23`),
-/// coupled 2.8 % / 0.002, mixed 1.3 % / 0.007. One drive per hull is a sample, not the
-/// centre: over seeds 1-20 of `examples/identify_sweep.rs` (80 drives) 71 are within 10 % and
-/// 0.02; light 20, coupled 18 and mixed 20 of 20, the heavy hull 13 of 20 (worst 12.2 % and
-/// 0.052; its `a23` is what fails); seeds 21-40: 74, the heavy hull 15. Before the output
-/// error weighted the yaw rate by its noise and took 64 s windows (21 Dec): 63 of 80, the
-/// heavy hull 8 of 20, and on this drive 11.7 % and 0.057.
+/// On this test's four drives (21 Dec): worst 2.1 % and coupling 0.011 (the heavy hull's
+/// `a23`). One drive per hull is a sample: over seeds 1-20 of `examples/identify_sweep.rs` 80
+/// of 80 drives are within 10 % and 0.02, seeds 21-40 78 of 80. Before the log carried the
+/// servo PWM the override ends as (not the one wanted: 1-3 us off, the chain's whole
+/// percent of throttle) and the output error
+/// weighted the samples after a command change apart: 71 and 74 of 80, the heavy hull 13
+/// and 15 of 20, and on this test's heavy drive `a23` 0.033.
 #[test]
-#[ignore = "issue 12: heavy hull a23 0.033 on this drive (the others within 2.8 % and 0.008); over 80 drives (examples/identify_sweep.rs) 71 within 10 % and 0.02, the heavy hull 13 of 20"]
 fn a_five_minute_run_recovers_four_truth_hulls_from_what_holdfast_recorded() {
     four_hulls_within_the_issue(false, true);
 }

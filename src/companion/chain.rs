@@ -78,25 +78,28 @@ impl Channel {
         }
     }
 
-    /// `pwm_to_angle_dz_trim` as a fraction -1..1 of full scale.
-    fn rc_fraction(&self, pwm: f64) -> f64 {
+    /// `RC_Channel::pwm_to_angle_dz_trim` exactly: whole units of `high_in` (C's integer
+    /// division truncates towards zero).
+    fn rc_angle(&self, pwm: f64, high_in: f64) -> f64 {
         let (high, low) = (self.rc_trim + self.rc_dz, self.rc_trim - self.rc_dz);
-        let r = pwm.clamp(self.rc_min, self.rc_max);
+        let r = pwm.round().clamp(self.rc_min, self.rc_max);
         if r > high && self.rc_max > high {
-            (r - high) / (self.rc_max - high)
+            (high_in * (r - high) / (self.rc_max - high)).trunc()
         } else if r < low && low > self.rc_min {
-            (r - low) / (low - self.rc_min)
+            (high_in * (r - low) / (low - self.rc_min)).trunc()
         } else {
             0.0
         }
     }
 
-    /// `pwm_from_angle`: the servo PWM of a fraction -1..1 of its range.
-    fn servo_pwm(&self, f: f64) -> f64 {
-        if f >= 0.0 {
-            self.servo_trim + f * (self.servo_max - self.servo_trim)
+    /// `SRV_Channel::pwm_from_angle` exactly: the servo PWM of `angle` of `high_out`, whole
+    /// microseconds truncated towards trim.
+    fn servo_pwm(&self, angle: f64, high_out: f64) -> f64 {
+        let s = angle.clamp(-high_out, high_out);
+        if s >= 0.0 {
+            self.servo_trim + (s * (self.servo_max - self.servo_trim) / high_out).trunc()
         } else {
-            self.servo_trim + f * (self.servo_trim - self.servo_min)
+            self.servo_trim - (-s * (self.servo_trim - self.servo_min) / high_out).trunc()
         }
     }
 
@@ -216,11 +219,25 @@ impl ManualChain {
     }
 
     /// The servo PWM `(steering, throttle)` the autopilot outputs in MANUAL for the RC inputs
-    /// `rc`: the chain forward.
+    /// `rc`: the chain forward, to the microsecond (the steering in 4500 steps, the throttle
+    /// in whole percent, as Rover's integer arithmetic has them).
     pub fn servo_for_rc(&self, rc: (f64, f64)) -> (f64, f64) {
-        let st = self.steering.rc_fraction(rc.0);
-        let th = self.scale_throttle(self.throttle.rc_fraction(rc.1));
-        (self.steering.servo_pwm(st), self.throttle.servo_pwm(th))
+        let st = self.steering.rc_angle(rc.0, 4500.0);
+        let th = self.scale_throttle(self.throttle.rc_angle(rc.1, 100.0) * 0.01);
+        (
+            self.steering.servo_pwm(st, 4500.0),
+            self.throttle.servo_pwm(th * 100.0, 100.0),
+        )
+    }
+
+    /// The servo PWM the override `rc` (from [`ManualChain::rc_for_servo`]) ends as: what a
+    /// guided run records. The identity chain passes it through.
+    pub fn servo_for_override(&self, rc: (u16, u16)) -> (u16, u16) {
+        if *self == ManualChain::default() {
+            return rc;
+        }
+        let (st, th) = self.servo_for_rc((rc.0 as f64, rc.1 as f64));
+        (st.round() as u16, th.round() as u16)
     }
 
     /// The throttle demand (-1..1) whose `get_scaled_throttle` is `scaled` (-1..1).
@@ -400,19 +417,16 @@ mod tests {
             mot_slewrate: 0.0,
             ..OutputParams::default()
         });
-        for rc1 in [1100u16, 1300, 1460, 1500, 1545, 1700, 1900] {
-            for rc3 in [1100u16, 1250, 1480, 1500, 1540, 1650, 1900] {
+        for rc1 in (1100u16..=1900).step_by(13) {
+            for rc3 in (1100u16..=1900).step_by(7) {
                 let (s, t) = chain.pilot_steering_and_throttle(rc1, rc3, 0.01);
                 let o = chain.output(true, s, t, Steering::Manual, 0.01);
                 let (fs, ft) = f.servo_for_rc((rc1 as f64, rc3 as f64));
-                // The SITL truncates to whole microseconds and whole percent of throttle.
-                assert!(
-                    (fs - o.steering as f64).abs() <= 2.0,
-                    "{rc1} {rc3}: {fs} vs {o:?}"
-                );
-                assert!(
-                    (ft - o.throttle as f64).abs() <= 6.0,
-                    "{rc1} {rc3}: {ft} vs {o:?}"
+                // To the microsecond: the truncations are Rover's.
+                assert_eq!(
+                    (fs, ft),
+                    (o.steering as f64, o.throttle as f64),
+                    "{rc1} {rc3}"
                 );
             }
         }

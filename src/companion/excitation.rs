@@ -251,12 +251,13 @@ impl Excitation {
 
     fn ramp(&mut self, t: f64, throttle_pwm: u16) -> u16 {
         let want = throttle_pwm as f64;
-        let out = match self.last_throttle {
-            Some((t_prev, prev)) if self.slew_pwm_s.is_finite() => {
-                let step = self.slew_pwm_s * (t - t_prev).max(0.0);
-                want.clamp(prev - step, prev + step)
-            }
-            _ => want,
+        // The run starts from HOLD, where the autopilot's throttle is at trim.
+        let (t_prev, prev) = self.last_throttle.unwrap_or((t, self.actuator.pwm_trim));
+        let out = if self.slew_pwm_s.is_finite() {
+            let step = self.slew_pwm_s * (t - t_prev).max(0.0);
+            want.clamp(prev - step, prev + step)
+        } else {
+            want
         };
         self.last_throttle = Some((t, out));
         out.round() as u16

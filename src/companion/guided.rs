@@ -64,7 +64,8 @@ impl GuidedRun {
         }
     }
 
-    /// The servo PWM now commanded (recorded with the following samples).
+    /// The servo PWM the override now sent ends as through the autopilot's MANUAL chain
+    /// (recorded with the following samples).
     pub fn sent(&mut self, pwm: (u16, u16)) {
         self.pwm = Some(pwm);
     }

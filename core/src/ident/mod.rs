@@ -11,6 +11,7 @@ mod integral;
 mod output;
 mod regress;
 mod series;
+mod weights;
 
 pub use equation::equation_error;
 pub use integral::integral_equation_error;

@@ -4,6 +4,7 @@
 
 use super::equation::inflation;
 use super::series::savitzky_golay;
+use super::weights::{SegmentWeights, Weights, Window};
 use super::{
     active, disturbance_of, solve_normal, vessel_of, Covariance, Estimate, FitConfig, FitError,
     Series, Theta,
@@ -103,11 +104,7 @@ const MIN_WINDOW_S: f64 = 2.0;
 /// shortened where a start-state error grows by [`MAX_GROWTH`] sooner under `v` (the initial
 /// estimate: the windows stay fixed while the parameters move); a segment's last short piece
 /// joins its last window.
-fn windows(
-    segments: &[Series],
-    window_s: f64,
-    v: &VesselParams,
-) -> Vec<(usize, usize, usize, [f64; 6])> {
+fn windows(segments: &[Series], window_s: f64, v: &VesselParams) -> Vec<Window> {
     let mut w = Vec::new();
     let ln_max = MAX_GROWTH.ln();
     for (k, s) in segments.iter().enumerate() {
@@ -184,11 +181,12 @@ fn window_residuals(
     cfg: &FitConfig,
     (from, to): (usize, usize),
     x0: [f64; 6],
-    w: &[f64; 5],
+    w: SegmentWeights<'_>,
     e: &mut Vec<f64>,
 ) {
     let positions = outputs(cfg) == 5;
     simulate(s, theta, cfg, from, to, x0, |i, x| {
+        let w = w.at(i);
         for j in 0..3 {
             e.push((x[3 + j] - s.nu[i][j]) * w[j]);
         }
@@ -210,10 +208,10 @@ fn window_residuals(
 /// [`projected_column`].
 fn residuals(
     segments: &[Series],
-    wins: &[(usize, usize, usize, [f64; 6])],
+    wins: &[Window],
     theta: &Theta,
     cfg: &FitConfig,
-    w: &[f64; 5],
+    w: &Weights,
     out: &mut Vec<f64>,
     mut lin: Option<&mut Vec<WindowLin>>,
 ) {
@@ -227,9 +225,10 @@ fn residuals(
     let mut sens: [Vec<f64>; 6] = Default::default();
     for (seg, from, to, x0) in wins {
         let s = &segments[*seg];
+        let ws = w.of(*seg);
         let run = |x0: [f64; 6], e: &mut Vec<f64>| {
             e.clear();
-            window_residuals(s, theta, cfg, (*from, *to), x0, w, e);
+            window_residuals(s, theta, cfg, (*from, *to), x0, ws, e);
         };
         run(*x0, &mut base);
         // The start position only shifts the simulated positions (nothing in eq (1)-(2)
@@ -254,7 +253,11 @@ fn residuals(
             for j in simulated..ns {
                 // east0, north0 (states 0, 1) shift outputs 3, 4 (east, north).
                 let out = 3 + START[j];
-                g[j] = if i % k == out { w[out] } else { 0.0 };
+                g[j] = if i % k == out {
+                    ws.at(from + 1 + i / k)[out]
+                } else {
+                    0.0
+                };
             }
             a += g * g.transpose();
             b -= g * base[i];
@@ -297,10 +300,10 @@ fn residuals(
 /// the residuals themselves are exact).
 fn projected_column(
     segments: &[Series],
-    wins: &[(usize, usize, usize, [f64; 6])],
+    wins: &[Window],
     theta_p: &Theta,
     cfg: &FitConfig,
-    w: &[f64; 5],
+    w: &Weights,
     (lin, r): (&[WindowLin], &[f64]),
     h: f64,
 ) -> Vec<f64> {
@@ -313,7 +316,7 @@ fn projected_column(
             cfg,
             (*from, *to),
             l.x0,
-            w,
+            w.of(*seg),
             &mut col,
         );
         let d = &mut col[start..];
@@ -348,8 +351,11 @@ const WEIGHT_TOLERANCE: f64 = 0.05;
 /// rate (a gyro, far less noisy than the GPS velocity) then counted 50 times too little.
 /// Weighted by its noise, it tells the sway through the Munk moment `(m11 - m22) u v` of
 /// eq (7), and on the heavy hull of examples/identify_sweep.rs (guided drives, seeds 1-16,
-/// 16 s windows) the spread of `a22` fell from 13.3 % to 3.9 %. `iterations` counts all
-/// rounds together, within `cfg.max_iterations`.
+/// 16 s windows) the spread of `a22` fell from 13.3 % to 3.9 %. The weights are per class
+/// of samples (`ident::weights`): within 3 s of a command change, where the log's sampling
+/// hides when the command changed, and the others; the yaw rate's residual RMS differs
+/// between them by 10 times on the SITL. `iterations` counts all rounds together, within
+/// `cfg.max_iterations`.
 pub fn output_error(
     segments: &[Series],
     cfg: &FitConfig,
@@ -362,29 +368,16 @@ pub fn output_error(
     let act = active(cfg);
     let mut theta = init.theta;
     let k = outputs(cfg);
+    let mut w = Weights::new(segments, &wins, k);
     let mut r = Vec::new();
-    residuals(segments, &wins, &theta, cfg, &[1.0; 5], &mut r, None);
+    residuals(segments, &wins, &theta, cfg, &w, &mut r, None);
     if r.len() < k * 4 * act.len() {
         return Err(FitError::Series(super::SeriesError::TooShort {
             have: r.len() / k,
             need: 4 * act.len(),
         }));
     }
-    let rms = |r: &[f64], j: usize| {
-        let n = r.len() / k;
-        (r.iter().skip(j).step_by(k).map(|x| x * x).sum::<f64>() / n.max(1) as f64).sqrt()
-    };
-    // Weights that bring each output's RMS, of residuals weighted by `w`, to one.
-    let reweighted = |r: &[f64], w: &[f64; 5]| {
-        [0, 1, 2, 3, 4].map(|j| {
-            if j < k {
-                w[j] / rms(r, j).max(1e-6 * w[j])
-            } else {
-                0.0
-            }
-        })
-    };
-    let mut w = reweighted(&r, &[1.0; 5]);
+    w.w = w.reweighted(&r);
     let mut iterations = 0;
     let mut round = 0;
     let (jtj, r, c) = loop {
@@ -401,14 +394,12 @@ pub fn output_error(
                 projected_column(segments, &wins, t, cfg, &w, (lin, r), h)
             },
         )?;
-        let next = reweighted(&r, &w);
-        let change = (0..k)
-            .map(|j| (next[j] / w[j] - 1.0).abs())
-            .fold(0.0, f64::max);
+        let next = w.reweighted(&r);
+        let change = w.change(&next);
         if round >= MAX_ROUNDS || change < WEIGHT_TOLERANCE || iterations >= cfg.max_iterations {
             break (jtj, r, c);
         }
-        w = next;
+        w.w = next;
     };
     if theta.iter().any(|x| !x.is_finite()) {
         return Err(FitError::Diverged("non-finite parameters".into()));
@@ -429,7 +420,7 @@ pub fn output_error(
         })
         .sum::<f64>()
         / k as f64;
-    let unweighted = |j: usize| rms(&r, j) / w[j];
+    let unweighted = |j: usize| w.unweighted_rms(&r, j);
     Ok(Estimate {
         theta,
         covariance: inv * (c / dof * inflate),

@@ -178,12 +178,16 @@ impl Companion {
         run.last_step_t = t;
         match run.exc.step(t, &est.pose, (p.v_east, p.v_north)) {
             Drive::Pwm(pwm, phase) => {
-                run.sent(pwm);
                 let progress = (t >= run.next_progress).then(|| {
                     run.next_progress += self.cfg.identify.progress_s;
                     run.exc.progress(t).0
                 });
-                self.override_servo(pwm);
+                // The log carries the servo PWM the override ends as, not the one wanted: the
+                // chain's whole percent of throttle is up to 4 us (2 % of the thrust) off it.
+                let out = self.override_servo(pwm);
+                if let Some(run) = self.guided.run.as_mut() {
+                    run.sent(out);
+                }
                 let st = &mut self.status;
                 st.pwm = Some(pwm);
                 st.last_step_t = Some(t);

@@ -370,9 +370,11 @@ impl Companion {
         st.weathervaning = s.env.weathervaning;
     }
 
-    /// Send the RC override that gives servo PWM `pwm` through the autopilot's MANUAL chain.
-    fn override_servo(&mut self, pwm: (u16, u16)) {
-        let rc_pwm = self.chain().rc_for_servo(pwm);
+    /// Send the RC override that gives servo PWM `pwm` through the autopilot's MANUAL chain;
+    /// returns the servo PWM it ends as (the chain's resolution: whole percent of throttle).
+    fn override_servo(&mut self, pwm: (u16, u16)) -> (u16, u16) {
+        let chain = self.chain();
+        let rc_pwm = chain.rc_for_servo(pwm);
         if let Some(ap) = self.live.autopilot() {
             let rc = &self.cfg.rc;
             self.outbox.push(
@@ -384,6 +386,7 @@ impl Companion {
         }
         // RC_CHANNELS echoes the override, not the servo output.
         self.rival.sent(self.now, rc_pwm);
+        chain.servo_for_override(rc_pwm)
     }
 
     /// The operator's ground station, heard before, has been silent for the autopilot's

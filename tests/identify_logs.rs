@@ -141,3 +141,31 @@ proptest! {
         }
     }
 }
+
+/// A servo stream at another phase than the positions' (as after a ground station asks for
+/// its streams again): each sample's PWM is the last servo report and says how old it is.
+#[test]
+fn a_tlog_servo_report_keeps_its_age() {
+    use holdfast::identify::tlog;
+    use holdfast_mav::dialect::MavMessage;
+    let mut shifted = Vec::new();
+    for (t, h, mut m) in tlog::records(tlog()).unwrap() {
+        if let MavMessage::SERVO_OUTPUT_RAW(s) = &mut m {
+            s.time_usec = s.time_usec.saturating_sub(60_000);
+        }
+        tlog::write_record(&mut shifted, t, &h, &m);
+    }
+    let (a, b) = (parse_log(tlog()).unwrap(), parse_log(&shifted).unwrap());
+    assert_eq!(a.samples.len(), b.samples.len());
+    let with_pwm = |l: &holdfast::identify::log::DriveLog| {
+        l.samples.iter().filter(|s| s.pwm.is_some()).count()
+    };
+    assert!(with_pwm(&b) + 2 >= with_pwm(&a) && with_pwm(&a) > 500);
+    for (x, y) in a.samples.iter().zip(&b.samples) {
+        if x.pwm.is_some() && y.pwm.is_some() {
+            assert!(x.pwm_age.abs() < 1e-6, "{x:?}");
+            assert!((y.pwm_age - 0.06).abs() < 1e-6, "{y:?}");
+            assert_eq!(x.pwm, y.pwm, "the same report, 60 ms earlier");
+        }
+    }
+}

@@ -132,6 +132,7 @@ impl GuidedRun {
             yaw_rate: Some(-rate),
             vel_en: Some((p.vy as f64 * 0.01, p.vx as f64 * 0.01)),
             pwm: self.pwm.map(|(s, t)| (s as f64, t as f64)),
+            pwm_age: 0.0,
         });
     }
 

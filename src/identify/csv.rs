@@ -98,6 +98,7 @@ pub fn read(bytes: &[u8]) -> Result<DriveLog, LogError> {
             yaw_rate: Some(r),
             vel_en: Some((ve, vn)),
             pwm: Some((st, th)),
+            pwm_age: 0.0,
         };
         if samples.last().is_none_or(|p| s.t > p.t) {
             samples.push(s);

@@ -221,10 +221,12 @@ fn interp<const N: usize>(s: &Series<N>, t: u64) -> Option<[f64; N]> {
 }
 
 /// The last value at or before `t`, if not older than [`MAX_GAP_S`].
-fn hold<const N: usize>(s: &Series<N>, t: u64) -> Option<[f64; N]> {
+/// The last record of `s` by `t`, and its age at `t` (s).
+fn hold<const N: usize>(s: &Series<N>, t: u64) -> Option<([f64; N], f64)> {
     let k = s.partition_point(|(ts, _)| *ts <= t);
     let (t0, a) = *s.get(k.checked_sub(1)?)?;
-    ((t - t0) as f64 * 1e-6 <= MAX_GAP_S).then_some(a)
+    let age = (t - t0) as f64 * 1e-6;
+    (age <= MAX_GAP_S).then_some((a, age))
 }
 
 #[derive(Default)]
@@ -346,6 +348,7 @@ pub fn read(bytes: &[u8]) -> Result<DriveLog, LogError> {
         };
         let ned = frame.to_ned(&GeoPoint::new(lat, lon, 0.0));
         let t0 = *t0.get_or_insert(t);
+        let rcou = hold(&c.rcou, t);
         samples.push(DriveSample {
             t: (t - t0) as f64 * 1e-6,
             east: ned[1],
@@ -353,7 +356,8 @@ pub fn read(bytes: &[u8]) -> Result<DriveLog, LogError> {
             psi: yaw_ned_to_psi(yaw_deg.to_radians()),
             yaw_rate: interp(&c.gyro, t).map(|[r]| r),
             vel_en: interp(vel, t).map(|[e, n]| (e, n)),
-            pwm: hold(&c.rcou, t).map(|[s, th]| (s, th)),
+            pwm: rcou.map(|([s, th], _)| (s, th)),
+            pwm_age: rcou.map_or(0.0, |(_, age)| age),
         });
     }
     if samples.is_empty() {

@@ -37,6 +37,9 @@ pub struct DriveSample {
     /// (steering, throttle) PWM at the thruster: the autopilot's servo outputs where the log
     /// has them, else the RC inputs of MANUAL mapped through the autopilot's output chain.
     pub pwm: Option<(f64, f64)>,
+    /// How long before `t` the log reported `pwm` (s): the servo outputs are a stream of their
+    /// own, sampled at other instants than the position (0 where they are of `t` itself).
+    pub pwm_age: f64,
 }
 
 /// A drive: samples plus the autopilot parameters the log carried (PARM records, PARAM_VALUE).

@@ -163,11 +163,11 @@ fn resample(
     thruster.step(&mut |_| first, 0.0, 5.0);
     // A logged PWM is a sample of a command that changed somewhere in the interval before
     // it (or earlier still, when the log's clock is the receiver's): each is taken to act
-    // `lead` intervals before its timestamp.
+    // `lead` intervals before the instant it was reported (`pwm_age` before its sample).
     let lead = command_lead * median_interval(run);
     let mut jp = 0;
     let mut pwm_at = move |tt: f64| -> (f64, f64) {
-        while jp + 1 < run.len() && run[jp + 1].t - lead <= tt {
+        while jp + 1 < run.len() && run[jp + 1].t - run[jp + 1].pwm_age - lead <= tt {
             jp += 1;
         }
         run[jp].pwm.unwrap_or(trim)
@@ -230,4 +230,47 @@ pub fn segments(
         .iter()
         .map(|r| resample(r, rate_hz, a, velocity_lag_s, command_lead))
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::identify::log::LogKind;
+
+    /// 5 s at 10 Hz, throttle up from sample 21 on, each PWM reported `age` s before its
+    /// sample (a servo stream at another phase than the positions').
+    fn log(age: f64) -> DriveLog {
+        let samples = (0..50)
+            .map(|i| DriveSample {
+                t: i as f64 * 0.1,
+                east: 0.0,
+                north: 0.0,
+                psi: 0.0,
+                yaw_rate: Some(0.0),
+                vel_en: Some((0.0, 0.0)),
+                pwm: Some((1500.0, if i >= 21 { 1800.0 } else { 1500.0 })),
+                pwm_age: age,
+            })
+            .collect();
+        DriveLog {
+            kind: LogKind::Tlog,
+            samples,
+            params: Default::default(),
+        }
+    }
+
+    /// The first sample interval with thrust.
+    fn first_thrust(age: f64) -> usize {
+        let s = &segments(&log(age), 10.0, &ActuatorParams::default(), 1.0, 0.0, 0.75)[0];
+        s.tau.iter().position(|t| t[0] > 0.0).expect("thrust")
+    }
+
+    /// A PWM acts from `command_lead` intervals before the instant the log reported it, not
+    /// before the position sample it was paired with: reported 0.06 s earlier, the change
+    /// (at 2.1 - 0.075 s without the age) moves into the interval before.
+    #[test]
+    fn a_servo_report_acts_from_its_own_instant() {
+        assert_eq!(first_thrust(0.0), 20);
+        assert_eq!(first_thrust(0.06), 19);
+    }
 }

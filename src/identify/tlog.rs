@@ -163,10 +163,11 @@ pub fn read(bytes: &[u8]) -> Result<DriveLog, LogError> {
             }
         }
     }
-    let servo_at = |t: f64| -> Option<(f64, f64)> {
+    // The last servo output reported by `t`, and how long before `t`.
+    let servo_at = |t: f64| -> Option<((f64, f64), f64)> {
         let k = servos.partition_point(|(ts, _)| *ts <= t + 1e-6);
         let (ts, pwm) = *servos.get(k.checked_sub(1)?)?;
-        (t - ts < 1.0 && pwm.0 > 0.0 && pwm.1 > 0.0).then_some(pwm)
+        (t - ts < 1.0 && pwm.0 > 0.0 && pwm.1 > 0.0).then_some((pwm, (t - ts).max(0.0)))
     };
     // Attitude by its own time (ms since boot): heading and yaw rate interpolated to each
     // position sample's instant.
@@ -223,10 +224,14 @@ pub fn read(bytes: &[u8]) -> Result<DriveLog, LogError> {
                     None if g.hdg != u16::MAX => yaw_ned_to_psi((g.hdg as f64 * 0.01).to_radians()),
                     None => continue,
                 };
-                let pwm = servo_at(t).or_else(|| {
-                    rc.filter(|_| mode == Some(RoverMode::Manual.number()))
-                        .map(|(s, t)| chain.servo_for_rc((s, t)))
-                });
+                let (pwm, pwm_age) = match servo_at(t) {
+                    Some((pwm, age)) => (Some(pwm), age),
+                    None => (
+                        rc.filter(|_| mode == Some(RoverMode::Manual.number()))
+                            .map(|(s, t)| chain.servo_for_rc((s, t))),
+                        0.0,
+                    ),
+                };
                 let s = DriveSample {
                     t: t - t0,
                     east: ned[1],
@@ -235,6 +240,7 @@ pub fn read(bytes: &[u8]) -> Result<DriveLog, LogError> {
                     yaw_rate: fresh.map(|(_, r)| r),
                     vel_en: Some((g.vy as f64 * 0.01, g.vx as f64 * 0.01)),
                     pwm,
+                    pwm_age,
                 };
                 // The autopilot's clock only goes forward; a repeat or a reboot is skipped.
                 if samples.last().is_none_or(|p| s.t > p.t) {

@@ -158,6 +158,7 @@ pub fn truth_log(truth: &[holdfast_sitl::physics::Truth], from: f64, to: f64) ->
                 yaw_rate: Some(t.nu[2]),
                 vel_en: Some((v_east, v_north)),
                 pwm: Some((t.steering_pwm, t.throttle_pwm)),
+                pwm_age: 0.0,
             }
         })
         .collect();

@@ -75,9 +75,10 @@ fn schedule() -> String {
 /// Since the servo reports keep their own instant and the samples after a command change are
 /// weighted apart (21 Dec, the heavy hull six runs, the others two, the first of them before
 /// the servo reports kept their instant): light within 3.7 % (`a11`) and 0.0024, coupled
-/// within 2.3 % and 0.012, mixed within 1.8 % and 0.005; heavy `a22` 0.8-6.2 %, `b2` 1.0-5.1 %, `a23` 0.005-0.032 (within the bounds on two runs
-/// of six, 0.0205 and 0.0206 on two more), `a32` within 0.025 and `a33` 2.5-9.4 %, which was
-/// within 5.4 % before. The pymavlink script's overrides reach the SITL through MAVProxy at
+/// within 2.3 % and 0.012, mixed within 1.8 % and 0.005; heavy `a22` 0.8-6.2 %, `b2`
+/// 1.0-5.1 %, `a23` 0.005-0.032 (within the bounds on two runs of six, 0.0205 and
+/// 0.0206 on two more), `a32` within 0.025 and `a33` 2.5-9.4 %, which was within 5.4 %
+/// before. The pymavlink script's overrides reach the SITL through MAVProxy at
 /// any phase of the 10 Hz servo reports, so each change is up to half a report off in the fit
 /// (docs/identify.md). The heavy hull is held to 15 % (`a22`, `b2`, `a33`; were 35 %, 35 %,
 /// 10 %), 0.06 (`a23`, was 0.2) and 0.04 (`a32`, was 0.03): its `a33` and `a32` had one run

@@ -220,8 +220,8 @@ fn interp<const N: usize>(s: &Series<N>, t: u64) -> Option<[f64; N]> {
     Some(std::array::from_fn(|i| a[i] + w * (b[i] - a[i])))
 }
 
-/// The last value at or before `t`, if not older than [`MAX_GAP_S`].
-/// The last record of `s` by `t`, and its age at `t` (s).
+/// The last value of `s` at or before `t` and its age there (s), if not older than
+/// [`MAX_GAP_S`].
 fn hold<const N: usize>(s: &Series<N>, t: u64) -> Option<([f64; N], f64)> {
     let k = s.partition_point(|(ts, _)| *ts <= t);
     let (t0, a) = *s.get(k.checked_sub(1)?)?;

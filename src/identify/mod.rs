@@ -72,14 +72,17 @@ pub struct IdentifyOptions {
     /// Output-error window (s). The fit's windows are cut shorter where the hull is unstable
     /// (`ident::output`), so a stable hull's sway gets long ones. Within 10 % and 0.02 over
     /// the guided drives of examples/identify_sweep.rs (four hulls, one drive per seed),
-    /// seeds 1-20: 57 of 80 with 16 s, 60 with 32 s (its held-out judge also at 32 s), 70 with 48 s, 70 with 64 s, 67 with
-    /// 96 s (heavy hull 7, 5, 14, 14, 12 of 20); seeds 21-40, not used to choose: 58, 69 and
-    /// 71 of 80 with 16, 48 and 64 s. Shorter windows bias the heavy hull's sway (`a22` off
+    /// seeds 1-20: 57 of 80 with 16 s, 60 with 32 s (its held-out judge also at 32 s), 70
+    /// with 48 s, 70 with 64 s, 67 with 96 s (heavy hull 7, 5, 14, 14, 12 of 20); seeds
+    /// 21-40, not used to choose: 58, 69 and 71 of 80 with 16, 48 and 64 s. Shorter windows bias the heavy hull's sway (`a22` off
     /// by -7.6 % on average with 16 s, -6.1 % with 32 s, -1.7 % with 64 s; seeds 1-20), once
     /// the output error weights the yaw rate by its noise. (Before that re-weighting: 63 of
     /// 80 with 16 s, heavy hull 8; seeds 21-40: 62, heavy hull 4.) Measured with the exact
     /// variable-projection Jacobian; with Kaufman's (`ident::output`, 2x faster) 64 s gives
-    /// 71 and 74 of 80 (heavy hull 13 and 15).
+    /// 71 and 74 of 80 (heavy hull 13 and 15), and with the samples after a command change
+    /// weighted apart (`ident::weights`) and the guided run's log carrying the servo PWM its
+    /// override ends as, 80 and 78 of 80 (heavy hull 20 and 20). Those two were not measured
+    /// with other windows.
     pub window_s: f64,
     /// Grid the log is resampled to (Hz).
     pub rate_hz: f64,

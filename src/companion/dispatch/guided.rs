@@ -183,7 +183,8 @@ impl Companion {
                     run.exc.progress(t).0
                 });
                 // The log carries the servo PWM the override ends as, not the one wanted: the
-                // chain's whole percent of throttle is up to 4 us (2 % of the thrust) off it.
+                // chain takes the throttle in whole percent (4 us steps), and the wanted PWM
+                // was 1-3 us off the servo output on most samples.
                 let out = self.override_servo(pwm);
                 if let Some(run) = self.guided.run.as_mut() {
                     run.sent(out);

@@ -56,39 +56,19 @@ fn schedule() -> String {
     out
 }
 
-/// The bound of `param`'s error for hull `hull` of [`identify_hulls`]: relative for the
-/// dampings and thrusts, absolute for `a23` and `a32`. Measured on 15 Dec, three runs of the
-/// four hulls (the SITL's seed 1; the real-time drive differs every run):
-/// - light, coupled and mixed: every damping and thrust within 4.5 % (the 10 %), `a23`
-///   and `a32` within 0.012 but for one run of the mixed hull (`a23` 0.024): held to 0.03;
-/// - heavy (1.8x the paper's sway damping, 0.5x its `b2`), seven runs: `a11 a33 b1 b3` within
-///   5.4 %, but `a22` 3-27 % and `b2` 3-28 % off, `a23` -0.16 to -0.009 (one run of the seven
-///   within the bounds; on four more SITL seeds `a22` 5-15 %, `a23` -0.03 to +0.07),
-///   the limit of what its small sway tells under the GPS noise (docs/identify.md). Those three
-///   are held at measured levels, not the issue's.
+/// The bound of `param`'s error: the issue's, 10 % for the dampings and thrusts, 0.02
+/// absolute for `a23` and `a32`, for every hull.
 ///
-/// Since the output error weights each output by its noise (21 Dec, three runs): light within
-/// 8.5 % (`b2`) and 0.018, coupled within 3.6 % and 0.010, mixed within 4.1 % and 0.008; heavy
-/// within the bounds on one run (7.4 %, 0.011), the other two `a22` 18 % and 19 %,
-/// `b2` 9 %, `a23` 0.11.
-///
-/// Since the servo reports keep their own instant and the samples after a command change are
-/// weighted apart (21 Dec, the heavy hull six runs, the others two, the first of them before
-/// the servo reports kept their instant): light within 3.7 % (`a11`) and 0.0024, coupled
-/// within 2.3 % and 0.012, mixed within 1.8 % and 0.005; heavy `a22` 0.8-6.2 %, `b2`
-/// 1.0-5.1 %, `a23` 0.005-0.032 (within the bounds on two runs of six, 0.0205 and
-/// 0.0206 on two more), `a32` within 0.025 and `a33` 2.5-9.4 %, which was within 5.4 %
-/// before. The pymavlink script's overrides reach the SITL through MAVProxy at
-/// any phase of the 10 Hz servo reports, so each change is up to half a report off in the fit
-/// (docs/identify.md). The heavy hull is held to 15 % (`a22`, `b2`, `a33`; were 35 %, 35 %,
-/// 10 %), 0.06 (`a23`, was 0.2) and 0.04 (`a32`, was 0.03): its `a33` and `a32` had one run
-/// of six within 0.006 of the old bounds.
-fn bound(hull: usize, param: &str) -> f64 {
-    match (hull, param) {
-        (1, "a22" | "b2" | "a33") => 0.15,
-        (1, "a23") => 0.06,
-        (1, "a32") => 0.04,
-        (_, "a23" | "a32") => 0.03,
+/// Measured on 22 Dec, since the fit times each servo change by the overrides MAVProxy
+/// recorded as it forwarded them (`holdfast::identify::overrides`), 13 runs (the heavy hull 7,
+/// two of them with the identify tests running beside): heavy within 2.95 % (`a22`) and 0.015
+/// (`a23`); light, coupled and mixed within 1.2 % and 0.0044. The servo reports alone (the
+/// same 13 tlogs): heavy `a22` up to 7.3 %, `b2` 7.8 %, `a23` 0.042 (within the bounds
+/// on 3 of 7), the others within 8.0 % and 0.013; the test held the heavy hull to 15 % and
+/// 0.06 then. See docs/identify.md.
+fn bound(param: &str) -> f64 {
+    match param {
+        "a23" | "a32" => 0.02,
         _ => 0.10,
     }
 }
@@ -96,7 +76,7 @@ fn bound(hull: usize, param: &str) -> f64 {
 #[test]
 fn mavproxy_records_a_tlog_of_a_pymavlink_driven_manoeuvre() {
     let mut failed = Vec::new();
-    for (hull, (name, t)) in identify_hulls().into_iter().enumerate() {
+    for (name, t) in identify_hulls() {
         let f = drive_and_identify(&t);
         eprintln!("{name}\ntruth {t:?}\nfit   {f:?}");
         let e = ParamErrors::of(&t, &f);
@@ -107,7 +87,7 @@ fn mavproxy_records_a_tlog_of_a_pymavlink_driven_manoeuvre() {
         let rel = ParamErrors::REL.into_iter().zip(e.rel);
         let abs = ParamErrors::ABS.into_iter().zip(e.abs);
         for (param, err) in rel.chain(abs) {
-            if err >= bound(hull, param) {
+            if err >= bound(param) {
                 failed.push(format!("{name}: {param} off by {err:.4}"));
             }
         }

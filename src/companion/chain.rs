@@ -222,8 +222,21 @@ impl ManualChain {
     /// `rc`: the chain forward, to the microsecond (the steering in 4500 steps, the throttle
     /// in whole percent, as Rover's integer arithmetic has them).
     pub fn servo_for_rc(&self, rc: (f64, f64)) -> (f64, f64) {
+        self.servo_for_demand(self.manual_demand(rc))
+    }
+
+    /// MANUAL's demands for the RC inputs `rc`: steering -4500..4500 and throttle -100..100
+    /// limited to MOT_THR_MAX (`set_throttle`), as `slew_limit_throttle` takes them.
+    pub fn manual_demand(&self, rc: (f64, f64)) -> (f64, f64) {
         let st = self.steering.rc_angle(rc.0, 4500.0);
-        let th = self.scale_throttle(self.throttle.rc_angle(rc.1, 100.0) * 0.01);
+        let th = self.throttle.rc_angle(rc.1, 100.0);
+        (st, th.clamp(-self.thr_max, self.thr_max))
+    }
+
+    /// The servo PWM of the demands `(steering, throttle)` after the slew limit
+    /// (`get_scaled_throttle`, `pwm_from_angle`).
+    pub fn servo_for_demand(&self, (st, th): (f64, f64)) -> (f64, f64) {
+        let th = self.scale_throttle(th * 0.01);
         (
             self.steering.servo_pwm(st, 4500.0),
             self.throttle.servo_pwm(th * 100.0, 100.0),

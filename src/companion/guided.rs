@@ -160,6 +160,7 @@ impl GuidedRun {
                 kind: LogKind::Live,
                 samples,
                 params,
+                servo_track: None,
             },
         }
     }

@@ -111,5 +111,6 @@ pub fn read(bytes: &[u8]) -> Result<DriveLog, LogError> {
         kind: LogKind::FlightLogCsv,
         samples,
         params: BTreeMap::new(),
+        servo_track: None,
     })
 }

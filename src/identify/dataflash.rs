@@ -369,6 +369,7 @@ pub fn read(bytes: &[u8]) -> Result<DriveLog, LogError> {
         kind: LogKind::Dataflash,
         samples,
         params: c.params,
+        servo_track: None,
     })
 }
 

@@ -49,6 +49,39 @@ pub struct DriveLog {
     pub samples: Vec<DriveSample>,
     /// Autopilot parameters by name (e.g. `SERVO1_MIN`, `MOT_THR_MAX`) as the log recorded them.
     pub params: BTreeMap<String, f64>,
+    /// The servo PWM between the samples' reports, where the log lets it be reconstructed
+    /// (a tlog's recorded overrides, `super::overrides`); the samples' `pwm` elsewhere.
+    pub servo_track: Option<ServoTrack>,
+}
+
+/// The (steering, throttle) servo PWM as a function of time (the samples' `t`): each point's
+/// value holds until the next; `None` where it is not known.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct ServoTrack {
+    pub points: Vec<(f64, Option<(f64, f64)>)>,
+}
+
+impl ServoTrack {
+    /// The PWM in force at `t`, if known.
+    pub fn at(&self, t: f64) -> Option<(f64, f64)> {
+        let k = self.points.partition_point(|(tp, _)| *tp <= t);
+        self.points.get(k.checked_sub(1)?)?.1
+    }
+
+    /// The share of `[from, to]` the track knows.
+    pub fn known_fraction(&self, from: f64, to: f64) -> f64 {
+        if to <= from {
+            return 0.0;
+        }
+        let mut known = 0.0;
+        for (k, (t, v)) in self.points.iter().enumerate() {
+            let end = self.points.get(k + 1).map_or(to, |p| p.0).min(to);
+            if v.is_some() {
+                known += (end - t.max(from)).max(0.0);
+            }
+        }
+        (known / (to - from)).clamp(0.0, 1.0)
+    }
 }
 
 /// Why a log could not be read.

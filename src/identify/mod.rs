@@ -13,6 +13,7 @@ pub mod csv;
 pub mod dataflash;
 mod fit;
 pub mod log;
+mod overrides;
 #[cfg(feature = "sim")]
 pub mod plots;
 pub mod prepare;

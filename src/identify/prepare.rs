@@ -10,7 +10,7 @@ use holdfast_core::model::frames::{body_velocity_from_ned, psi_to_yaw_ned, wrap_
 use holdfast_core::model::vessel::Tau;
 use nalgebra::Vector3;
 
-use super::log::{DriveLog, DriveSample};
+use super::log::{DriveLog, DriveSample, ServoTrack};
 
 /// A gap longer than this (s) splits the log.
 const MAX_GAP_S: f64 = 1.0;
@@ -115,6 +115,7 @@ fn median_interval(run: &[DriveSample]) -> f64 {
 /// Resample one run to `rate_hz`.
 fn resample(
     run: &[DriveSample],
+    track: Option<&ServoTrack>,
     rate_hz: f64,
     a: &ActuatorParams,
     velocity_lag_s: f64,
@@ -164,13 +165,16 @@ fn resample(
     // A logged PWM is a sample of a command that changed somewhere in the interval before
     // it (or earlier still, when the log's clock is the receiver's): each is taken to act
     // `lead` intervals before the instant it was reported (`pwm_age` before its sample).
+    // Where the log's servo track knows the PWM, it is that.
     let lead = command_lead * median_interval(run);
     let mut jp = 0;
     let mut pwm_at = move |tt: f64| -> (f64, f64) {
         while jp + 1 < run.len() && run[jp + 1].t - run[jp + 1].pwm_age - lead <= tt {
             jp += 1;
         }
-        run[jp].pwm.unwrap_or(trim)
+        track
+            .and_then(|k| k.at(tt))
+            .unwrap_or(run[jp].pwm.unwrap_or(trim))
     };
     for i in 0..n {
         let t = run[0].t + i as f64 * dt;
@@ -228,7 +232,10 @@ pub fn segments(
 ) -> Vec<Series> {
     runs(&log.samples, min_s)
         .iter()
-        .map(|r| resample(r, rate_hz, a, velocity_lag_s, command_lead))
+        .map(|r| {
+            let track = log.servo_track.as_ref();
+            resample(r, track, rate_hz, a, velocity_lag_s, command_lead)
+        })
         .collect()
 }
 
@@ -256,6 +263,7 @@ mod tests {
             kind: LogKind::Tlog,
             samples,
             params: Default::default(),
+            servo_track: None,
         }
     }
 

@@ -8,7 +8,9 @@
 //! ground steering and 70 throttle, else 1 and 3), RC_CHANNELS with HEARTBEAT's mode when
 //! there are no servo outputs (MANUAL only, through the autopilot's chain,
 //! [`ManualChain::servo_for_rc`]) and PARAM_VALUE. Only the autopilot's frames count
-//! (component 1 of the first system whose HEARTBEAT is not a ground station's).
+//! (component 1 of the first system whose HEARTBEAT is not a ground station's), but for the
+//! RC_CHANNELS_OVERRIDE frames sent to it, which time the servo changes between the reports
+//! where they reproduce them ([`DriveLog::servo_track`], `super::overrides`).
 
 use std::collections::BTreeMap;
 
@@ -19,7 +21,9 @@ use holdfast_mav::{msg, RoverMode};
 use mavlink::MavHeader;
 
 use super::log::{DriveLog, DriveSample, LogError, LogKind};
+use super::overrides;
 use crate::companion::chain::{Channel, ManualChain};
+use crate::companion::station::DEFAULT_SLEWRATE_PCT_S;
 
 const STX_V1: u8 = 0xFE;
 const STX_V2: u8 = 0xFD;
@@ -255,9 +259,21 @@ pub fn read(bytes: &[u8]) -> Result<DriveLog, LogError> {
             "GLOBAL_POSITION_INT from the autopilot".into(),
         ));
     }
+    // The recorded overrides, where they reproduce the servo reports, time each change.
+    let slew = params
+        .get("MOT_SLEWRATE")
+        .copied()
+        .filter(|v| (0.0..=1000.0).contains(v))
+        .unwrap_or(DEFAULT_SLEWRATE_PCT_S);
+    let servo_track = t0.and_then(|t0| {
+        let mut k = overrides::track(&recs, ap, &chain, slew, &servos)?;
+        k.points.iter_mut().for_each(|p| p.0 -= t0);
+        Some(k)
+    });
     Ok(DriveLog {
         kind: LogKind::Tlog,
         samples,
         params,
+        servo_track,
     })
 }

@@ -166,5 +166,6 @@ pub fn truth_log(truth: &[holdfast_sitl::physics::Truth], from: f64, to: f64) ->
         kind: LogKind::Live,
         samples,
         params: Default::default(),
+        servo_track: None,
     }
 }

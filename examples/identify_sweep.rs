@@ -1,22 +1,22 @@
 //! Issue 12's identification over many runs, for choosing the fit: `cargo run --release
-//! --features sim --example identify_sweep -- [SEEDS] [--truth] [--table]` (SEEDS like 1-10,
+//! --features sim --example identify_sweep -- [SEEDS] [--truth|--bin] [--table]` (SEEDS like 1-10,
 //! the default). Each of the four truth hulls of `tests/scenario_identify.rs` is driven by a
 //! 5-minute `identify --run` on the lock-step harness (default sensor noise, 0.3 m GPS wander,
 //! the seed also that of the random-steering leg) once per seed; the recorded log (with
 //! `--truth`: the hull's own velocities and servo PWM instead, what the manoeuvre excites
-//! without the sensors) is fitted and the errors against the truth printed: worst relative
+//! without the sensors; with `--bin`: the SITL's DataFlash log of the run) is fitted and the errors against the truth printed: worst relative
 //! error of a11 a22 a33 b1 b2 b3, worst absolute error of a23 a32, the estimate kept, and the
 //! same for the equation-error and output-error candidates. One run takes a fraction of a
 //! second: a single run per hull (the tests) is a sample of this spread, not its centre. Ends
 //! with each hull's count within the issue's bounds and its median errors.
-use holdfast::identify::identify;
+use holdfast::identify::{identify, parse_log};
 use holdfast::lockstep::hulls::identify_hulls;
 use holdfast::lockstep::identify::{fit_options, guided, run_guided, ParamErrors};
 
 fn main() -> anyhow::Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let flag = |f: &str| args.iter().any(|a| a == f);
-    let (truth_side, table) = (flag("--truth"), flag("--table"));
+    let (truth_side, table, bin) = (flag("--truth"), flag("--table"), flag("--bin"));
     let seeds = args
         .iter()
         .find(|a| !a.starts_with("--"))
@@ -38,7 +38,13 @@ fn main() -> anyhow::Result<()> {
                 println!("{name} s{seed}: no result");
                 continue;
             };
-            let truth_log = truth_side.then(|| run.truth_log());
+            let truth_log = if truth_side {
+                Some(run.truth_log())
+            } else if bin {
+                Some(parse_log(&run.bin)?)
+            } else {
+                None
+            };
             let log = truth_log.as_ref().unwrap_or(&run.result.log);
             match identify(log, &opts) {
                 Ok(fit) => {

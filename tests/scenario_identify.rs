@@ -5,8 +5,8 @@
 
 use holdfast::companion::guided::RunEnd;
 use holdfast::companion::PhaseKind;
-use holdfast::identify::identify;
 use holdfast::identify::log::DriveLog;
+use holdfast::identify::{identify, parse_log};
 use holdfast::lockstep::identify::{
     fit_options, guided, identify_cmd, run_guided, run_to_result, ParamErrors, COMPANION,
 };
@@ -16,8 +16,12 @@ use holdfast_mav::dialect::{MavCmd, MavResult};
 use holdfast_mav::{msg, Address, RoverMode};
 
 /// The four hulls through a 300 s run: each completes, says its progress, ends in HOLD
-/// without overrides, and gives (name, truth, the truth-side log, the recorded log).
-fn four_runs(exact_sensors: bool) -> Vec<(&'static str, VesselParams, DriveLog, DriveLog)> {
+/// without overrides, and gives its [`Run`].
+/// One guided run's logs: (hull name, truth, the truth-side log, the recorded log, the SITL's
+/// `.bin`).
+type Run = (&'static str, VesselParams, DriveLog, DriveLog, DriveLog);
+
+fn four_runs(exact_sensors: bool) -> Vec<Run> {
     holdfast::lockstep::hulls::identify_hulls()
         .into_iter()
         .enumerate()
@@ -55,19 +59,29 @@ fn four_runs(exact_sensors: bool) -> Vec<(&'static str, VesselParams, DriveLog, 
             assert!(r.log.samples.len() > 2900, "{}", r.log.samples.len());
             let slew = r.log.params.get("MOT_SLEWRATE");
             assert_eq!(slew, Some(&100.0), "the chain's parameters go with the log");
-            (name, truth, run.truth_log(), run.result.log)
+            let bin = parse_log(&run.bin).expect("the SITL's .bin reads");
+            (name, truth, run.truth_log(), run.result.log, bin)
         })
         .collect()
 }
 
-fn fit_all(
-    runs: &[(&'static str, VesselParams, DriveLog, DriveLog)],
-    recorded: bool,
-) -> (f64, f64) {
+/// Which log of a [`Run`] is fitted.
+#[derive(Clone, Copy)]
+enum Source {
+    TruthSide,
+    Recorded,
+    Bin,
+}
+
+fn fit_all(runs: &[Run], source: Source) -> (f64, f64) {
     let opts = fit_options();
     let mut worst = (0.0f64, 0.0f64);
-    for (name, truth, truth_side, rec) in runs {
-        let log = if recorded { rec } else { truth_side };
+    for (name, truth, truth_side, rec, bin) in runs {
+        let log = match source {
+            Source::TruthSide => truth_side,
+            Source::Recorded => rec,
+            Source::Bin => bin,
+        };
         let fit = identify(log, &opts).unwrap();
         let e = ParamErrors::of(truth, &fit.vessel);
         eprintln!(
@@ -86,11 +100,11 @@ fn fit_all(
     worst
 }
 
-/// Issue 12's acceptance over [`four_runs`]: the fit of the recorded (else the truth-side) log
-/// gives a11 a22 a33 b1 b2 b3 within 10 % and a23 a32 within 0.02 on every hull.
-fn four_hulls_within_the_issue(exact_sensors: bool, recorded: bool) {
+/// Issue 12's acceptance over [`four_runs`]: the fit of the `source` log gives a11 a22 a33 b1
+/// b2 b3 within 10 % and a23 a32 within 0.02 on every hull.
+fn four_hulls_within_the_issue(exact_sensors: bool, source: Source) {
     let runs = four_runs(exact_sensors);
-    let (rel, abs) = fit_all(&runs, recorded);
+    let (rel, abs) = fit_all(&runs, source);
     assert!(rel < 0.10 && abs < 0.02, "{rel} {abs}");
 }
 
@@ -99,7 +113,7 @@ fn four_hulls_within_the_issue(exact_sensors: bool, recorded: bool) {
 /// gives a11 a22 a33 b1 b2 b3 within 10 % and a23 a32 within 0.02 on all four hulls.
 #[test]
 fn a_five_minute_run_excites_every_parameter_of_four_hulls() {
-    four_hulls_within_the_issue(false, false);
+    four_hulls_within_the_issue(false, Source::TruthSide);
 }
 
 /// What holdfast records is what the hull did: with exact sensors at 10 Hz the recorded log
@@ -112,7 +126,7 @@ fn a_five_minute_run_excites_every_parameter_of_four_hulls() {
 /// heavy hull's).
 #[test]
 fn the_recorded_log_is_the_truth_with_exact_sensors() {
-    four_hulls_within_the_issue(true, true);
+    four_hulls_within_the_issue(true, Source::Recorded);
 }
 
 /// Issue 12's acceptance on the recorded log with the default noise and 0.3 m GPS wander.
@@ -125,7 +139,19 @@ fn the_recorded_log_is_the_truth_with_exact_sensors() {
 /// and 15 of 20, and on this test's heavy drive `a23` 0.033.
 #[test]
 fn a_five_minute_run_recovers_four_truth_hulls_from_what_holdfast_recorded() {
-    four_hulls_within_the_issue(false, true);
+    four_hulls_within_the_issue(false, Source::Recorded);
+}
+
+/// Issue 12's acceptance on the SITL's DataFlash `.bin` of the same runs (GPS, ATT, RCOU at
+/// Rover's 10 Hz logging rate, the session from before the run to 3 s after it). On this
+/// test's four drives (22 Dec): worst 2.5 % and coupling 0.0107. Over seeds 1-20 of
+/// `examples/identify_sweep.rs --bin` 79 of 80 drives are within 10 % and 0.02, seeds 21-40
+/// 79 of 80 (74 and 78 before the output error was kept up to 1.6 times the equation
+/// error's held-out score, not 1.1: the light hull's judge preferred an equation error 14-41 %
+/// off).
+#[test]
+fn a_five_minute_run_recovers_four_truth_hulls_from_the_sitls_bin() {
+    four_hulls_within_the_issue(false, Source::Bin);
 }
 
 /// Each abort path lets go as `holdfast run` does (its STATUSTEXT, neutral then 0), ends

@@ -82,8 +82,15 @@ fn least_squares_or_iv(fit: Result<EquationFit, FitError>) -> Result<Estimate, F
 /// than this factor. Chosen on examples/identify_sweep.rs (four hulls, seeds 1-10, noisy
 /// recorded logs): within the bounds 20 of 40 with the output error only when 0.9
 /// times better (the rule before), 24 of 40 with 1.1; on seeds 11-20, not used to choose, 10
-/// and 17 of 40.
-const OE_MARGIN: f64 = 1.1;
+/// and 17 of 40. Raised to 1.6 on 22 Dec from the SITL's `.bin` of the same guided runs
+/// (`identify_sweep --bin`, seeds 1-20): with 1.1 the light hull kept an equation error
+/// 14-41 % off `a11` on 5 drives of 20, at ratios 1.10-1.52, where the output error was within
+/// 6 % on all 20; 74 of 80 within the bounds with 1.1, 79 with 1.6. Seeds 21-40 (not
+/// used to choose): `.bin` 78 and 79 of 80, recorded logs 78 and 79; recorded logs seeds 1-20
+/// 80 and 80; the scripted tlog and `.bin` drives of tests/identify_sitl.rs' hulls (16 seeds)
+/// and the 13 MAVProxy tlogs the same with both. A wrong minimum still shows: 2.2 times the
+/// score on one drive of 40 (15 Dec).
+const OE_MARGIN: f64 = 1.6;
 
 /// Root mean square (0 of nothing).
 pub fn rms<T: Borrow<f64>>(x: impl IntoIterator<Item = T>) -> f64 {

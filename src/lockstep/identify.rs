@@ -55,6 +55,8 @@ pub struct FinishedRun {
     pub outcome: Outcome,
     /// The companion still overrode the sticks then.
     pub overriding: bool,
+    /// The SITL's DataFlash log of the whole session (`.bin`, as on the autopilot's SD card).
+    pub bin: Vec<u8>,
 }
 
 impl FinishedRun {
@@ -66,17 +68,26 @@ impl FinishedRun {
     }
 }
 
-/// Start `s` and run it to the companion's result (`None` if none by `t_max`), then 3 s on.
+/// Start `s` with the SITL's DataFlash log and run it to the companion's result (`None` if
+/// none by `t_max`), then 3 s on.
 pub fn run_guided(s: &Scenario, t_max: f64) -> anyhow::Result<Option<FinishedRun>> {
     let mut sess = s.start()?;
+    sess.h.vehicle.start_dataflash();
     let Some(result) = run_to_result(&mut sess, t_max) else {
         return Ok(None);
     };
     sess.run_until(sess.t() + 3.0);
+    let bin = sess
+        .h
+        .vehicle
+        .dataflash()
+        .map(|d| d.take())
+        .unwrap_or_default();
     Ok(Some(FinishedRun {
         result,
         outcome: sess.outcome(),
         overriding: sess.overriding(),
+        bin,
     }))
 }
 

@@ -60,12 +60,13 @@ fn schedule() -> String {
 /// absolute for `a23` and `a32`, for every hull.
 ///
 /// Measured on 22 Dec, since the fit times each servo change by the overrides MAVProxy
-/// recorded as it forwarded them (`holdfast::identify::overrides`), 13 runs (the heavy hull 7,
-/// two of them with the identify tests running beside): heavy within 2.95 % (`a22`) and 0.015
-/// (`a23`); light, coupled and mixed within 1.2 % and 0.0044. The servo reports alone (the
-/// same 13 tlogs): heavy `a22` up to 7.3 %, `b2` 7.8 %, `a23` 0.042 (within the bounds
-/// on 3 of 7), the others within 8.0 % and 0.013; the test held the heavy hull to 15 % and
-/// 0.06 then. See docs/identify.md.
+/// recorded as it forwarded them (`holdfast::identify::overrides`), 9 drives of the heavy
+/// hull and 4 of each other (two with the identify tests running beside, four with both
+/// cores kept busy): heavy within 2.95 % (`a22`) and 0.015 (`a23`); light, coupled and mixed
+/// within 1.64 % and 0.0044. The servo reports alone (13 of those tlogs, the heavy hull's
+/// 7): heavy `a22` up to 7.3 %, `b2` 7.8 %, `a23` 0.042 (within the bounds on 3 of
+/// 7), the others within 8.0 % and 0.013; the test held the heavy hull to 15 % and 0.06
+/// then. See docs/identify.md.
 fn bound(param: &str) -> f64 {
     match param {
         "a23" | "a32" => 0.02,

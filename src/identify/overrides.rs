@@ -148,7 +148,9 @@ fn simulate(
             continue;
         };
         let mut tt = t;
-        loop {
+        // Bounded however the times round.
+        let steps = ((end - t) / SLEW_STEP_S).ceil().max(0.0) as usize + 2;
+        for _ in 0..steps {
             out.push((tt, Some(chain.servo_for_demand((st, th)))));
             if th == target || tt >= end {
                 break;

@@ -174,29 +174,10 @@ fn from_reports(d: &Drive) -> impl Fn(f64) -> Option<(f64, f64)> + '_ {
     }
 }
 
-/// Overrides at any phase of the 10 Hz reports, the autopilot 10x the ground station's clock
-/// (as the MAVProxy test's SITL), frames stamped up to 2 ms of its clock (20 ms of the
-/// autopilot's) late: the track has the servo PWM of nearly every autopilot tick, the
-/// reports far fewer.
-#[test]
-fn the_recorded_overrides_time_each_servo_change() {
-    for seed in 1..4 {
-        let d = drive(seed, 10.0, 0.002, 120.0, (0.0, 0.0));
-        let track = track(&d.recs, 1, &rover(), 100.0, &d.reports).expect("a track");
-        let by_track = error(&d, (1.0, 120.0), &|t| track.at(t));
-        let by_reports = error(&d, (1.0, 120.0), &from_reports(&d));
-        eprintln!("{by_track:?} {by_reports:?}");
-        assert!(
-            by_track.0 > 0.95 && by_track.1 < by_reports.1 / 3.0,
-            "{by_track:?} {by_reports:?}"
-        );
-    }
-}
-
-/// At the autopilot's own pace with frames stamped up to 20 ms late, too.
-#[test]
-fn a_real_time_drive_is_timed_as_well() {
-    let d = drive(7, 1.0, 0.02, 120.0, (0.0, 0.0));
+/// A 120 s drive of `drive(seed, speedup, late_s, ..)`: the track knows over 95 % of the
+/// autopilot's ticks, with a third of the reports' mean error or less.
+fn timed_better_than_the_reports(seed: u64, speedup: f64, late_s: f64) {
+    let d = drive(seed, speedup, late_s, 120.0, (0.0, 0.0));
     let track = track(&d.recs, 1, &rover(), 100.0, &d.reports).expect("a track");
     let by_track = error(&d, (1.0, 120.0), &|t| track.at(t));
     let by_reports = error(&d, (1.0, 120.0), &from_reports(&d));
@@ -205,6 +186,24 @@ fn a_real_time_drive_is_timed_as_well() {
         by_track.0 > 0.95 && by_track.1 < by_reports.1 / 3.0,
         "{by_track:?} {by_reports:?}"
     );
+}
+
+/// Overrides at any phase of the 10 Hz reports, the autopilot 10x the ground station's clock
+/// (as the MAVProxy test's SITL), frames stamped up to 2 ms of its clock (20 ms of the
+/// autopilot's) late: the track has the servo PWM of nearly every autopilot tick (measured
+/// 1.8-2.2 us mean error), the reports far fewer (12.7-13.9 us).
+#[test]
+fn the_recorded_overrides_time_each_servo_change() {
+    for seed in 1..4 {
+        timed_better_than_the_reports(seed, 10.0, 0.002);
+    }
+}
+
+/// At the autopilot's own pace with frames stamped up to 20 ms late, too (2.1 us against
+/// 12.7 us).
+#[test]
+fn a_real_time_drive_is_timed_as_well() {
+    timed_better_than_the_reports(7, 1.0, 0.02);
 }
 
 /// Where the autopilot did not follow the overrides (20 s in HOLD at trim), the track does

@@ -59,15 +59,23 @@ fn identify_hull(k: usize) -> Identified {
     identify_bytes(&record_hull(k).tlog)
 }
 
-/// Each hull within bounds set from 16 fits of it (this drive and 7 with other noise and
-/// manoeuvre seeds, each from its tlog and its `.bin`; 21 Dec, the samples after a command
-/// change weighted apart): worst errors hull 0 6.4 % / 0.014, hull 1 2.5 % / 0.017, hull 2
+/// Each hull within the 10 % and 0.02. Earlier bounds were set from 16 fits of it
+/// (this drive and 7 with other noise and manoeuvre seeds, each from its tlog and its `.bin`;
+/// 21 Dec, the samples after a command change weighted apart): worst errors hull 0 6.4 % / 0.014, hull 1 2.5 % / 0.017, hull 2
 /// 5.2 % / 0.024 (`a23`), hull 3 6.9 % / 0.008. 63 of the 64 fits meet the 10 % and
 /// 0.02 (hulls 16, 16, 15, 16 of 16; before, with one weight per output, 60: worst 8.3 % /
 /// 0.025, 2.6 % / 0.019, 7.6 % / 0.034, 9.5 % / 0.016; with 16 s windows weighted once, 21-22
 /// of 32 tlogs). This scripted drive excites less than
 /// `identify --run`'s, whose acceptance is tests/scenario_identify.rs. Hull 2 has `a23`,
 /// `a32` and at full throttle (2.2 m/s) unstable sway and yaw. See docs/identify.md.
+///
+/// 22 Dec, with the tlog's recorded overrides timing the servo changes, 16 drives per hull
+/// (this one and 15 with SITL seed 7 + k + 1000 s and manoeuvre seed k + 10 s, s = 1..15):
+/// 62 of 64 tlogs and 61 of 64 `.bin`s within the bounds (the servo reports alone:
+/// 61 of 64 tlogs, failing on other drives). Worst over tlog and `.bin`: hull 0 9.0 % / 0.027,
+/// hull 1 4.5 % / 0.064 (one tlog; the same drive's `.bin` 0.005), hull 2 2.9 % / 0.011,
+/// hull 3 14.7 % / 0.020 (`.bin`s). Hull 2's couplings are held to the 0.02 now
+/// (0.03 before).
 ///
 /// The same drive's DataFlash `.bin`, as the SITL writes it like ArduPilot's SD card, is held
 /// to the same bounds.
@@ -87,7 +95,7 @@ fn four_hulls_are_recovered_from_a_tlog_and_the_autopilots_bin() {
             "hull {name}: rel a11 a22 a33 b1 b2 b3 {rel:.3?}, abs a23 a32 {abs:.3?}\n{}",
             id.report.table()
         );
-        let (tol_rel, tol_abs) = [(0.10, 0.02), (0.10, 0.02), (0.10, 0.03), (0.10, 0.02)][k];
+        let (tol_rel, tol_abs) = (0.10, 0.02);
         for (i, e) in rel.iter().enumerate() {
             if *e > tol_rel {
                 bad.push(format!("hull {name} param {i}: {e:.3} > {tol_rel}"));

@@ -8,7 +8,9 @@
 //! error of a11 a22 a33 b1 b2 b3, worst absolute error of a23 a32, the estimate kept, and the
 //! same for the equation-error and output-error candidates. One run takes a fraction of a
 //! second: a single run per hull (the tests) is a sample of this spread, not its centre. Ends
-//! with each hull's count within the issue's bounds and its median errors.
+//! with each hull's count within the issue's bounds, its median errors, and how its errors
+//! compare with the fit's reported standard deviations (median |error| / std over the eight
+//! parameters and drives, and the share within 2 std: about 0.67 and 95 % if calibrated).
 use holdfast::identify::{identify, parse_log};
 use holdfast::lockstep::hulls::identify_hulls;
 use holdfast::lockstep::identify::{fit_options, guided, run_guided, ParamErrors};
@@ -31,6 +33,7 @@ fn main() -> anyhow::Result<()> {
     let mut per_hull = Vec::new();
     for (name, truth) in identify_hulls() {
         let (mut hull_pass, mut rel, mut coupling) = (0, Vec::new(), Vec::new());
+        let mut z: Vec<f64> = Vec::new();
         for seed in a..=b {
             let mut s = guided(seed, truth, 300.0);
             s.companion.identify.seed = seed;
@@ -63,6 +66,21 @@ fn main() -> anyhow::Result<()> {
                         pass += 1;
                         hull_pass += 1;
                     }
+                    // Each parameter's error in units of its reported standard deviation.
+                    for r in &fit.report.params {
+                        let t = match r.name {
+                            "a11" => truth.a11,
+                            "a22" => truth.a22,
+                            "a23" => truth.a23,
+                            "a32" => truth.a32,
+                            "a33" => truth.a33,
+                            "b1" => truth.b1,
+                            "b2" => truth.b2,
+                            "b3" => truth.b3,
+                            _ => continue,
+                        };
+                        z.push(((r.value - t) / r.std).abs());
+                    }
                     rel.push(e.worst_rel);
                     coupling.push(e.coupling);
                     worst = (worst.0.max(e.worst_rel), worst.1.max(e.coupling));
@@ -81,13 +99,24 @@ fn main() -> anyhow::Result<()> {
                 Err(e) => println!("{name} s{seed}: {e}"),
             }
         }
-        per_hull.push((name, hull_pass, rel.len(), median(rel), median(coupling)));
+        let covered = z.iter().filter(|z| **z <= 2.0).count() as f64 / z.len().max(1) as f64;
+        let zs = (median(z), covered);
+        per_hull.push((
+            name,
+            hull_pass,
+            rel.len(),
+            median(rel),
+            median(coupling),
+            zs,
+        ));
     }
-    for (name, p, of, rel, coupling) in per_hull {
+    for (name, p, of, rel, coupling, (z, covered)) in per_hull {
         println!(
-            "{name}: {p} of {of} within 10 % and 0.02; median worst {:.1} %, coupling {:.4}",
+            "{name}: {p} of {of} within 10 % and 0.02; median worst {:.1} %, coupling {:.4}; \
+             error / reported std: median {z:.2}, within 2 std {:.0} %",
             100.0 * rel,
-            coupling
+            coupling,
+            100.0 * covered
         );
     }
     println!(

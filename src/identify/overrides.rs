@@ -235,19 +235,21 @@ pub fn track(
         .map(|m| m.is_some_and(|m| m <= MATCH_US))
         .collect();
     let matched = ok.iter().filter(|o| **o).count() as f64 / reports.len() as f64;
-    tracing::info!(
-        overrides = ovr.len(),
-        delay_s = delay,
-        matched,
-        "tlog: the recorded overrides time the servo changes"
-    );
+    let pct = (100.0 * matched).round();
     if matched < MIN_MATCHED {
         tracing::warn!(
-            matched,
-            "tlog: the recorded overrides do not explain the servo reports; the reports alone time the changes"
+            "tlog: the {} recorded overrides reproduce only {pct} % of the servo reports; \
+             the reports alone time the servo changes",
+            ovr.len()
         );
         return None;
     }
+    tracing::info!(
+        "tlog: {} recorded overrides time the servo changes ({pct} % of the servo reports \
+         reproduced, {:.1} ms after their stamps)",
+        ovr.len(),
+        delay * 1e3
+    );
     Some(trusted(track, reports, &ok))
 }
 

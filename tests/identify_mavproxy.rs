@@ -68,7 +68,8 @@ fn schedule() -> String {
 /// hull's `a23` 0.0004-0.015 on 9 drives and 0.0205 on the CI run's. That spread is the
 /// heavy hull's in the lock-step harness too, where every command is on time
 /// (`examples/identify_sweep.rs`: median 0.009, up to 0.019 over 20 guided drives): the
-/// sensors' noise, not the drive's timing, so the test holds it with a margin. The servo
+/// fit's own spread on this hull (the sensors' noise and its remaining bias), not the
+/// drive's timing, so the test holds it with a margin. The servo
 /// reports alone (13 of those tlogs, the heavy hull's 7): heavy `a22` up to 7.3 %, `b2`
 /// 7.8 %, `a23` 0.042 (within the bounds on 3 of 7), the others within 8.0 % and
 /// 0.013; the test held the heavy hull to 15 % and 0.06 then. See docs/identify.md.

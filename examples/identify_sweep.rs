@@ -14,6 +14,7 @@
 use holdfast::identify::{identify, parse_log};
 use holdfast::lockstep::hulls::identify_hulls;
 use holdfast::lockstep::identify::{fit_options, guided, run_guided, ParamErrors};
+use holdfast_core::ident::{theta_of, Param};
 
 fn main() -> anyhow::Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -66,20 +67,14 @@ fn main() -> anyhow::Result<()> {
                         pass += 1;
                         hull_pass += 1;
                     }
-                    // Each parameter's error in units of its reported standard deviation.
+                    // Each model parameter's error in units of its reported standard
+                    // deviation (the constant force has no truth to compare with).
+                    let theta = theta_of(&truth, (0.0, 0.0));
                     for r in &fit.report.params {
-                        let t = match r.name {
-                            "a11" => truth.a11,
-                            "a22" => truth.a22,
-                            "a23" => truth.a23,
-                            "a32" => truth.a32,
-                            "a33" => truth.a33,
-                            "b1" => truth.b1,
-                            "b2" => truth.b2,
-                            "b3" => truth.b3,
-                            _ => continue,
-                        };
-                        z.push(((r.value - t) / r.std).abs());
+                        let i = Param::ALL.iter().position(|p| p.name() == r.name);
+                        if let Some(i) = i.filter(|&i| i < Param::ForceEast as usize) {
+                            z.push(((r.value - theta[i]) / r.std).abs());
+                        }
                     }
                     rel.push(e.worst_rel);
                     coupling.push(e.coupling);

@@ -67,21 +67,6 @@ impl ServoTrack {
         let k = self.points.partition_point(|(tp, _)| *tp <= t);
         self.points.get(k.checked_sub(1)?)?.1
     }
-
-    /// The share of `[from, to]` the track knows.
-    pub fn known_fraction(&self, from: f64, to: f64) -> f64 {
-        if to <= from {
-            return 0.0;
-        }
-        let mut known = 0.0;
-        for (k, (t, v)) in self.points.iter().enumerate() {
-            let end = self.points.get(k + 1).map_or(to, |p| p.0).min(to);
-            if v.is_some() {
-                known += (end - t.max(from)).max(0.0);
-            }
-        }
-        (known / (to - from)).clamp(0.0, 1.0)
-    }
 }
 
 /// Why a log could not be read.

@@ -42,7 +42,9 @@ const MIN_OVERRIDES: usize = 20;
 
 /// Ground station stamp (s) to autopilot time (s).
 struct ClockMap {
+    /// The line: `line0 + rate (stamp - s0)`.
     s0: f64,
+    line0: f64,
     rate: f64,
     /// (stamp, boot - line(stamp)) of the autopilot's frames, in stamp order.
     resid: Vec<(f64, f64)>,
@@ -74,7 +76,8 @@ impl ClockMap {
             .map(|(s, t)| (*s, t - (line0 + rate * (s - s0))))
             .collect();
         Some(ClockMap {
-            s0: s0 - line0 / rate,
+            s0,
+            line0,
             rate,
             resid,
         })
@@ -91,7 +94,7 @@ impl ClockMap {
             .map(|(_, r)| *r)
             .fold(f64::NEG_INFINITY, f64::max);
         let offset = if offset.is_finite() { offset } else { 0.0 };
-        self.rate * (s - self.s0) + offset
+        self.line0 + self.rate * (s - self.s0) + offset
     }
 }
 
@@ -253,35 +256,28 @@ pub fn track(
     Some(trusted(track, reports, &ok))
 }
 
-/// `track` kept only between two consecutive reports it reproduces (`ok`).
+/// `track` kept only between two consecutive reports it reproduces (`ok`): unknown before
+/// the first report, after the last, and over each interval with an end not reproduced.
 fn trusted(track: ServoTrack, reports: &[(f64, (f64, f64))], ok: &[bool]) -> ServoTrack {
-    let good = |t: f64| {
-        let k = reports.partition_point(|(tr, _)| *tr <= t);
-        k > 0 && k < reports.len() && ok[k - 1] && ok[k]
-    };
-    let mut points = Vec::with_capacity(track.points.len());
-    // Each report's interval starts unknown unless trusted; a point inside it keeps its
-    // value only when the interval is trusted.
-    let mut marks: Vec<(f64, Option<(f64, f64)>)> = Vec::new();
-    for (k, (t, _)) in reports.iter().enumerate() {
-        if k + 1 < reports.len() && !(ok[k] && ok[k + 1]) {
-            marks.push((*t, None));
-        } else if k + 1 < reports.len() {
-            marks.push((*t, track.at(*t)));
-        }
-    }
-    let (mut i, mut j) = (0, 0);
-    while i < track.points.len() || j < marks.len() {
-        let take_mark =
-            j < marks.len() && (i >= track.points.len() || marks[j].0 <= track.points[i].0);
-        if take_mark {
-            points.push(marks[j]);
-            j += 1;
-        } else {
-            let (t, v) = track.points[i];
-            points.push((t, v.filter(|_| good(t))));
+    let mut points = Vec::with_capacity(track.points.len() + reports.len());
+    let mut i = 0;
+    for (k, w) in reports.windows(2).enumerate() {
+        let (from, to) = (w[0].0, w[1].0);
+        while i < track.points.len() && track.points[i].0 <= from {
             i += 1;
         }
+        if !(ok[k] && ok[k + 1]) {
+            points.push((from, None));
+            continue;
+        }
+        points.push((from, track.at(from)));
+        while i < track.points.len() && track.points[i].0 < to {
+            points.push(track.points[i]);
+            i += 1;
+        }
+    }
+    if let Some((last, _)) = reports.last() {
+        points.push((*last, None));
     }
     ServoTrack { points }
 }

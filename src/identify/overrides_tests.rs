@@ -5,6 +5,7 @@ use holdfast_mav::dialect::{
     ATTITUDE_DATA, GLOBAL_POSITION_INT_DATA, RC_CHANNELS_OVERRIDE_DATA, SERVO_OUTPUT_RAW_DATA,
 };
 use holdfast_sitl::output::{OutputChain, OutputParams, Steering};
+use holdfast_sitl::rng::Rng;
 use mavlink::MavHeader;
 
 use super::*;
@@ -13,25 +14,9 @@ use crate::companion::chain::Channel;
 const EPOCH_US: u64 = 1_767_225_600_000_000;
 const TICK_S: f64 = 0.01;
 
-struct Lcg(u64);
-
-impl Lcg {
-    /// Uniform in [0, 1).
-    fn next(&mut self) -> f64 {
-        self.0 = self
-            .0
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        (self.0 >> 11) as f64 / (1u64 << 53) as f64
-    }
-}
-
+/// The chain with Rover's defaults, as a tlog without PARAM_VALUEs gets it.
 fn rover() -> ManualChain {
-    ManualChain {
-        steering: Channel::ROVER,
-        throttle: Channel::ROVER,
-        ..ManualChain::default()
-    }
+    ManualChain::from_params(&|_| None, 1, 3, Channel::ROVER)
 }
 
 /// A drive as a ground station records it.
@@ -49,7 +34,7 @@ struct Drive {
 /// each override reaches the autopilot 1 ms after its stamp. `hold` is a span of autopilot
 /// time in which the autopilot outputs trim (HOLD) whatever the overrides say.
 fn drive(seed: u64, speedup: f64, late_s: f64, duration_s: f64, hold: (f64, f64)) -> Drive {
-    let mut rng = Lcg(seed);
+    let mut rng = Rng::new(seed);
     let stamp = |wall: f64| EPOCH_US + (wall * 1e6) as u64;
     let header = |sys: u32, comp: u8| MavHeader {
         system_id: sys,
@@ -60,14 +45,14 @@ fn drive(seed: u64, speedup: f64, late_s: f64, duration_s: f64, hold: (f64, f64)
     let mut ovr: Vec<(f64, (u16, u16))> = Vec::new();
     let (mut wall, mut st, mut th) = (0.5 / speedup, 1500.0, 1500.0);
     while wall * speedup < duration_s {
-        st = (st + (rng.next() - 0.5) * 120.0).clamp(1100.0, 1900.0);
-        th = if rng.next() < 0.05 {
-            1500.0 + (rng.next() - 0.3) * 400.0
+        st = (st + (rng.uniform() - 0.5) * 120.0).clamp(1100.0, 1900.0);
+        th = if rng.uniform() < 0.05 {
+            1500.0 + (rng.uniform() - 0.3) * 400.0
         } else {
-            (th + (rng.next() - 0.5) * 30.0).clamp(1100.0, 1900.0)
+            (th + (rng.uniform() - 0.5) * 30.0).clamp(1100.0, 1900.0)
         };
         ovr.push((wall, (st as u16, th as u16)));
-        wall += (0.05 + 0.1 * rng.next()) / speedup;
+        wall += (0.05 + 0.1 * rng.uniform()) / speedup;
     }
     let mut recs: Vec<Record> = ovr
         .iter()
@@ -90,7 +75,7 @@ fn drive(seed: u64, speedup: f64, late_s: f64, duration_s: f64, hold: (f64, f64)
     let mut chain = OutputChain::new(OutputParams::default());
     let (mut reports, mut truth) = (Vec::new(), Vec::new());
     let (mut k, mut rc) = (0, (1500, 1500));
-    let phase = rng.next() * 0.1;
+    let phase = rng.uniform() * 0.1;
     let mut next_report = phase;
     let mut boot = 0.0;
     while boot < duration_s {
@@ -111,7 +96,7 @@ fn drive(seed: u64, speedup: f64, late_s: f64, duration_s: f64, hold: (f64, f64)
             next_report += 0.1;
             reports.push((boot, pwm));
             let ms = (boot * 1e3).round() as u32;
-            let late = |rng: &mut Lcg| stamp(now + late_s * rng.next());
+            let late = |rng: &mut Rng| stamp(now + late_s * rng.uniform());
             let msgs = [
                 MavMessage::SERVO_OUTPUT_RAW(SERVO_OUTPUT_RAW_DATA {
                     time_usec: (boot * 1e6).round() as u32,
@@ -191,7 +176,7 @@ fn timed_better_than_the_reports(seed: u64, speedup: f64, late_s: f64) {
 /// Overrides at any phase of the 10 Hz reports, the autopilot 10x the ground station's clock
 /// (as the MAVProxy test's SITL), frames stamped up to 2 ms of its clock (20 ms of the
 /// autopilot's) late: the track has the servo PWM of nearly every autopilot tick (measured
-/// 1.8-2.2 us mean error), the reports far fewer (12.7-13.9 us).
+/// 1.5-2.2 us mean error), the reports far fewer (12.4-13.4 us).
 #[test]
 fn the_recorded_overrides_time_each_servo_change() {
     for seed in 1..4 {
@@ -199,8 +184,8 @@ fn the_recorded_overrides_time_each_servo_change() {
     }
 }
 
-/// At the autopilot's own pace with frames stamped up to 20 ms late, too (2.1 us against
-/// 12.7 us).
+/// At the autopilot's own pace with frames stamped up to 20 ms late, too (2.2 us against
+/// 12.9 us).
 #[test]
 fn a_real_time_drive_is_timed_as_well() {
     timed_better_than_the_reports(7, 1.0, 0.02);

@@ -58,21 +58,19 @@ fn schedule() -> String {
 
 /// The bound of `param`'s error for hull `hull` of [`identify_hulls`]: the issue's, 10 % for
 /// the dampings and thrusts and 0.02 absolute for `a23` and `a32`, but for the heavy hull's
-/// `a23`, 0.03.
+/// `a23`, 0.03: the 10x clock's.
 ///
-/// Measured on 22 Dec, since the fit times each servo change by the overrides MAVProxy
-/// recorded as it forwarded them (`holdfast::identify::overrides`), 10 drives of the heavy
-/// hull and 5 of each other (two with the identify tests running beside, four with both
-/// cores kept busy, four in a clean-clone CI run): every damping and thrust within 2.95 %,
-/// `a32` within 0.0033, the light, coupled and mixed hulls' `a23` within 0.0044; the heavy
-/// hull's `a23` 0.0004-0.015 on 9 drives and 0.0205 on the CI run's. That spread is the
-/// heavy hull's in the lock-step harness too, where every command is on time
-/// (`examples/identify_sweep.rs`: median 0.009, up to 0.019 over 20 guided drives): the
-/// fit's own spread on this hull (the sensors' noise and its remaining bias), not the
-/// drive's timing, so the test holds it with a margin. The servo
-/// reports alone (13 of those tlogs, the heavy hull's 7): heavy `a22` up to 7.3 %, `b2`
-/// 7.8 %, `a23` 0.042 (within the bounds on 3 of 7), the others within 8.0 % and
-/// 0.013; the test held the heavy hull to 15 % and 0.06 then. See docs/identify.md.
+/// That hull slides and turns little, and its `a23` is identified from the transient after
+/// each steering change, so it follows their timing. Measured on 22 Dec with the SITL's 100 Hz
+/// truth log beside the tlog: fitted with the SITL's own servo PWM instead of the track, five
+/// of these drives gave `a23` 0.0002-0.0007; with the track, which puts each change within
+/// -20..+10 ms of the SITL's clock (a millisecond that pymavlink, MAVProxy or the SITL waits
+/// for a core is 10 ms of it), 0.0009-0.024. Ten 10x tlogs of the heavy hull (nothing else
+/// running, the identify tests or busy loops beside, once the whole suite): `a23`
+/// 0.0022-0.0185 (mean 0.0092) with this track; two clean-clone CI runs, this test sharing the
+/// two cores with the suite, gave 0.0205 and 0.0357 (`a22` and `b2` 5.7 % off then), so it
+/// runs alone (`.config/nextest.toml`). The other hulls within 1.64 % and 0.0045 over six
+/// drives each. See docs/identify.md.
 fn bound(hull: usize, param: &str) -> f64 {
     match (hull, param) {
         (1, "a23") => 0.03,
@@ -208,6 +206,7 @@ fn identify_from_the_tlog(tlog: &std::path::Path, dir: &std::path::Path) -> Vess
         .arg(&out)
         .output()
         .unwrap();
+    eprintln!("{}", String::from_utf8_lossy(&run.stderr));
     assert!(
         run.status.success(),
         "{}",

@@ -16,7 +16,9 @@
 //! Where ArduPilot gives 0 a special meaning this SITL does not model (ATC_DECEL_MAX 0 = use
 //! ATC_ACCEL_MAX, ATC_STR_RAT_MAX 0 = no limit) or divides by the value (CRUISE_SPEED,
 //! WP_SPEED), the lower bound is raised above 0. `SIM_` ranges are physical bounds for the
-//! paper's kayak. FRAME_CLASS and SYSID_THISMAV are read-only here.
+//! paper's kayak. FRAME_CLASS, SYSID_THISMAV and SCHED_LOOP_RATE (the simulation's step
+//! rate; libraries/AP_Scheduler/AP_Scheduler.cpp, @Range 50 2000 Hz, AP_Int16) are read-only
+//! here.
 //!
 //! Types are the AP_Param types of Rover/Parameters.h: FRAME_CLASS, INITIAL_MODE, LOIT_TYPE and
 //! CRUISE_THROTTLE are AP_Int8, SYSID_THISMAV and SYSID_MYGCS AP_Int16, the rest AP_Float.
@@ -63,6 +65,8 @@ pub struct Settings {
     pub tlm_stall_s: f64,
     /// The output chain (RCn_, PILOT_STEER_TYPE, MOT_, SERVOn_).
     pub output: OutputParams,
+    /// The autopilot's loop rate (Hz): the simulation's step rate (`sim.rate_hz`).
+    pub loop_rate_hz: f64,
 }
 
 impl From<&SitlConfig> for Settings {
@@ -75,12 +79,13 @@ impl From<&SitlConfig> for Settings {
             faults: Faults::from(&c.links),
             tlm_stall_s: 0.0,
             output: c.output.clone(),
+            loop_rate_hz: c.sim.rate_hz,
         }
     }
 }
 
 /// Parameters a PARAM_SET may not change here.
-pub const READ_ONLY: &[&str] = &["FRAME_CLASS", "SYSID_THISMAV"];
+pub const READ_ONLY: &[&str] = &["FRAME_CLASS", "SYSID_THISMAV", "SCHED_LOOP_RATE"];
 
 /// FRAME_CLASS Boat (Rover/Parameters.cpp @Values 2:Boat).
 const FRAME_CLASS_BOAT: f64 = 2.0;
@@ -160,6 +165,7 @@ pub static TABLE: ParamTable<Settings> = ParamTable(&[
     p!("SERVO3_TRIM", INT16, 500.0, 2200.0, "PWM", "SERVO3 (throttle) trim output", |s| s.output.servo3_trim as f64, |s, v| s.output.servo3_trim = v as u16),
     p!("SERVO3_MAX", INT16, 800.0, 2200.0, "PWM", "SERVO3 (throttle) maximum output", |s| s.output.servo3_max as f64, |s, v| s.output.servo3_max = v as u16),
     p!("SIM_GPS_WANDER", REAL32, 0.0, 100.0, "m", "slow GPS error std per axis (Gauss-Markov)", |s| s.sensors.gps_wander_m, |s, v| s.sensors.gps_wander_m = v),
+    p!("SCHED_LOOP_RATE", INT16, 50.0, 2000.0, "Hz", "main loop rate: the simulation's step rate (read-only)", |s| s.loop_rate_hz, |_s, _v| {}),
     p!("SIM_GPS_WAND_TC", REAL32, 1.0, 86_400.0, "s", "slow GPS error correlation time", |s| s.sensors.gps_wander_tc_s, |s, v| s.sensors.gps_wander_tc_s = v),
 ]);
 
@@ -199,7 +205,7 @@ mod tests {
     #[test]
     fn table_is_well_formed_and_defaults_are_in_range() {
         TABLE.check_table().unwrap();
-        assert_eq!(TABLE.len(), 33 + 11 + 19 + 2);
+        assert_eq!(TABLE.len(), 33 + 11 + 19 + 3);
         let s = settings();
         for p in TABLE.defs() {
             let v = (p.get)(&s);
@@ -230,6 +236,7 @@ mod tests {
             ("INITIAL_MODE", 10.0),
             ("FRAME_CLASS", 2.0),
             ("SYSID_THISMAV", 2.0),
+            ("SCHED_LOOP_RATE", 400.0),
         ] {
             assert!(set(&mut s, name, v).is_err(), "{name} = {v} accepted");
         }

@@ -239,6 +239,7 @@ impl Vehicle {
             faults: self.faults,
             tlm_stall_s: self.stall_remaining(),
             output: self.autopilot.output.params.clone(),
+            loop_rate_hz: 1.0 / self.physics.dt(),
         }
     }
 

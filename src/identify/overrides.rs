@@ -6,8 +6,9 @@
 //! taken from the reports, each change is up to a report interval off, which biases the
 //! coupling terms of a hull with little sway (`docs/identify.md`). Here each override is put at
 //! the autopilot's time of its stamp, goes through the MANUAL chain
-//! ([`ManualChain::manual_demand`]) and MOT_SLEWRATE (`AP_MotorsUGV::slew_limit_throttle`),
-//! and the track is kept only between servo reports it reproduces.
+//! ([`ManualChain::manual_demand`]) and MOT_SLEWRATE (`AP_MotorsUGV::slew_limit_throttle`) in
+//! the autopilot's loop (SCHED_LOOP_RATE), and the track is kept only between servo reports it
+//! reproduces.
 //!
 //! The map from the ground station's clock to the autopilot's: the autopilot's frames against
 //! their boot time, fitted by a line, then offset by the least delayed frames nearby (a frame
@@ -35,8 +36,12 @@ const MATCH_US: f64 = 6.0;
 const MISMATCH_CAP_US: f64 = 40.0;
 /// Below this share of the servo reports reproduced, the track is not used.
 const MIN_MATCHED: f64 = 0.5;
-/// Points at most this far apart (s) while the throttle slews.
-const SLEW_STEP_S: f64 = 0.005;
+/// The autopilot's loop rate (Hz) where the log does not give SCHED_LOOP_RATE: ArduPilot's
+/// default outside Copter and Sub (`SCHEDULER_DEFAULT_LOOP_RATE`,
+/// libraries/AP_Scheduler/AP_Scheduler.cpp).
+pub const DEFAULT_LOOP_RATE_HZ: f64 = 50.0;
+/// See [`Loop::next`] (s).
+const TICK_EPS_S: f64 = 1e-5;
 /// Fewer overrides than this are not a drive.
 const MIN_OVERRIDES: usize = 20;
 
@@ -126,20 +131,60 @@ fn overrides(recs: &[Record], ap: u32, map: &ClockMap) -> Vec<(f64, Option<(f64,
     out
 }
 
-/// The chain's output over time for the overrides `ovr` acting `delay` after their instants:
-/// points at each override and every [`SLEW_STEP_S`] while the throttle slews.
+/// The autopilot's loop: ticks every `period` s at `phase` (s) of it.
+#[derive(Debug, Clone, Copy)]
+struct Loop {
+    period: f64,
+    phase: f64,
+}
+
+impl Loop {
+    /// The loop of `hz` whose ticks the servo reports were sent on: the circular mean of their
+    /// times modulo the period (a report goes out in the loop that wrote the servos).
+    fn of(hz: f64, reports: &[(f64, (f64, f64))]) -> Loop {
+        let period = 1.0 / hz;
+        let w = std::f64::consts::TAU / period;
+        let (c, s) = reports.iter().fold((0.0, 0.0), |(c, s), (t, _)| {
+            let t = t.rem_euclid(period);
+            (c + (w * t).cos(), s + (w * t).sin())
+        });
+        let phase = if c == 0.0 && s == 0.0 {
+            0.0
+        } else {
+            s.atan2(c).rem_euclid(std::f64::consts::TAU) / w
+        };
+        Loop { period, phase }
+    }
+
+    /// The first tick at or after `t`, less [`TICK_EPS_S`]: a report of that tick, stamped
+    /// with its time, shows its output however the times round.
+    fn next(&self, t: f64) -> f64 {
+        self.phase + ((t - self.phase) / self.period).ceil() * self.period - TICK_EPS_S
+    }
+}
+
+/// The chain's output over time for the overrides `ovr` taking effect `delay` after their
+/// instants, at the next tick of the autopilot's loop `lp`: the tick that first sees an
+/// override sets the steering and takes the throttle one slew step (`slew` %/s times the
+/// period) toward it, each later tick one more, and of two overrides before the same tick only
+/// the later counts (Rover's `set_servos` through `AP_MotorsUGV::output`, which slews in the
+/// call that takes the new demand).
 fn simulate(
     ovr: &[(f64, Option<(f64, f64)>)],
     chain: &ManualChain,
     slew: f64,
+    lp: Loop,
     delay: f64,
 ) -> Vec<(f64, Option<(f64, f64)>)> {
     let mut out = Vec::with_capacity(ovr.len() * 2);
     // (steering demand, throttle target, throttle after the slew)
     let mut state: Option<(f64, f64, f64)> = None;
     for (k, (t, rc)) in ovr.iter().enumerate() {
-        let t = t + delay;
-        let end = ovr.get(k + 1).map_or(t + 1.0, |n| n.0 + delay);
+        let t = lp.next(t + delay);
+        let end = ovr.get(k + 1).map_or(t + 1.0, |n| lp.next(n.0 + delay));
+        if end <= t {
+            continue;
+        }
         state = rc.map(|rc| {
             let (st, th) = chain.manual_demand(rc);
             // The first override after none: the throttle is taken as already there.
@@ -152,15 +197,14 @@ fn simulate(
         };
         let mut tt = t;
         // Bounded however the times round.
-        let steps = ((end - t) / SLEW_STEP_S).ceil().max(0.0) as usize + 2;
+        let steps = ((end - t) / lp.period).round().max(0.0) as usize + 1;
         for _ in 0..steps {
+            th = slew_toward(th, target, slew, lp.period);
             out.push((tt, Some(chain.servo_for_demand((st, th)))));
-            if th == target || tt >= end {
+            tt += lp.period;
+            if th == target || tt >= end - 1e-9 {
                 break;
             }
-            let step = SLEW_STEP_S.min(end - tt);
-            th = slew_toward(th, target, slew, step);
-            tt += step;
         }
         state = Some((st, target, th));
     }
@@ -188,8 +232,10 @@ pub fn track(
     ap: u32,
     chain: &ManualChain,
     slew_pct_s: f64,
+    loop_hz: f64,
     reports: &[(f64, (f64, f64))],
 ) -> Option<ServoTrack> {
+    let lp = Loop::of(loop_hz, reports);
     let frames: Vec<(f64, f64)> = recs
         .iter()
         .filter(|(_, h, _)| h.system_id == ap && h.component_id == 1)
@@ -209,7 +255,7 @@ pub fn track(
     }
     let score = |delay: f64| -> (f64, ServoTrack) {
         let track = ServoTrack {
-            points: simulate(&ovr, chain, slew_pct_s, delay),
+            points: simulate(&ovr, chain, slew_pct_s, lp, delay),
         };
         let s = mismatches(&track, reports)
             .iter()

@@ -13,6 +13,8 @@ use crate::companion::chain::Channel;
 
 const EPOCH_US: u64 = 1_767_225_600_000_000;
 const TICK_S: f64 = 0.01;
+/// The SITL's loop rate, as its SCHED_LOOP_RATE says.
+const LOOP_HZ: f64 = 1.0 / TICK_S;
 
 /// The chain with Rover's defaults, as a tlog without PARAM_VALUEs gets it.
 fn rover() -> ManualChain {
@@ -160,15 +162,16 @@ fn from_reports(d: &Drive) -> impl Fn(f64) -> Option<(f64, f64)> + '_ {
 }
 
 /// A 120 s drive of `drive(seed, speedup, late_s, ..)`: the track knows over 95 % of the
-/// autopilot's ticks, with a third of the reports' mean error or less.
+/// autopilot's ticks, with an eighth of the reports' mean error or less. (A track whose ticks
+/// a report of the same instant did not see, by rounding, was a tick early: 3.5 us.)
 fn timed_better_than_the_reports(seed: u64, speedup: f64, late_s: f64) {
     let d = drive(seed, speedup, late_s, 120.0, (0.0, 0.0));
-    let track = track(&d.recs, 1, &rover(), 100.0, &d.reports).expect("a track");
+    let track = track(&d.recs, 1, &rover(), 100.0, LOOP_HZ, &d.reports).expect("a track");
     let by_track = error(&d, (1.0, 120.0), &|t| track.at(t));
     let by_reports = error(&d, (1.0, 120.0), &from_reports(&d));
     eprintln!("{by_track:?} {by_reports:?}");
     assert!(
-        by_track.0 > 0.95 && by_track.1 < by_reports.1 / 3.0,
+        by_track.0 > 0.95 && by_track.1 < by_reports.1 / 8.0,
         "{by_track:?} {by_reports:?}"
     );
 }
@@ -176,7 +179,7 @@ fn timed_better_than_the_reports(seed: u64, speedup: f64, late_s: f64) {
 /// Overrides at any phase of the 10 Hz reports, the autopilot 10x the ground station's clock
 /// (as the MAVProxy test's SITL), frames stamped up to 2 ms of its clock (20 ms of the
 /// autopilot's) late: the track has the servo PWM of nearly every autopilot tick (measured
-/// 1.5-2.2 us mean error), the reports far fewer (12.4-13.4 us).
+/// 0.36-0.47 us mean error over 98.1-98.8 % of them), the reports far fewer (12.4-13.4 us).
 #[test]
 fn the_recorded_overrides_time_each_servo_change() {
     for seed in 1..4 {
@@ -184,7 +187,7 @@ fn the_recorded_overrides_time_each_servo_change() {
     }
 }
 
-/// At the autopilot's own pace with frames stamped up to 20 ms late, too (2.2 us against
+/// At the autopilot's own pace with frames stamped up to 20 ms late, too (0.49 us against
 /// 12.9 us).
 #[test]
 fn a_real_time_drive_is_timed_as_well() {
@@ -196,7 +199,7 @@ fn a_real_time_drive_is_timed_as_well() {
 #[test]
 fn the_track_is_kept_only_where_it_reproduces_the_reports() {
     let d = drive(3, 10.0, 0.002, 120.0, (40.0, 60.0));
-    let track = track(&d.recs, 1, &rover(), 100.0, &d.reports).expect("a track");
+    let track = track(&d.recs, 1, &rover(), 100.0, LOOP_HZ, &d.reports).expect("a track");
     let (hold, after) = (
         error(&d, (40.0, 60.0), &|t| track.at(t)),
         error(&d, (61.0, 120.0), &|t| track.at(t)),
@@ -218,13 +221,13 @@ fn overrides_that_do_not_explain_the_reports_are_not_used() {
         .iter()
         .map(|(t, (s, th))| (*t, (*s, 3000.0 - th)))
         .collect();
-    assert!(track(&d.recs, 1, &rover(), 100.0, &reversed).is_none());
+    assert!(track(&d.recs, 1, &rover(), 100.0, LOOP_HZ, &reversed).is_none());
     let no_overrides: Vec<Record> = d
         .recs
         .iter()
         .filter(|r| !matches!(r.2, MavMessage::RC_CHANNELS_OVERRIDE(_)))
         .cloned()
         .collect();
-    assert!(track(&no_overrides, 1, &rover(), 100.0, &d.reports).is_none());
-    assert!(track(&d.recs, 1, &rover(), 100.0, &d.reports).is_some());
+    assert!(track(&no_overrides, 1, &rover(), 100.0, LOOP_HZ, &d.reports).is_none());
+    assert!(track(&d.recs, 1, &rover(), 100.0, LOOP_HZ, &d.reports).is_some());
 }

@@ -265,8 +265,13 @@ pub fn read(bytes: &[u8]) -> Result<DriveLog, LogError> {
         .copied()
         .filter(|v| (0.0..=1000.0).contains(v))
         .unwrap_or(DEFAULT_SLEWRATE_PCT_S);
+    let loop_hz = params
+        .get("SCHED_LOOP_RATE")
+        .copied()
+        .filter(|v| (10.0..=2000.0).contains(v))
+        .unwrap_or(overrides::DEFAULT_LOOP_RATE_HZ);
     let servo_track = t0.and_then(|t0| {
-        let mut k = overrides::track(&recs, ap, &chain, slew, &servos)?;
+        let mut k = overrides::track(&recs, ap, &chain, slew, loop_hz, &servos)?;
         k.points.iter_mut().for_each(|p| p.0 -= t0);
         Some(k)
     });

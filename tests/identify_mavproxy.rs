@@ -1,6 +1,6 @@
 //! The MAVProxy `.tlog` path of `holdfast identify` (issue 12): MAVProxy (a real peer, from
 //! `./.venv`) is the ground station of the `holdfast-sitl` binary (or the in-process SITL when
-//! only this package is built), sped up 10x, and records `mav.tlog` while a pymavlink script
+//! only this package is built), sped up 10x (the heavy hull's 5x, [`speedup`]), and records `mav.tlog` while a pymavlink script
 //! (`tests/interop/drive_manoeuvre.py`, through MAVProxy's `--out`) drives the guided run's
 //! manoeuvre in MANUAL with RC_CHANNELS_OVERRIDE as the GCS sysid, with the SITL's default
 //! sensor noise (GPS wander included), for each of the four truth hulls of
@@ -23,7 +23,6 @@ use holdfast_core::actuator::ActuatorParams;
 use holdfast_core::model::frames::Pose;
 use holdfast_core::model::vessel::VesselParams;
 
-const SPEEDUP: f64 = 10.0;
 const DURATION_S: f64 = 300.0;
 const NOISE: [(&str, f64); 4] = [
     ("gps_noise_m", 0.2),
@@ -56,26 +55,28 @@ fn schedule() -> String {
     out
 }
 
-/// The bound of `param`'s error for hull `hull` of [`identify_hulls`]: the issue's, 10 % for
-/// the dampings and thrusts and 0.02 absolute for `a23` and `a32`, but for the heavy hull's
-/// `a23`, 0.03: the 10x clock's.
+/// How many times the wall clock the SITL runs for hull `hull` of [`identify_hulls`]: 10, but
+/// 5 for the heavy hull, and every hull is held to the issue's bounds (10 % for the dampings
+/// and thrusts, 0.02 absolute for `a23` and `a32`).
 ///
-/// That hull slides and turns little, and its `a23` is identified from the transient after
-/// each steering change, so it follows their timing. Measured on 22 Dec with the SITL's 100 Hz
-/// truth log beside the tlog: fitted with the SITL's own servo PWM instead of the track, five
-/// of these drives gave `a23` 0.0002-0.0007; with the track, which puts each change within
-/// -20..+10 ms of the SITL's clock (a millisecond that pymavlink, MAVProxy or the SITL waits
-/// for a core is 10 ms of it), 0.0009-0.024. Ten 10x tlogs of the heavy hull (nothing else
-/// running, the identify tests or busy loops beside, once the whole suite): `a23`
-/// 0.0022-0.0185 (mean 0.0092) with this track; two clean-clone CI runs, this test sharing the
-/// two cores with the suite, gave 0.0205 and 0.0357 (`a22` and `b2` 5.7 % off then), so it
-/// runs alone (`.config/nextest.toml`). The other hulls within 1.64 % and 0.0045 over six
-/// drives each. See docs/identify.md.
-fn bound(hull: usize, param: &str) -> f64 {
-    match (hull, param) {
-        (1, "a23") => 0.03,
-        (_, "a23" | "a32") => 0.02,
-        _ => 0.10,
+/// The heavy hull slides and turns little, and its `a23` is identified from the transient
+/// after each steering change, so it follows their timing, and at 10x a millisecond that
+/// pymavlink, MAVProxy or the SITL waits for a core is 10 ms of the boat's. Measured on 22 Dec
+/// with the SITL's 100 Hz truth log beside the tlog: fitted with the SITL's own servo PWM
+/// instead of the track, five 10x drives gave `a23` 0.0002-0.0007; with the track, which put
+/// each steering change within -20..+10 ms of the SITL's clock, 0.0009-0.024. Fourteen 10x
+/// tlogs of the heavy hull (nothing else running, the identify tests or busy loops beside,
+/// once the whole suite): `a23` 0.0009-0.0185 (mean 0.0096); two clean-clone CI runs, the test
+/// sharing the two cores with the suite: 0.0205 and 0.0357 (`a22` and `b2` 5.7 % off then),
+/// so the test runs alone (`.config/nextest.toml`). At 5x, six drives with nothing else
+/// running: `a23` 0.0011-0.0112 (mean 0.0047), every parameter within 1.92 %; two with the
+/// whole suite beside: 0.0009 and 0.0136. The other hulls at 10x within 1.64 % and 0.0045 over
+/// six drives each. A boat's log runs at 1x. See docs/identify.md.
+fn speedup(hull: usize) -> f64 {
+    if hull == 1 {
+        5.0
+    } else {
+        10.0
     }
 }
 
@@ -83,17 +84,24 @@ fn bound(hull: usize, param: &str) -> f64 {
 fn mavproxy_records_a_tlog_of_a_pymavlink_driven_manoeuvre() {
     let mut failed = Vec::new();
     for (hull, (name, t)) in identify_hulls().into_iter().enumerate() {
-        let f = drive_and_identify(&t);
+        let f = drive_and_identify(&t, speedup(hull));
         eprintln!("{name}\ntruth {t:?}\nfit   {f:?}");
         let e = ParamErrors::of(&t, &f);
         eprintln!(
             "errors: rel a11 a22 a33 b1 b2 b3 {:.4?}, abs a23 a32 {:.4?}",
             e.rel, e.abs
         );
-        let rel = ParamErrors::REL.into_iter().zip(e.rel);
-        let abs = ParamErrors::ABS.into_iter().zip(e.abs);
-        for (param, err) in rel.chain(abs) {
-            if err >= bound(hull, param) {
+        // The issue's bounds: 10 % for the dampings and thrusts, 0.02 for the couplings.
+        let rel = ParamErrors::REL
+            .into_iter()
+            .zip(e.rel)
+            .map(|(p, x)| (p, x, 0.10));
+        let abs = ParamErrors::ABS
+            .into_iter()
+            .zip(e.abs)
+            .map(|(p, x)| (p, x, 0.02));
+        for (param, err, bound) in rel.chain(abs) {
+            if err >= bound {
                 failed.push(format!("{name}: {param} off by {err:.4}"));
             }
         }
@@ -103,7 +111,7 @@ fn mavproxy_records_a_tlog_of_a_pymavlink_driven_manoeuvre() {
 
 /// MAVProxy records the pymavlink-driven manoeuvre on a SITL with the truth hull `v`; the
 /// vessel `holdfast identify --log mav.tlog` fits.
-fn drive_and_identify(v: &VesselParams) -> VesselParams {
+fn drive_and_identify(v: &VesselParams, speedup: f64) -> VesselParams {
     let v = *v;
     let py = venv_python();
     let dir = scratch_dir("tlog");
@@ -121,7 +129,7 @@ fn drive_and_identify(v: &VesselParams) -> VesselParams {
     ]
     .iter()
     .map(|(k, x)| format!("vessel.{k}={x:?}"))
-    .chain([format!("sim.speedup={SPEEDUP:?}")])
+    .chain([format!("sim.speedup={speedup:?}")])
     // The SITL's default sensor noise (the helper turns it off) and GPS wander.
     .chain(NOISE.iter().map(|(k, x)| format!("sensors.{k}={x:?}")))
     .collect();
@@ -156,7 +164,7 @@ fn drive_and_identify(v: &VesselParams) -> VesselParams {
     let tlog = dir.join("mav.tlog");
     assert!(tlog.exists(), "no {}", tlog.display());
     // pymavlink's tlog reader: the frames the fit needs, over the whole manoeuvre in
-    // autopilot time (the tlog's own stamps are MAVProxy's wall clock, 10x compressed).
+    // autopilot time (the tlog's own stamps are MAVProxy's wall clock, compressed by the speedup).
     let count = Command::new(&py)
         .arg("-c")
         .arg(

@@ -63,8 +63,9 @@ fn schedule() -> String {
 /// after each steering change, so it follows their timing, and at 10x a millisecond that
 /// pymavlink, MAVProxy or the SITL waits for a core is 10 ms of the boat's. Measured on 22 Dec
 /// with the SITL's 100 Hz truth log beside the tlog: fitted with the SITL's own servo PWM
-/// instead of the track, five 10x drives gave `a23` 0.0002-0.0007; with the track, which put
-/// each steering change within -20..+10 ms of the SITL's clock, 0.0009-0.024. Fourteen 10x
+/// instead of the track, five drives (three at 10x, two at 5x with the suite beside) gave
+/// `a23` 0.0002-0.0007; with the track, which put each steering change within -20..+10 ms of
+/// the SITL's clock, 0.0009-0.0185. Fourteen 10x
 /// tlogs of the heavy hull (nothing else running, the identify tests or busy loops beside,
 /// once the whole suite): `a23` 0.0009-0.0185 (mean 0.0096); two clean-clone CI runs, the test
 /// sharing the two cores with the suite: 0.0205 and 0.0357 (`a22` and `b2` 5.7 % off then),

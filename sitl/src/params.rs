@@ -165,8 +165,9 @@ pub static TABLE: ParamTable<Settings> = ParamTable(&[
     p!("SERVO3_TRIM", INT16, 500.0, 2200.0, "PWM", "SERVO3 (throttle) trim output", |s| s.output.servo3_trim as f64, |s, v| s.output.servo3_trim = v as u16),
     p!("SERVO3_MAX", INT16, 800.0, 2200.0, "PWM", "SERVO3 (throttle) maximum output", |s| s.output.servo3_max as f64, |s, v| s.output.servo3_max = v as u16),
     p!("SIM_GPS_WANDER", REAL32, 0.0, 100.0, "m", "slow GPS error std per axis (Gauss-Markov)", |s| s.sensors.gps_wander_m, |s, v| s.sensors.gps_wander_m = v),
-    p!("SCHED_LOOP_RATE", INT16, 50.0, 2000.0, "Hz", "main loop rate: the simulation's step rate (read-only)", |s| s.loop_rate_hz, |_s, _v| {}),
     p!("SIM_GPS_WAND_TC", REAL32, 1.0, 86_400.0, "s", "slow GPS error correlation time", |s| s.sensors.gps_wander_tc_s, |s, v| s.sensors.gps_wander_tc_s = v),
+    // libraries/AP_Scheduler/AP_Scheduler.cpp (AP_Int16, @Range 50 2000 Hz).
+    p!("SCHED_LOOP_RATE", INT16, 50.0, 2000.0, "Hz", "main loop rate: the simulation's step rate (read-only)", |s| s.loop_rate_hz, |_s, _v| {}),
 ]);
 
 /// The MAVLink type of parameter `i`.

@@ -1,16 +1,16 @@
-//! Issue 12's identification over many runs, for choosing the fit: `cargo run --release
-//! --features sim --example identify_sweep -- [SEEDS] [--truth|--bin] [--table]` (SEEDS like 1-10,
-//! the default). Each of the four truth hulls of `tests/scenario_identify.rs` is driven by a
-//! 5-minute `identify --run` on the lock-step harness (default sensor noise, 0.3 m GPS wander,
-//! the seed also that of the random-steering leg) once per seed; the recorded log (with
-//! `--truth`: the hull's own velocities and servo PWM instead, what the manoeuvre excites
-//! without the sensors; with `--bin`: the SITL's DataFlash log of the run) is fitted and the errors against the truth printed: worst relative
-//! error of a11 a22 a33 b1 b2 b3, worst absolute error of a23 a32, the estimate kept, and the
-//! same for the equation-error and output-error candidates. One run takes a fraction of a
-//! second: a single run per hull (the tests) is a sample of this spread, not its centre. Ends
-//! with each hull's count within the issue's bounds, its median errors, and how its errors
-//! compare with the fit's reported standard deviations (median |error| / std over the eight
-//! parameters and drives, and the share within 2 std: about 0.67 and 95 % if calibrated).
+//! Issue 12's identification over many runs, for choosing the fit: `cargo run --release --features
+//! sim --example identify_sweep -- [SEEDS] [--truth|--bin] [--table]` (SEEDS like 1-10, the
+//! default). Each of the four truth hulls of `tests/scenario_identify.rs` is driven by a 5-minute
+//! `identify --run` on the lock-step harness (default sensor noise, 0.3 m GPS wander, the seed also
+//! that of the random-steering leg) once per seed; the recorded log (with `--truth`: the hull's own
+//! velocities and servo PWM instead, what the manoeuvre excites without the sensors; with `--bin`:
+//! the SITL's DataFlash log of the run) is fitted and the errors against the truth printed: worst
+//! relative error of a11 a22 a33 b1 b2 b3, worst absolute error of a23 a32, the estimate kept, and
+//! the same for the equation-error and output-error candidates. One run takes a fraction of a
+//! second: a single run per hull (the tests) is a sample of this spread, not its centre. Ends with
+//! each hull's count within the issue's bounds, its median errors, and how its errors compare with
+//! the fit's reported standard deviations (median |error| / std over the eight parameters and
+//! drives, and the share within 2 std: about 0.67 and 95 % if calibrated).
 use holdfast::identify::{identify, parse_log};
 use holdfast::lockstep::hulls::identify_hulls;
 use holdfast::lockstep::identify::{fit_options, guided, run_guided, ParamErrors};

@@ -1,9 +1,9 @@
 //! The MAVProxy `.tlog` path of `holdfast identify` (issue 12): MAVProxy (a real peer, from
-//! `./.venv`) is the ground station of the `holdfast-sitl` binary (or the in-process SITL when
-//! only this package is built), sped up 10x (the heavy hull's 5x, [`speedup`]), and records `mav.tlog` while a pymavlink script
-//! (`tests/interop/drive_manoeuvre.py`, through MAVProxy's `--out`) drives the guided run's
-//! manoeuvre in MANUAL with RC_CHANNELS_OVERRIDE as the GCS sysid, with the SITL's default
-//! sensor noise (GPS wander included), for each of the four truth hulls of
+//! `./.venv`) is the ground station of the `holdfast-sitl` binary (or the in-process SITL when only
+//! this package is built), sped up 10x (the heavy hull 5x, [`speedup`]), and records `mav.tlog`
+//! while a pymavlink script (`tests/interop/drive_manoeuvre.py`, through MAVProxy's `--out`) drives
+//! the guided run's manoeuvre in MANUAL with RC_CHANNELS_OVERRIDE as the GCS sysid, with the SITL's
+//! default sensor noise (GPS wander included), for each of the four truth hulls of
 //! `lockstep::hulls::identify_hulls` (one with `a23`, `a32`). The tlog is then read with
 //! pymavlink's own reader, and with `holdfast identify --log`.
 
@@ -17,7 +17,7 @@ use companion_support::{
     run_peer, scratch_dir, start_mavproxy, stdout_lines, venv_python, AnySitl,
 };
 use holdfast::companion::excitation::{Drive, Excitation, IdentifyConfig};
-use holdfast::lockstep::hulls::identify_hulls;
+use holdfast::lockstep::hulls::{identify_hulls, HEAVY};
 use holdfast::lockstep::identify::ParamErrors;
 use holdfast_core::actuator::ActuatorParams;
 use holdfast_core::model::frames::Pose;
@@ -59,22 +59,21 @@ fn schedule() -> String {
 /// 5 for the heavy hull, and every hull is held to the issue's bounds (10 % for the dampings
 /// and thrusts, 0.02 absolute for `a23` and `a32`).
 ///
-/// The heavy hull slides and turns little, and its `a23` is identified from the transient
-/// after each steering change, so it follows their timing, and at 10x a millisecond that
-/// pymavlink, MAVProxy or the SITL waits for a core is 10 ms of the boat's. Measured on 22 Dec
-/// with the SITL's 100 Hz truth log beside the tlog: fitted with the SITL's own servo PWM
-/// instead of the track, five drives (three at 10x, two at 5x with the suite beside) gave
-/// `a23` 0.0002-0.0007; with the track, which put each steering change within -20..+10 ms of
-/// the SITL's clock, 0.0009-0.0185. Fourteen 10x
-/// tlogs of the heavy hull (nothing else running, the identify tests or busy loops beside,
-/// once the whole suite): `a23` 0.0009-0.0185 (mean 0.0096); two clean-clone CI runs, the test
-/// sharing the two cores with the suite: 0.0205 and 0.0357 (`a22` and `b2` 5.7 % off then),
-/// so the test runs alone (`.config/nextest.toml`). At 5x, six drives with nothing else
-/// running: `a23` 0.0011-0.0112 (mean 0.0047), every parameter within 1.92 %; two with the
-/// whole suite beside: 0.0009 and 0.0136. The other hulls at 10x within 1.64 % and 0.0045 over
-/// six drives each. A boat's log runs at 1x. See docs/identify.md.
+/// The heavy hull slides and turns little, and its `a23` is identified from the transient after
+/// each steering change, so it follows their timing, and at 10x a millisecond that pymavlink,
+/// MAVProxy or the SITL waits for a core is 10 ms of the boat's. Measured on 22 Dec with the SITL's
+/// 100 Hz truth log beside the tlog: fitted with the SITL's own servo PWM instead of the track,
+/// five drives (three at 10x, two at 5x with the suite beside) gave `a23` 0.0002-0.0007; with the
+/// track, which put each steering change within -20..+10 ms of the SITL's clock, 0.0009-0.0185.
+/// Fourteen 10x tlogs of the heavy hull (nothing else running, the identify tests or busy loops
+/// beside, once the whole suite): `a23` 0.0009-0.0185 (mean 0.0096); two clean-clone CI runs, the
+/// test sharing the two cores with the suite: 0.0205 and 0.0357 (`a22` and `b2` 5.7 % off then), so
+/// the test runs alone (`.config/nextest.toml`). At 5x, six drives with nothing else running: `a23`
+/// 0.0011-0.0112 (mean 0.0047), every parameter within 1.92 %; two with the whole suite beside:
+/// 0.0009 and 0.0136. The other hulls at 10x within 1.64 % and 0.0045 over six drives each. A
+/// boat's log runs at 1x. See docs/identify.md.
 fn speedup(hull: usize) -> f64 {
-    if hull == 1 {
+    if hull == HEAVY {
         5.0
     } else {
         10.0
@@ -92,19 +91,8 @@ fn mavproxy_records_a_tlog_of_a_pymavlink_driven_manoeuvre() {
             "errors: rel a11 a22 a33 b1 b2 b3 {:.4?}, abs a23 a32 {:.4?}",
             e.rel, e.abs
         );
-        // The issue's bounds: 10 % for the dampings and thrusts, 0.02 for the couplings.
-        let rel = ParamErrors::REL
-            .into_iter()
-            .zip(e.rel)
-            .map(|(p, x)| (p, x, 0.10));
-        let abs = ParamErrors::ABS
-            .into_iter()
-            .zip(e.abs)
-            .map(|(p, x)| (p, x, 0.02));
-        for (param, err, bound) in rel.chain(abs) {
-            if err >= bound {
-                failed.push(format!("{name}: {param} off by {err:.4}"));
-            }
+        for (param, err) in e.beyond_issue() {
+            failed.push(format!("{name}: {param} off by {err:.4}"));
         }
     }
     assert!(failed.is_empty(), "{failed:#?}");
@@ -165,7 +153,8 @@ fn drive_and_identify(v: &VesselParams, speedup: f64) -> VesselParams {
     let tlog = dir.join("mav.tlog");
     assert!(tlog.exists(), "no {}", tlog.display());
     // pymavlink's tlog reader: the frames the fit needs, over the whole manoeuvre in
-    // autopilot time (the tlog's own stamps are MAVProxy's wall clock, compressed by the speedup).
+    // autopilot time (the tlog's own stamps are MAVProxy's wall clock, compressed by the
+    // speedup).
     let count = Command::new(&py)
         .arg("-c")
         .arg(

@@ -195,14 +195,13 @@ fn simulate(
             out.push((t, None));
             continue;
         };
-        let mut tt = t;
-        // Bounded however the times round.
-        let steps = ((end - t) / lp.period).round().max(0.0) as usize + 1;
-        for _ in 0..steps {
+        // Both on the loop's grid: a whole number of ticks, at least one.
+        let ticks = ((end - t) / lp.period).round().max(1.0) as usize;
+        for i in 0..ticks {
             th = slew_toward(th, target, slew, lp.period);
+            let tt = t + i as f64 * lp.period;
             out.push((tt, Some(chain.servo_for_demand((st, th)))));
-            tt += lp.period;
-            if th == target || tt >= end - 1e-9 {
+            if th == target {
                 break;
             }
         }

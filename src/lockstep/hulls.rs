@@ -4,6 +4,9 @@
 
 use holdfast_core::model::vessel::VesselParams;
 
+/// The index in [`identify_hulls`] of the heavy hull, the one that slides and turns least.
+pub const HEAVY: usize = 1;
+
 /// Issue 12's guided-run hulls (name, truth hull): damping and thrust gains between 0.5x and
 /// 2x the paper's, one with the couplings `a23`, `a32`.
 pub fn identify_hulls() -> [(&'static str, VesselParams); 4] {

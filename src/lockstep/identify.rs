@@ -146,8 +146,29 @@ impl ParamErrors {
         }
     }
 
-    /// Issue 12's bounds: within 10 % and 0.02.
+    /// Issue 12's bounds: 10 % for the parameters of [`ParamErrors::REL`], 0.02 (1/s) for
+    /// those of [`ParamErrors::ABS`].
+    pub const REL_BOUND: f64 = 0.10;
+    pub const ABS_BOUND: f64 = 0.02;
+
+    /// Within issue 12's bounds.
     pub fn within_issue(&self) -> bool {
-        self.worst_rel < 0.10 && self.coupling < 0.02
+        self.beyond_issue().is_empty()
+    }
+
+    /// The parameters outside issue 12's bounds, with their errors.
+    pub fn beyond_issue(&self) -> Vec<(&'static str, f64)> {
+        let rel = Self::REL
+            .into_iter()
+            .zip(self.rel)
+            .map(|(p, e)| (p, e, Self::REL_BOUND));
+        let abs = Self::ABS
+            .into_iter()
+            .zip(self.abs)
+            .map(|(p, e)| (p, e, Self::ABS_BOUND));
+        rel.chain(abs)
+            .filter(|(_, e, bound)| *e >= *bound)
+            .map(|(p, e, _)| (p, e))
+            .collect()
     }
 }
